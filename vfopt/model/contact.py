@@ -1,0 +1,67 @@
+"""Independent contact check: how far each object vertex is from each pad.
+
+This does not use the closure equations, only the finger angles and the object pose,
+so it can verify any configuration (a planned waypoint, a refined knot, a simulated
+state): in a sliding mode the object lies flush on the sticking pad (two vertices at
+gap 0), touches the other pad (one vertex at gap 0) and penetrates neither (no gap < 0).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from vfopt.model.geometry import HandGeometry, Rectangle
+from vfopt.model.kinematics import FloatArray, rotation
+
+
+@dataclass(frozen=True, slots=True)
+class PadGaps:
+    """Signed distance (m) of each object vertex to each pad; negative = penetration.
+
+    Arrays of shape (..., 4), vertices in the object frame's CCW order.
+    """
+
+    left: FloatArray
+    right: FloatArray
+
+    def residual(self, sticking: str) -> FloatArray:
+        """Worst violation of 'flush on ``sticking`` pad, touching the other' (m, >= 0)."""
+        stick, other = (self.left, self.right) if sticking == "left" else (self.right, self.left)
+        stick_sorted = np.sort(stick, axis=-1)
+        flush = np.abs(stick_sorted[..., :2]).max(axis=-1)
+        touch = np.abs(other.min(axis=-1))
+        penetration = np.maximum(0.0, -np.minimum(stick.min(axis=-1), other.min(axis=-1)))
+        return np.asarray(np.maximum(np.maximum(flush, touch), penetration))
+
+
+def object_vertices(obj: Rectangle, x: ArrayLike, y: ArrayLike, yaw: ArrayLike) -> tuple[FloatArray, FloatArray]:
+    """World coordinates of the rectangle's corners, each of shape (..., 4)."""
+    hw, hh = obj.width_m / 2.0, obj.height_m / 2.0
+    local = np.array([[hw, hh], [-hw, hh], [-hw, -hh], [hw, -hh]])
+    c, s = rotation(np.asarray(yaw, dtype=float)[..., None])
+    vx = np.asarray(x, dtype=float)[..., None] + c * local[:, 0] - s * local[:, 1]
+    vy = np.asarray(y, dtype=float)[..., None] + s * local[:, 0] + c * local[:, 1]
+    return vx, vy
+
+
+def pad_gaps(
+    hand: HandGeometry,
+    obj: Rectangle,
+    theta_left: ArrayLike,
+    theta_right: ArrayLike,
+    x: ArrayLike,
+    y: ArrayLike,
+    yaw: ArrayLike,
+) -> PadGaps:
+    """Gaps of the object's vertices to the left pad and to the right pad."""
+    vx, vy = object_vertices(obj, x, y, yaw)
+    cl, sl = rotation(np.asarray(theta_left, dtype=float)[..., None])
+    cr, sr = rotation(np.asarray(theta_right, dtype=float)[..., None])
+    f_w = hand.finger_width_m
+    # n(t) = (sin t, -cos t) points from the left pad toward the object.
+    left = vx * sl - vy * cl - f_w
+    right = -((vx - hand.palm_width_m) * sr - vy * cr) - f_w
+    return PadGaps(left=np.asarray(left), right=np.asarray(right))

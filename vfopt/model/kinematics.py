@@ -1,0 +1,236 @@
+r"""Closed-form kinematics of the two sliding modes (REFERENCE.md section 3).
+
+In slide-on-right mode (friction {high, low}) the object is flush on the LEFT pad with
+the fingertip-side end of its flush face at d_L; one vertex (sigma, tau) of its far side
+(in the left pad's frame, see :meth:`Rectangle.far_vertices`) touches the right pad at
+pad coordinate s = d_R + sigma. With R(t) the rotation by t, the left pad point at
+coordinate s is R(theta_L) (s, -f_w) and the right pad point P + R(theta_R) (s, f_w), so
+the closure is
+
+.. math::
+
+    R(\theta_L)\,q = P + R(\theta_R)\,(s, f_w), \qquad q = (d_L + \sigma, -(f_w + \tau)).
+
+Taking norms gives the law of cosines
+:math:`\cos(\theta_L + \angle q) = (|q|^2 + w_p^2 - s^2 - f_w^2) / (2 w_p |q|)`, and
+:math:`\theta_R = \angle(R(\theta_L) q - P) - \operatorname{atan2}(f_w, s)`. No root finder.
+
+The touching vertex is the one that leaves the other vertices outside the right pad:
+for a rectangle the top corner where the fingers converge toward their tips
+(theta_R >= theta_L), the bottom corner where they diverge.
+
+Slide-on-left mode is the mirror image (x -> w_p - x, theta -> pi - theta, left and
+right swapped) and is computed that way, so the two cannot drift apart.
+
+Every function here takes numpy arrays (or scalars) and broadcasts, so the feasibility
+of a whole lattice is one call.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from vfopt.model.geometry import HandGeometry, Rectangle
+from vfopt.model.state import Mode
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+HALF_PI = np.pi / 2.0
+
+
+@dataclass(frozen=True, slots=True)
+class ChainArrays:
+    """Closed-chain solutions over an array of states (all fields broadcast alike).
+
+    ``cos_arg`` is the law-of-cosines argument: the chain closes where |cos_arg| <= 1.
+    ``palm_corner`` is True where the palm-side far corner is the one touching.
+    """
+
+    theta_left: FloatArray
+    theta_right: FloatArray
+    x: FloatArray
+    y: FloatArray
+    yaw: FloatArray
+    cos_arg: FloatArray
+    palm_corner: BoolArray
+
+    @property
+    def closes(self) -> BoolArray:
+        return np.abs(self.cos_arg) <= 1.0
+
+    def mirrored(self, palm_width_m: float) -> ChainArrays:
+        """The chain seen in the mirror x -> w_p - x: left and right finger swap."""
+        return ChainArrays(
+            theta_left=np.pi - self.theta_right,
+            theta_right=np.pi - self.theta_left,
+            x=palm_width_m - self.x,
+            y=self.y,
+            yaw=-self.yaw,
+            cos_arg=self.cos_arg,
+            palm_corner=self.palm_corner,
+        )
+
+
+def rotation(t: ArrayLike) -> tuple[FloatArray, FloatArray]:
+    """(cos t, sin t), the two entries of R(t)."""
+    t = np.asarray(t, dtype=float)
+    return np.cos(t), np.sin(t)
+
+
+def point_on_right_pad(
+    qa: ArrayLike, qb: ArrayLike, s: ArrayLike, hand: HandGeometry
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Solve R(theta_L) q = P + R(theta_R) (s, f_w) for (theta_L, theta_R).
+
+    Returns (theta_L, theta_R, cos_arg); where |cos_arg| > 1 the chain does not close
+    and the angles are those of the clipped argument (meaningless, but finite).
+    """
+    qa = np.asarray(qa, dtype=float)
+    qb = np.asarray(qb, dtype=float)
+    s = np.asarray(s, dtype=float)
+    w_p = hand.palm_width_m
+    f_w = hand.finger_width_m
+    q_sq = qa * qa + qb * qb
+    q_norm = np.sqrt(q_sq)
+    cos_arg = (q_sq + w_p * w_p - s * s - f_w * f_w) / (2.0 * w_p * q_norm)
+    theta_left = np.arccos(np.clip(cos_arg, -1.0, 1.0)) - np.arctan2(qb, qa)
+    c, sn = rotation(theta_left)
+    corner_x = c * qa - sn * qb
+    corner_y = sn * qa + c * qb
+    theta_right = np.arctan2(corner_y, corner_x - w_p) - np.arctan2(f_w, s)
+    return theta_left, theta_right, cos_arg
+
+
+def slide_right_chain(
+    hand: HandGeometry, obj: Rectangle, d_left: ArrayLike, d_right: ArrayLike, quarter_turns: int
+) -> ChainArrays:
+    """Object flush on the left pad, sliding along the right finger ({high, low})."""
+    d_left = np.asarray(d_left, dtype=float)
+    d_right = np.asarray(d_right, dtype=float)
+    along, across = obj.extents(quarter_turns)
+    f_w = hand.finger_width_m
+    (top_sigma, top_tau), (bottom_sigma, bottom_tau) = obj.far_vertices(quarter_turns)
+    tl_top, tr_top, cos_top = point_on_right_pad(
+        d_left + top_sigma, -(f_w + top_tau), d_right + top_sigma, hand
+    )
+    tl_bot, tr_bot, cos_bot = point_on_right_pad(
+        d_left + bottom_sigma, -(f_w + bottom_tau), d_right + bottom_sigma, hand
+    )
+    # The top corner touches where the fingers converge toward their tips; there the
+    # bottom corner is outside the right pad by along * sin(theta_R - theta_L) >= 0.
+    # A diverging top-corner solution puts the bottom corner into the right pad, so it
+    # is never a fallback; the top is reported only where neither chain closes.
+    top_closes = np.abs(cos_top) <= 1.0
+    use_top = (top_closes & (tr_top >= tl_top)) | ~(top_closes | (np.abs(cos_bot) <= 1.0))
+    theta_left = np.where(use_top, tl_top, tl_bot)
+    theta_right = np.where(use_top, tr_top, tr_bot)
+    cos_arg = np.where(use_top, cos_top, cos_bot)
+    # A bottom-corner solution must itself be diverging, or neither corner is consistent.
+    inconsistent = ~use_top & (tr_bot > tl_bot + 1e-12)
+    cos_arg = np.where(inconsistent, np.inf, cos_arg)
+    x, y = object_centre_on_left_pad(hand, obj, d_left, theta_left, quarter_turns)
+    yaw = theta_left - HALF_PI + quarter_turns * HALF_PI
+    return ChainArrays(theta_left, theta_right, x, y, yaw, cos_arg, ~use_top)
+
+
+def slide_left_chain(
+    hand: HandGeometry, obj: Rectangle, d_left: ArrayLike, d_right: ArrayLike, quarter_turns: int
+) -> ChainArrays:
+    """Object flush on the right pad, sliding along the left finger ({low, high})."""
+    mirrored = slide_right_chain(hand.mirrored(), obj, d_right, d_left, -quarter_turns)
+    return mirrored.mirrored(hand.palm_width_m)
+
+
+def chain(
+    hand: HandGeometry,
+    obj: Rectangle,
+    mode: Mode,
+    d_left: ArrayLike,
+    d_right: ArrayLike,
+    quarter_turns: int,
+) -> ChainArrays:
+    """The sliding-mode chain for ``mode`` (SLIDE_LEFT or SLIDE_RIGHT)."""
+    if mode is Mode.SLIDE_RIGHT:
+        return slide_right_chain(hand, obj, d_left, d_right, quarter_turns)
+    if mode is Mode.SLIDE_LEFT:
+        return slide_left_chain(hand, obj, d_left, d_right, quarter_turns)
+    raise ValueError(f"expected a sliding mode, found {mode}")
+
+
+def object_centre_on_left_pad(
+    hand: HandGeometry, obj: Rectangle, d_left: ArrayLike, theta_left: ArrayLike, quarter_turns: int
+) -> tuple[FloatArray, FloatArray]:
+    """c = R(theta_L) (d_L - along/2, -(f_w + across/2)) for an object flush on the left pad."""
+    along, across = obj.extents(quarter_turns)
+    a = np.asarray(d_left, dtype=float) - along / 2.0
+    b = -(hand.finger_width_m + across / 2.0)
+    c, s = rotation(theta_left)
+    return c * a - s * b, s * a + c * b
+
+
+def within_limits(
+    hand: HandGeometry,
+    theta_left: ArrayLike,
+    theta_right: ArrayLike,
+    d_left: ArrayLike | None = None,
+    d_right: ArrayLike | None = None,
+    tol: float = 1e-9,
+) -> BoolArray:
+    """Joint-angle limits, and finger travel when d is given."""
+    tl = np.asarray(theta_left)
+    tr = np.asarray(theta_right)
+    ok = (
+        (tl >= hand.left_range.min_rad - tol)
+        & (tl <= hand.left_range.max_rad + tol)
+        & (tr >= hand.right_range.min_rad - tol)
+        & (tr <= hand.right_range.max_rad + tol)
+    )
+    if d_left is not None and d_right is not None:
+        ok = ok & within_travel(hand, d_left, d_right, tol)
+    return np.asarray(ok, dtype=bool)
+
+
+def within_travel(hand: HandGeometry, d_left: ArrayLike, d_right: ArrayLike, tol: float = 1e-9) -> BoolArray:
+    """Both d within [travel_min, travel_max]."""
+    dl = np.asarray(d_left)
+    dr = np.asarray(d_right)
+    low = hand.travel_min_m - tol
+    high = hand.travel_max_m + tol
+    return np.asarray((dl >= low) & (dl <= high) & (dr >= low) & (dr <= high), dtype=bool)
+
+
+def feasible(hand: HandGeometry, sol: ChainArrays, d_left: ArrayLike, d_right: ArrayLike) -> BoolArray:
+    """Where the chain closes, within joint limits and finger travel."""
+    return sol.closes & within_limits(hand, sol.theta_left, sol.theta_right, d_left, d_right)
+
+
+def object_jacobian(
+    hand: HandGeometry, obj: Rectangle, mode: Mode, sol: ChainArrays, d_left: ArrayLike, d_right: ArrayLike,
+    quarter_turns: int,
+) -> FloatArray:
+    r"""Object velocity per rad of the sticking finger, (dx, dy, dyaw) / dtheta.
+
+    Slide-on-right: :math:`c = R(\theta_L) v` with :math:`v = (d_L - h/2, -(f_w + a/2))`,
+    so :math:`\partial c / \partial \theta_L = R(\theta_L + \pi/2)\, v` (the paper's eq. 3,
+    with its second-row typo corrected). Slide-on-left: the same about P with
+    :math:`v = (d_R - h/2, f_w + a/2)` and theta_R. Returns shape (..., 3).
+    """
+    along, across = obj.extents(quarter_turns)
+    if mode is Mode.SLIDE_RIGHT:
+        a = np.asarray(d_left, dtype=float) - along / 2.0
+        b = -(hand.finger_width_m + across / 2.0)
+        theta = sol.theta_left
+    elif mode is Mode.SLIDE_LEFT:
+        a = np.asarray(d_right, dtype=float) - along / 2.0
+        b = hand.finger_width_m + across / 2.0
+        theta = sol.theta_right
+    else:
+        raise ValueError(f"expected a sliding mode, found {mode}")
+    c, s = rotation(theta)
+    dx = -s * a - c * b
+    dy = c * a - s * b
+    return np.stack(np.broadcast_arrays(dx, dy, np.ones_like(dx)), axis=-1)

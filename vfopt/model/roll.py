@@ -1,0 +1,146 @@
+r"""The 90 deg roll ({high, high}) as the closed chain it is (REFERENCE.md section 4).
+
+A counter-clockwise roll starts from the slide-on-right chain: the object is flush on
+the left pad. Sticking friction pins two corners: A, the fingertip-side corner of the
+flush face (left pad coordinate d_L), and D, the palm-side corner of the far face (right
+pad coordinate s = d_R - h, h the extent along the pad). O-A-D-P is a four-bar linkage
+whose coupler is the object's diagonal; its one degree of freedom is phi, the object's
+rotation relative to the left finger, 0 to 90 deg. In the left pad's frame
+
+.. math::
+
+    q(\varphi) = (d_L, -f_w) + R(\varphi)\,(-h, -a), \qquad
+    R(\theta_L)\,q(\varphi) = P + R(\theta_R)\,(s, f_w),
+
+the same closure as a sliding mode, so :func:`point_on_right_pad` solves it in closed
+form. At phi = 0 it is the slide-on-right chain with the palm-side corner touching; at
+phi = 90 deg it is the slide-on-right chain of (d_L + a, d_R - h, alpha + 90 deg) with the
+fingertip-side corner touching: a square moves by (+w, -w). Mid-roll the diagonal spans
+the pads, so the fingers must open: the roll is feasible only if the chain closes and
+both joints stay within limits at every phi, and no other corner is pushed into a pad
+(where the fingers diverge at the end state the palm-side corner would hit the right
+pad before the roll completes); :func:`roll_feasible` checks all three on a grid of phi.
+
+A clockwise roll is the mirror image, starting from the slide-on-left chain:
+(d_L - h, d_R + a, alpha - 90 deg).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from vfopt.model.contact import pad_gaps
+from vfopt.model.geometry import HandGeometry, Rectangle
+from vfopt.model.kinematics import (
+    HALF_PI,
+    BoolArray,
+    ChainArrays,
+    point_on_right_pad,
+    rotation,
+    within_limits,
+    within_travel,
+)
+
+PENETRATION_TOL_M = 1e-7
+"""Numerical slack of the roll's non-penetration check."""
+
+ROLL_SAMPLES = 31
+"""Samples of phi on [0, 90 deg] at which roll limits are checked (3 deg apart)."""
+
+
+def roll_ccw_chain(
+    hand: HandGeometry,
+    obj: Rectangle,
+    d_left: ArrayLike,
+    d_right: ArrayLike,
+    quarter_turns: int,
+    phi: ArrayLike,
+) -> ChainArrays:
+    """The four-bar of a counter-clockwise roll at roll angle ``phi`` (rad, broadcasts)."""
+    d_left = np.asarray(d_left, dtype=float)
+    d_right = np.asarray(d_right, dtype=float)
+    phi = np.asarray(phi, dtype=float)
+    along, across = obj.extents(quarter_turns)
+    f_w = hand.finger_width_m
+    c, s = rotation(phi)
+    qa = d_left - along * c + across * s
+    qb = -f_w - along * s - across * c
+    theta_left, theta_right, cos_arg = point_on_right_pad(qa, qb, d_right - along, hand)
+    # Centre: A + R(phi) (-h/2, -a/2) in the left pad's frame, then R(theta_L).
+    ca = d_left - 0.5 * (along * c - across * s)
+    cb = -f_w - 0.5 * (along * s + across * c)
+    cl, sl = rotation(theta_left)
+    x = cl * ca - sl * cb
+    y = sl * ca + cl * cb
+    yaw = theta_left - HALF_PI + quarter_turns * HALF_PI + phi
+    return ChainArrays(theta_left, theta_right, x, y, yaw, cos_arg, np.zeros_like(cos_arg, dtype=bool))
+
+
+def roll_cw_chain(
+    hand: HandGeometry,
+    obj: Rectangle,
+    d_left: ArrayLike,
+    d_right: ArrayLike,
+    quarter_turns: int,
+    phi: ArrayLike,
+) -> ChainArrays:
+    """The four-bar of a clockwise roll: the mirror image of :func:`roll_ccw_chain`."""
+    mirrored = roll_ccw_chain(hand.mirrored(), obj, d_right, d_left, -quarter_turns, phi)
+    return mirrored.mirrored(hand.palm_width_m)
+
+
+def roll_chain(
+    hand: HandGeometry,
+    obj: Rectangle,
+    ccw: bool,
+    d_left: ArrayLike,
+    d_right: ArrayLike,
+    quarter_turns: int,
+    phi: ArrayLike,
+) -> ChainArrays:
+    if ccw:
+        return roll_ccw_chain(hand, obj, d_left, d_right, quarter_turns, phi)
+    return roll_cw_chain(hand, obj, d_left, d_right, quarter_turns, phi)
+
+
+def roll_shift(obj: Rectangle, ccw: bool, quarter_turns: int) -> tuple[float, float, int]:
+    """(delta d_L, delta d_R, delta k) of a completed roll."""
+    along, across = obj.extents(quarter_turns)
+    if ccw:
+        return across, -along, 1
+    return -along, across, -1
+
+
+def roll_feasible(
+    hand: HandGeometry,
+    obj: Rectangle,
+    ccw: bool,
+    d_left: ArrayLike,
+    d_right: ArrayLike,
+    quarter_turns: int,
+    samples: int = ROLL_SAMPLES,
+) -> BoolArray:
+    """Where a roll from (d_L, d_R, k) closes and stays within limits all the way.
+
+    Also requires the start and end states within finger travel. Broadcasts over d.
+    """
+    d_left, d_right = np.broadcast_arrays(np.asarray(d_left, dtype=float), np.asarray(d_right, dtype=float))
+    shape = d_left.shape
+    d_left, d_right = d_left.ravel(), d_right.ravel()
+    dl, dr, _ = roll_shift(obj, ccw, quarter_turns)
+    ok = within_travel(hand, d_left, d_right) & within_travel(hand, d_left + dl, d_right + dr)
+    phi = np.linspace(0.0, HALF_PI, samples)
+    sol = roll_chain(hand, obj, ccw, d_left[..., None], d_right[..., None], quarter_turns, phi)
+    ok &= (sol.closes & within_limits(hand, sol.theta_left, sol.theta_right)).all(axis=-1)
+    # The pinned corners hold only while no other corner is pushed into a pad. At
+    # phi = 0 the squeeze re-seats the object from its fingertip corner onto D, so the
+    # check starts at the first sample after it. Checked only where all else holds.
+    idx = np.nonzero(ok)
+    gaps = pad_gaps(
+        hand, obj, sol.theta_left[idx][:, 1:], sol.theta_right[idx][:, 1:],
+        sol.x[idx][:, 1:], sol.y[idx][:, 1:], sol.yaw[idx][:, 1:],
+    )
+    worst = np.minimum(gaps.left.min(axis=-1), gaps.right.min(axis=-1))
+    ok[idx] = (worst >= -PENETRATION_TOL_M).all(axis=-1)
+    return np.asarray(ok, dtype=bool).reshape(shape)
