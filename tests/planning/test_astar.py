@@ -1,0 +1,149 @@
+"""The A* family: optimality against Dijkstra, the epsilon bound, heuristic properties."""
+
+from __future__ import annotations
+
+import heapq
+import math
+
+import numpy as np
+import pytest
+
+from vfopt.model import FingerState, KinematicModel, Mode
+from vfopt.planning.astar import BestFirstSearch
+from vfopt.planning.heuristics import heuristic_table
+from vfopt.planning.lattice import ACTIONS, Lattice
+from vfopt.planning.registry import REGISTRY
+from vfopt.problem import Problem
+
+MODEL = KinematicModel()
+STEP = 0.001
+GAMMA_ROTATE = 0.9
+FIG4 = Problem(FingerState(0.070, 0.075, 3), FingerState(0.12, 0.12, 0), name="fig4")
+
+
+def _lattice() -> Lattice:
+    return Lattice.build(MODEL, STEP, FingerState(0.070, 0.075, 0))
+
+
+def _costs(lattice: Lattice) -> list[float]:
+    return [lattice.roll_cost_m(GAMMA_ROTATE) if a.is_rotation else lattice.step_m for a in ACTIONS]
+
+
+def _cost_to_go(lattice: Lattice, goal: int) -> np.ndarray:
+    """Exact cost to ``goal`` from every key: Dijkstra over the reversed edges."""
+    preds: list[list[tuple[int, float]]] = [[] for _ in range(lattice.size)]
+    for table, cost in zip(lattice.successors, _costs(lattice)):
+        for key, nxt in enumerate(table):
+            if nxt >= 0:
+                preds[nxt].append((key, cost))
+    dist = np.full(lattice.size, math.inf)
+    dist[goal] = 0.0
+    heap = [(0.0, goal)]
+    while heap:
+        d, key = heapq.heappop(heap)
+        if d > dist[key]:
+            continue
+        for prev, cost in preds[key]:
+            if d + cost < dist[prev]:
+                dist[prev] = d + cost
+                heapq.heappush(heap, (d + cost, prev))
+    return dist
+
+
+def _random_problems(count: int, seed: int) -> list[Problem]:
+    lattice = _lattice()
+    rng = np.random.default_rng(seed)
+    feasible = np.flatnonzero(
+        (lattice.slide_ok[Mode.SLIDE_LEFT] | lattice.slide_ok[Mode.SLIDE_RIGHT]).ravel()
+    )
+    problems = []
+    while len(problems) < count:
+        start, goal = rng.choice(feasible, size=2, replace=False)
+        if lattice.reachable(int(start))[goal]:
+            problems.append(Problem(lattice.state(int(start)), lattice.state(int(goal))))
+    return problems
+
+
+RANDOM = _random_problems(12, seed=7)
+
+
+@pytest.mark.parametrize("heuristic", ["paper", "shift"])
+def test_astar_cost_equals_dijkstra(heuristic: str) -> None:
+    lattice = _lattice()
+    for problem in [FIG4, *RANDOM[:4]]:
+        goal_key = lattice.nearest_key(problem.goal)[0]  # type: ignore[index]
+        start_key = lattice.nearest_key(problem.start)[0]  # type: ignore[index]
+        exact = _cost_to_go(lattice, goal_key)[start_key]
+        result = BestFirstSearch("astar", heuristic=heuristic).solve(problem)
+        assert result.cost == pytest.approx(exact, abs=1e-9)
+        assert result.suboptimality_bound == 1.0
+
+
+@pytest.mark.parametrize("heuristic", ["paper", "shift"])
+def test_heuristics_are_admissible_and_consistent(heuristic: str) -> None:
+    lattice = _lattice()
+    goal = lattice.nearest_key(FingerState(0.12, 0.12, 0))[0]  # type: ignore[index]
+    h = np.asarray(heuristic_table(lattice, goal, heuristic, GAMMA_ROTATE))
+    exact = _cost_to_go(lattice, goal)
+    reachable = np.isfinite(exact)
+    assert reachable.sum() > 1000
+    assert np.all(h[reachable] <= exact[reachable] + 1e-9)
+    for table, cost in zip(lattice.successors, _costs(lattice)):
+        succ = np.asarray(table)
+        has = succ >= 0
+        assert np.all(h[has] <= cost + h[succ[has]] + 1e-9)
+
+
+def test_shift_heuristic_dominates_the_papers() -> None:
+    lattice = _lattice()
+    goal = lattice.nearest_key(FingerState(0.12, 0.12, 0))[0]  # type: ignore[index]
+    paper = np.asarray(heuristic_table(lattice, goal, "paper", GAMMA_ROTATE))
+    shift = np.asarray(heuristic_table(lattice, goal, "shift", GAMMA_ROTATE))
+    assert np.all(shift >= paper - 1e-12)
+    assert np.mean(shift > paper + 1e-9) > 0.3
+
+
+@pytest.mark.parametrize("heuristic", ["paper", "shift"])
+@pytest.mark.parametrize("epsilon", [1.5, 2.0, 3.0])
+def test_weighted_costs_are_within_the_bound(heuristic: str, epsilon: float) -> None:
+    astar = REGISTRY.create("astar", heuristic=heuristic)
+    wastar = REGISTRY.create("wastar", epsilon=epsilon, heuristic=heuristic)
+    smooth = REGISTRY.create("wastar-smooth", epsilon=epsilon, beta=0.1, heuristic=heuristic)
+    for problem in [FIG4, *RANDOM]:
+        best = astar.solve(problem).cost
+        for planner in (wastar, smooth):
+            result = planner.solve(problem)
+            assert best - 1e-9 <= result.cost <= epsilon * best + 1e-9, problem
+            assert result.suboptimality_bound == epsilon
+
+
+def test_astar_smooth_is_still_optimal() -> None:
+    astar = REGISTRY.create("astar")
+    smooth = REGISTRY.create("astar-smooth", beta=0.7)
+    for problem in [FIG4, *RANDOM[:6]]:
+        assert smooth.solve(problem).cost == pytest.approx(astar.solve(problem).cost, abs=1e-9)
+
+
+def test_fig4_weighted_smooth_switches_less_than_weighted() -> None:
+    plain = REGISTRY.create("wastar", epsilon=2).solve(FIG4)
+    smooth = REGISTRY.create("wastar-smooth", epsilon=2, beta=0.1).solve(FIG4)
+    assert smooth.metrics.switches < plain.metrics.switches
+
+
+def test_smooth_variants_never_switch_more_on_average() -> None:
+    for plain_name, smooth_name, params in (
+        ("astar", "astar-smooth", {"beta": 0.7}),
+        ("wastar", "wastar-smooth", {"epsilon": 2.0, "beta": 0.1}),
+    ):
+        plain = REGISTRY.create(plain_name, **({"epsilon": 2.0} if plain_name == "wastar" else {}))
+        smooth = REGISTRY.create(smooth_name, **params)
+        plain_mean = np.mean([plain.solve(p).metrics.switches for p in RANDOM])
+        smooth_mean = np.mean([smooth.solve(p).metrics.switches for p in RANDOM])
+        assert smooth_mean <= plain_mean, (plain_name, plain_mean, smooth_mean)
+
+
+def test_lattice_is_cached_per_planner() -> None:
+    planner = BestFirstSearch("astar")
+    first = planner.lattice(MODEL, FIG4.start)
+    assert planner.lattice(MODEL, FingerState(0.09, 0.1, 0)) is first
+    assert planner.lattice(MODEL, FingerState(0.0905, 0.1, 0)) is not first

@@ -1,0 +1,126 @@
+"""What every planner shares: the protocol, the budget and the result."""
+
+from __future__ import annotations
+
+import enum
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
+
+import numpy as np
+
+from vfopt.model import Action, Configuration, Mode
+
+if TYPE_CHECKING:
+    from vfopt.problem import Problem
+
+
+class PlanStatus(enum.Enum):
+    EXACT = "exact"  # reached the goal (on a lattice: its nearest node)
+    APPROXIMATE = "approximate"  # ended near the goal, not at it
+    TIMEOUT = "timeout"  # the budget ran out first
+    INFEASIBLE = "infeasible"  # the goal cannot be reached from the start
+    INVALID_START = "invalid_start"
+    INVALID_GOAL = "invalid_goal"
+
+    @property
+    def success(self) -> bool:
+        return self in (PlanStatus.EXACT, PlanStatus.APPROXIMATE)
+
+
+@dataclass(frozen=True, slots=True)
+class Budget:
+    """When to give up: wall time and/or node expansions (None = unlimited)."""
+
+    time_s: float | None = 10.0
+    max_expansions: int | None = None
+
+    def __post_init__(self) -> None:
+        if self.time_s is not None and not (math.isfinite(self.time_s) and self.time_s > 0):
+            raise ValueError(f"expected a time budget > 0 s, found {self.time_s!r}")
+        if self.max_expansions is not None and self.max_expansions <= 0:
+            raise ValueError(f"expected max_expansions > 0, found {self.max_expansions!r}")
+
+
+@dataclass(frozen=True, slots=True)
+class Waypoint:
+    """One step of a plan: the action that led here (None at the start) and where it led."""
+
+    action: Action | None
+    configuration: Configuration
+
+    @property
+    def mode(self) -> Mode:
+        return self.configuration.mode
+
+
+@dataclass(frozen=True, slots=True)
+class SearchStats:
+    expansions: int = 0
+    generated: int = 0
+    reopened: int = 0
+    time_s: float = 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class PlanMetrics:
+    """The paper's measures of a plan.
+
+    ``path_length_m``: distance travelled by the object's centre (rolls sampled along
+    the four-bar). ``switches``: changes of friction configuration between consecutive
+    actions. ``actions``: number of actions; ``rotations``: how many are rolls.
+    """
+
+    path_length_m: float
+    switches: int
+    actions: int
+    rotations: int
+
+
+@dataclass(frozen=True, slots=True)
+class PlanResult:
+    """The outcome of ``Planner.solve``; a failed search is a status, not an exception.
+
+    ``suboptimality_bound`` is the guaranteed factor over the optimal lattice cost
+    (1.0 = optimal), or None when nothing is guaranteed. ``expanded`` holds the
+    (d_L, d_R, k) of every expanded node, in order, for plots (may be empty).
+    ``waypoints`` is empty unless a plan (possibly partial, on timeout) exists.
+    """
+
+    status: PlanStatus
+    message: str
+    solver: str
+    params: Mapping[str, object]
+    waypoints: tuple[Waypoint, ...] = ()
+    cost: float = math.nan
+    suboptimality_bound: float | None = None
+    stats: SearchStats = field(default_factory=SearchStats)
+    metrics: PlanMetrics = field(default_factory=lambda: PlanMetrics(0.0, 0, 0, 0))
+    expanded: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+
+    @property
+    def success(self) -> bool:
+        return self.status.success
+
+    @property
+    def actions(self) -> tuple[Action, ...]:
+        return tuple(w.action for w in self.waypoints if w.action is not None)
+
+
+@runtime_checkable
+class Planner(Protocol):
+    """A planner is configured when created (see the registry) and then solves problems."""
+
+    name: str
+
+    @property
+    def params(self) -> Mapping[str, object]: ...
+
+    def solve(self, problem: Problem, budget: Budget | None = None) -> PlanResult: ...
+
+
+def count_switches(actions: tuple[Action, ...]) -> int:
+    """Changes of friction configuration along a sequence of actions."""
+    frictions = [a.mode.friction for a in actions]
+    return sum(1 for before, after in zip(frictions, frictions[1:]) if before != after)

@@ -1,0 +1,204 @@
+"""The planning lattice: integer keys over finger space and its feasible edges.
+
+States are s = (d_L, d_R, k) with d = d0 + i * step (i an integer, the lattice anchored at
+the start state so that the start is exactly a node) and k the orientation label in
+quarter turns modulo 4. A node's key is the integer ((k * n_left) + i_left) * n_right +
+i_right. All feasibility is computed once, vectorised, when the lattice is built:
+
+- a slide edge of mode m from a to b exists when both a and b close in mode m within
+  limits (a 1 mm step of a continuous chain; the refiner checks in between);
+- a roll edge exists when the whole roll closes within limits without penetration
+  (:func:`vfopt.model.roll.roll_feasible`) and its end lies on the lattice.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from vfopt.model import Action, FingerState, KinematicModel, Mode
+from vfopt.model import kinematics
+from vfopt.model.roll import roll_feasible, roll_shift
+
+ACTIONS = tuple(Action)
+
+
+@dataclass(frozen=True, slots=True)
+class Lattice:
+    """Feasibility tables of one model on one grid; build with :meth:`build`.
+
+    ``successors[a][key]`` is the key reached from ``key`` by action ``ACTIONS[a]``, or -1
+    where that action is infeasible: flat Python lists, fast to index in a search loop.
+    """
+
+    model: KinematicModel
+    step_m: float
+    d0_left_m: float
+    d0_right_m: float
+    n_left: int
+    n_right: int
+    slide_ok: dict[Mode, np.ndarray]  # (4, n_left, n_right) bool, node feasible in the mode
+    roll_ok: dict[bool, np.ndarray]  # ccw -> (4, n_left, n_right) bool
+    roll_steps: dict[bool, tuple[tuple[int, int], ...]]  # ccw -> per k: (di_left, di_right)
+    roll_rounding_m: float  # largest |roll shift - lattice shift|
+    successors: tuple[list[int], ...]  # per action in ACTIONS: successor key, or -1
+
+    @classmethod
+    def build(cls, model: KinematicModel, step_m: float, anchor: FingerState) -> Lattice:
+        hand = model.hand
+        if not (math.isfinite(step_m) and step_m > 0.0):
+            raise ValueError(f"expected a lattice step > 0, found {step_m!r}")
+
+        def axis(anchor_d: float) -> tuple[float, int]:
+            below = math.floor((anchor_d - hand.travel_min_m) / step_m + 1e-9)
+            above = math.floor((hand.travel_max_m - anchor_d) / step_m + 1e-9)
+            below, above = max(below, 0), max(above, 0)
+            return anchor_d - below * step_m, below + above + 1
+
+        d0_left, n_left = axis(anchor.d_left_m)
+        d0_right, n_right = axis(anchor.d_right_m)
+        d_left = d0_left + step_m * np.arange(n_left)
+        d_right = d0_right + step_m * np.arange(n_right)
+        grid_left, grid_right = np.meshgrid(d_left, d_right, indexing="ij")
+
+        slide_ok: dict[Mode, np.ndarray] = {}
+        for mode in (Mode.SLIDE_LEFT, Mode.SLIDE_RIGHT):
+            by_parity = [
+                kinematics.feasible(
+                    hand, kinematics.chain(hand, model.obj, mode, grid_left, grid_right, k), grid_left, grid_right
+                )
+                for k in (0, 1)
+            ]
+            slide_ok[mode] = np.stack([by_parity[k % 2] for k in range(4)])
+
+        roll_ok: dict[bool, np.ndarray] = {}
+        roll_steps: dict[bool, tuple[tuple[int, int], ...]] = {}
+        rounding = 0.0
+        for ccw in (True, False):
+            by_parity = [
+                roll_feasible(hand, model.obj, ccw, grid_left, grid_right, k) for k in (0, 1)
+            ]
+            roll_ok[ccw] = np.stack([by_parity[k % 2] for k in range(4)])
+            steps = []
+            for k in range(4):
+                dl, dr, _ = roll_shift(model.obj, ccw, k)
+                il, ir = round(dl / step_m), round(dr / step_m)
+                rounding = max(rounding, abs(dl - il * step_m), abs(dr - ir * step_m))
+                steps.append((il, ir))
+            roll_steps[ccw] = tuple(steps)
+        successors = _successor_tables(n_left, n_right, slide_ok, roll_ok, roll_steps)
+        return cls(
+            model, step_m, d0_left, d0_right, n_left, n_right, slide_ok, roll_ok, roll_steps, rounding,
+            successors,
+        )
+
+    # -- keys ------------------------------------------------------------------------
+    @property
+    def size(self) -> int:
+        return 4 * self.n_left * self.n_right
+
+    def key(self, i_left: int, i_right: int, k: int) -> int:
+        return ((k % 4) * self.n_left + i_left) * self.n_right + i_right
+
+    def unpack(self, key: int) -> tuple[int, int, int]:
+        rest, i_right = divmod(key, self.n_right)
+        k, i_left = divmod(rest, self.n_left)
+        return i_left, i_right, k
+
+    def state(self, key: int) -> FingerState:
+        i_left, i_right, k = self.unpack(key)
+        return FingerState(self.d0_left_m + i_left * self.step_m, self.d0_right_m + i_right * self.step_m, k)
+
+    def nearest_key(self, state: FingerState) -> tuple[int, float] | None:
+        """The key of the lattice node nearest to ``state`` and its distance (max norm, m)."""
+        i_left = round((state.d_left_m - self.d0_left_m) / self.step_m)
+        i_right = round((state.d_right_m - self.d0_right_m) / self.step_m)
+        if not (0 <= i_left < self.n_left and 0 <= i_right < self.n_right):
+            return None
+        node = self.state(self.key(i_left, i_right, state.quarter_turns))
+        error = max(abs(node.d_left_m - state.d_left_m), abs(node.d_right_m - state.d_right_m))
+        return self.key(i_left, i_right, state.quarter_turns), error
+
+    def node_feasible(self, key: int) -> bool:
+        i_left, i_right, k = self.unpack(key)
+        return bool(self.slide_ok[Mode.SLIDE_LEFT][k, i_left, i_right] or self.slide_ok[Mode.SLIDE_RIGHT][k, i_left, i_right])
+
+    # -- edges -----------------------------------------------------------------------
+    def roll_cost_m(self, gamma_rotate_m: float) -> float:
+        """Eq. (6): 2 l + gamma_rotate, with 2 l = a + h (the Manhattan shift of a roll)."""
+        along, across = self.model.obj.extents(0)
+        return along + across + gamma_rotate_m
+
+    def reachable(self, start_key: int) -> np.ndarray:
+        """Keys reachable from ``start_key`` (bool array over keys), by breadth-first search."""
+        tables = self.successors
+        seen = np.zeros(self.size, dtype=bool)
+        seen[start_key] = True
+        frontier = [start_key]
+        while frontier:
+            nxt = []
+            for key in frontier:
+                for table in tables:
+                    succ = table[key]
+                    if succ >= 0 and not seen[succ]:
+                        seen[succ] = True
+                        nxt.append(succ)
+            frontier = nxt
+        return seen
+
+
+def _successor_tables(
+    n_left: int,
+    n_right: int,
+    slide_ok: dict[Mode, np.ndarray],
+    roll_ok: dict[bool, np.ndarray],
+    roll_steps: dict[bool, tuple[tuple[int, int], ...]],
+) -> tuple[list[int], ...]:
+    keys = np.arange(4 * n_left * n_right).reshape(4, n_left, n_right)
+    tables: list[list[int]] = []
+    for action in ACTIONS:
+        if action.is_rotation:
+            ccw = action is Action.ROTATE_CCW
+            succ = np.full((4, n_left, n_right), -1, dtype=np.int64)
+            for k in range(4):
+                di_left, di_right = roll_steps[ccw][k]
+                k_next = (k + (1 if ccw else -1)) % 4
+                dst = _shifted(keys[k_next], di_left, di_right)
+                # The end must be a node where the hand can go on (feasible in a slide mode).
+                end_ok = _shifted(
+                    (slide_ok[Mode.SLIDE_LEFT][k_next] | slide_ok[Mode.SLIDE_RIGHT][k_next]).astype(np.int64),
+                    di_left,
+                    di_right,
+                ) == 1
+                succ[k] = np.where(roll_ok[ccw][k] & end_ok & (dst >= 0), dst, -1)
+        else:
+            ok = slide_ok[action.mode]
+            di_left, di_right = _SLIDE_STEP[action]
+            dst = _shifted(keys, di_left, di_right)
+            dst_ok = _shifted(ok.astype(np.int64), di_left, di_right) == 1
+            succ = np.where(ok & dst_ok & (dst >= 0), dst, -1)
+        tables.append(succ.ravel().tolist())
+    return tuple(tables)
+
+
+_SLIDE_STEP = {
+    Action.LEFT_SLIDE_UP: (1, 0),
+    Action.LEFT_SLIDE_DOWN: (-1, 0),
+    Action.RIGHT_SLIDE_UP: (0, 1),
+    Action.RIGHT_SLIDE_DOWN: (0, -1),
+}
+
+
+def _shifted(values: np.ndarray, di_left: int, di_right: int) -> np.ndarray:
+    """out[..., i, j] = values[..., i + di_left, j + di_right], or -1 off the grid."""
+    out = np.full_like(values, -1)
+    n_left, n_right = values.shape[-2:]
+    src_l = slice(max(di_left, 0), n_left + min(di_left, 0))
+    dst_l = slice(max(-di_left, 0), n_left + min(-di_left, 0))
+    src_r = slice(max(di_right, 0), n_right + min(di_right, 0))
+    dst_r = slice(max(-di_right, 0), n_right + min(-di_right, 0))
+    if src_l.start < src_l.stop and src_r.start < src_r.stop:
+        out[..., dst_l, dst_r] = values[..., src_l, src_r]
+    return out

@@ -1,0 +1,99 @@
+"""Independent checks of a plan: what every planner's output must satisfy.
+
+Uses only the contact geometry (:mod:`vfopt.model.contact`), the limits and the action
+table, not the planner's own bookkeeping, so it can vet any planner (A*, OMPL,
+optimization) the same way.
+"""
+
+from __future__ import annotations
+
+import math
+
+from vfopt.model import Action, KinematicModel, Mode
+from vfopt.model.contact import pad_gaps
+from vfopt.model.roll import roll_shift
+from vfopt.planning.base import PlanResult, count_switches
+
+CHAIN_TOL_M = 1e-9
+ANGLE_TOL_RAD = 1e-9
+
+
+def plan_violations(result: PlanResult, model: KinematicModel, step_m: float | None = None) -> list[str]:
+    """Everything wrong with ``result``'s waypoints; an empty list for a valid plan.
+
+    Checks each waypoint's configuration against the closed chain of its mode (flush on
+    the sticking pad, touching the other, penetrating neither), joint limits and finger
+    travel; that each slide moves one d by ``step_m`` (when given) in the right
+    direction and each roll shifts by the roll's fixed amount from a state where the roll
+    fits; and that the metrics agree with the actions.
+    """
+    problems: list[str] = []
+    hand = model.hand
+    for i, wp in enumerate(result.waypoints):
+        c = wp.configuration
+        label = f"waypoint {i} ({wp.action.value if wp.action else 'start'})"
+        if not (hand.left_range.min_rad - ANGLE_TOL_RAD <= c.theta_left_rad <= hand.left_range.max_rad + ANGLE_TOL_RAD):
+            problems.append(f"{label}: theta_left {math.degrees(c.theta_left_rad):.3f} deg outside its range")
+        if not (hand.right_range.min_rad - ANGLE_TOL_RAD <= c.theta_right_rad <= hand.right_range.max_rad + ANGLE_TOL_RAD):
+            problems.append(f"{label}: theta_right {math.degrees(c.theta_right_rad):.3f} deg outside its range")
+        for name, d in (("d_left", c.state.d_left_m), ("d_right", c.state.d_right_m)):
+            if not (hand.travel_min_m - 1e-9 <= d <= hand.travel_max_m + 1e-9):
+                problems.append(f"{label}: {name} {d * 100:.3f} cm outside finger travel")
+        gaps = pad_gaps(
+            hand, model.obj, c.theta_left_rad, c.theta_right_rad, c.object.x_m, c.object.y_m, c.object.yaw_rad
+        )
+        sticking = _sticking_pad(wp.action, c.mode)
+        if sticking is None:  # the start: on one of the sliding chains
+            residual = min(float(gaps.residual("left")), float(gaps.residual("right")))
+        else:
+            residual = float(gaps.residual(sticking))
+        if residual > CHAIN_TOL_M:
+            problems.append(f"{label}: off its closed chain by {residual:.2e} m")
+        if i == 0:
+            continue
+        prev = result.waypoints[i - 1].configuration.state
+        problems += _step_violations(label, wp.action, prev, c.state, model, step_m)
+    actions = result.actions
+    if result.metrics.actions != len(actions):
+        problems.append(f"metrics.actions is {result.metrics.actions}, the plan has {len(actions)}")
+    if result.metrics.switches != count_switches(actions):
+        problems.append(f"metrics.switches is {result.metrics.switches}, the actions give {count_switches(actions)}")
+    return problems
+
+
+def _sticking_pad(action: Action | None, mode: Mode) -> str | None:
+    if action is None:
+        return None
+    if action is Action.ROTATE_CCW or mode is Mode.SLIDE_RIGHT:
+        return "left"
+    return "right"
+
+
+def _step_violations(label, action, prev, state, model, step_m) -> list[str]:  # type: ignore[no-untyped-def]
+    if action is None:
+        return [f"{label}: a waypoint after the start has no action"]
+    dl = state.d_left_m - prev.d_left_m
+    dr = state.d_right_m - prev.d_right_m
+    if action.is_rotation:
+        ccw = action is Action.ROTATE_CCW
+        el, er, dk = roll_shift(model.obj, ccw, prev.quarter_turns)
+        out = []
+        tol = (step_m or 0.0) / 2 + 1e-9
+        if abs(dl - el) > tol or abs(dr - er) > tol or (prev.quarter_turns + dk) % 4 != state.quarter_turns:
+            out.append(f"{label}: does not shift the state as a roll does")
+        if not model.roll_feasible(prev, ccw):
+            out.append(f"{label}: the roll does not fit at its start state")
+        return out
+    if state.quarter_turns != prev.quarter_turns:
+        return [f"{label}: a slide changed the orientation"]
+    moved_left = action in (Action.LEFT_SLIDE_UP, Action.LEFT_SLIDE_DOWN)
+    along, other = (dl, dr) if moved_left else (dr, dl)
+    sign = 1.0 if action in (Action.LEFT_SLIDE_UP, Action.RIGHT_SLIDE_UP) else -1.0
+    out = []
+    if abs(other) > 1e-12:
+        out.append(f"{label}: a slide moved the other finger's contact")
+    if along * sign <= 0:
+        out.append(f"{label}: slides the wrong way")
+    if step_m is not None and abs(abs(along) - step_m) > 1e-9:
+        out.append(f"{label}: slide of {abs(along) * 100:.4f} cm, expected the step {step_m * 100:.4f} cm")
+    return out
