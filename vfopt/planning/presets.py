@@ -30,7 +30,7 @@ class SolverPreset:
 def load_preset(path: str | Path, registry: Registry = REGISTRY) -> SolverPreset:
     """Read and validate a preset; errors name the file and the key."""
     source = str(path)
-    data = read_toml(path)
+    data = read_toml(path, "a solver preset (TOML)")
     allowed = {"solver", "description", "params"}
     for key in data:
         if key not in allowed:

@@ -1,0 +1,188 @@
+"""Problem sets: random feasible start/goal pairs on the planning lattice.
+
+The paper's Table II evaluates each method on "5 randomly chosen sets of feasible start
+and goal states" per task. :func:`random_feasible_pairs` draws such pairs reproducibly
+from a :class:`numpy.random.Generator`; problem-set files (``[set]`` in
+``problems/*.toml``), the tests and the experiments all use it, so they agree on what
+"feasible" means:
+
+- start and goal are nodes of the lattice with step ``step_m`` anchored at the lower end
+  of finger travel, d = travel_min + i * step (lattice indices are drawn, not floats);
+- each is feasible in a sliding mode of ``model`` and, when given, of ``true_model``;
+- the goal is reachable from the start on :meth:`Lattice.build` ``(model, step_m, start)``
+  (:meth:`Lattice.reachable`);
+- they differ by at least ``min_separation_m`` in |dd_L| + |dd_R|;
+- the orientation rule holds (:class:`Orientation`).
+"""
+
+from __future__ import annotations
+
+import difflib
+import enum
+import math
+
+import numpy as np
+
+from vfopt.errors import ConfigError, UnknownNameError
+from vfopt.model import SLIDING_MODES, FingerState, KinematicModel, kinematics
+from vfopt.planning.lattice import Lattice
+
+DEFAULT_STEP_M = 0.001
+"""The paper's 1 mm discretisation of d_L and d_R."""
+
+MIN_SEPARATION_M = 0.01
+"""Least |dd_L| + |dd_R| between a start and its goal."""
+
+GENERATORS = ("random_feasible",)
+"""Names accepted by ``[set] generator``."""
+
+_ATTEMPTS_PER_PAIR = 50
+_ATTEMPTS_MIN = 200
+
+
+class Orientation(enum.Enum):
+    """How a goal's orientation label relates to its start's.
+
+    ``SAME``: goal alpha = start alpha (a position-only task, Table II task 1).
+    ``DIFFERENT``: goal alpha != start alpha (position and orientation, tasks 2 and 3).
+    """
+
+    SAME = "same"
+    DIFFERENT = "different"
+
+    @classmethod
+    def parse(cls, value: Orientation | str) -> Orientation:
+        """``value`` as an :class:`Orientation`; an unknown name raises :class:`UnknownNameError`."""
+        if isinstance(value, Orientation):
+            return value
+        names = [o.value for o in cls]
+        if value in names:
+            return cls(value)
+        close = difflib.get_close_matches(str(value), names, n=1)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+        raise UnknownNameError(
+            f"expected one of {', '.join(map(repr, names))}, found {value!r}{hint}", key="orientation"
+        )
+
+
+def random_feasible_pairs(
+    model: KinematicModel,
+    count: int,
+    rng: np.random.Generator,
+    orientation: Orientation | str,
+    *,
+    true_model: KinematicModel | None = None,
+    step_m: float = DEFAULT_STEP_M,
+    min_separation_m: float = MIN_SEPARATION_M,
+) -> list[tuple[FingerState, FingerState]]:
+    """Draw ``count`` distinct feasible (start, goal) pairs, reproducibly.
+
+    Parameters
+    ----------
+    model
+        What the planner believes; start and goal are finger states of this model and
+        the goal must be reachable from the start on its lattice.
+    count
+        Number of pairs, >= 1.
+    rng
+        The only source of randomness: the same generator state gives the same pairs.
+    orientation
+        :class:`Orientation` (or its value): goal label equal to, or different from,
+        the start's.
+    true_model
+        The hand and object as they are (Table II task 3: the model believes a 2.0 cm
+        cube, the true one is 2.5 cm); start and goal must also be feasible in it.
+    step_m
+        Lattice step gamma_slide (m).
+    min_separation_m
+        Least |d_L' - d_L| + |d_R' - d_R| between start and goal (m).
+
+    Returns
+    -------
+    list of (FingerState, FingerState)
+        Pairs in the order drawn. Each d is travel_min + i * step_m for an integer i.
+
+    Raises
+    ------
+    ConfigError
+        For a bad count, step or orientation, or when too few pairs satisfy the rules
+        (for example a true model in which no lattice node is feasible).
+
+    Notes
+    -----
+    A start is drawn uniformly among the lattice nodes feasible in both models, then a
+    goal uniformly among the nodes reachable from it that are feasible in both models,
+    far enough away and of the right orientation; a start without such a goal, or a
+    pair drawn before, is redrawn. The lattice is built once: every start lies on the
+    same grid, so the lattice through any start is this one.
+    """
+    if isinstance(count, bool) or not isinstance(count, int) or count < 1:
+        raise ConfigError(f"expected an integer count >= 1, found {count!r}", key="count")
+    if not (isinstance(step_m, (int, float)) and math.isfinite(step_m) and step_m > 0.0):
+        raise ConfigError(f"expected a lattice step > 0 (m), found {step_m!r}", key="step")
+    if not (math.isfinite(min_separation_m) and min_separation_m >= 0.0):
+        raise ConfigError(f"expected a separation >= 0 (m), found {min_separation_m!r}", key="min_separation")
+    rule = Orientation.parse(orientation)
+    if true_model == model:
+        true_model = None
+
+    hand = model.hand
+    anchor = FingerState(hand.travel_min_m, hand.travel_min_m, 0)
+    lattice = Lattice.build(model, step_m, anchor)
+    shape = (4, lattice.n_left, lattice.n_right)
+    node_ok = (lattice.slide_ok[SLIDING_MODES[0]] | lattice.slide_ok[SLIDING_MODES[1]]).ravel()
+    if true_model is not None:
+        node_ok &= _grid_feasible(true_model, lattice).ravel()
+    candidates = np.flatnonzero(node_ok)
+    if candidates.size == 0:
+        raise ConfigError(
+            "expected lattice nodes feasible in a sliding mode of "
+            + ("both the model and the true model" if true_model is not None else "the model")
+            + ", found none"
+        )
+    k_of, i_left_of, i_right_of = (a.ravel() for a in np.indices(shape))
+    min_steps = min_separation_m / step_m - 1e-9
+
+    pairs: list[tuple[FingerState, FingerState]] = []
+    seen: set[tuple[int, int]] = set()
+    attempts = max(_ATTEMPTS_MIN, _ATTEMPTS_PER_PAIR * count)
+    for _ in range(attempts):
+        if len(pairs) == count:
+            break
+        start_key = int(candidates[rng.integers(candidates.size)])
+        k0, il0, ir0 = int(k_of[start_key]), int(i_left_of[start_key]), int(i_right_of[start_key])
+        goal_ok = lattice.reachable(start_key) & node_ok
+        goal_ok &= (np.abs(i_left_of - il0) + np.abs(i_right_of - ir0)) >= min_steps
+        goal_ok &= (k_of == k0) if rule is Orientation.SAME else (k_of != k0)
+        goals = np.flatnonzero(goal_ok)
+        if goals.size == 0:
+            continue
+        goal_key = int(goals[rng.integers(goals.size)])
+        start, goal = lattice.state(start_key), lattice.state(goal_key)
+        # The planner checks endpoints with the scalar API: agree with it exactly.
+        if (start_key, goal_key) in seen or not all(
+            m.feasible_modes(s) for m in (model, true_model) if m is not None for s in (start, goal)
+        ):
+            continue
+        seen.add((start_key, goal_key))
+        pairs.append((start, goal))
+    if len(pairs) < count:
+        raise ConfigError(
+            f"expected {count} feasible start/goal pairs (orientation {rule.value!r}), "
+            f"found only {len(pairs)} in {attempts} draws"
+        )
+    return pairs
+
+
+def _grid_feasible(model: KinematicModel, lattice: Lattice) -> np.ndarray:
+    """(4, n_left, n_right) bool: the lattice's nodes feasible in a sliding mode of ``model``."""
+    d_left = lattice.d0_left_m + lattice.step_m * np.arange(lattice.n_left)
+    d_right = lattice.d0_right_m + lattice.step_m * np.arange(lattice.n_right)
+    grid_left, grid_right = np.meshgrid(d_left, d_right, indexing="ij")
+    hand = model.hand
+    ok = np.zeros((4, lattice.n_left, lattice.n_right), dtype=bool)
+    for k in range(4):
+        for mode in SLIDING_MODES:
+            sol = kinematics.chain(hand, model.obj, mode, grid_left, grid_right, k)
+            ok[k] |= kinematics.feasible(hand, sol, grid_left, grid_right)
+    return ok
