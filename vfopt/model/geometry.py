@@ -8,7 +8,7 @@ Finger angles are measured from +x; about pi/2 when a finger stands upright.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from vfopt.errors import ConfigError
 
@@ -60,8 +60,8 @@ class HandGeometry:
     finger_width_m: float = 0.01
     travel_min_m: float = 0.065
     travel_max_m: float = 0.13
-    left_range: AngleRange = AngleRange.from_degrees(42.5, 142.5)
-    right_range: AngleRange = AngleRange.from_degrees(37.5, 137.5)
+    left_range: AngleRange = field(default_factory=lambda: AngleRange.from_degrees(42.5, 142.5))
+    right_range: AngleRange = field(default_factory=lambda: AngleRange.from_degrees(37.5, 137.5))
 
     def __post_init__(self) -> None:
         _require_positive("palm_width", self.palm_width_m)

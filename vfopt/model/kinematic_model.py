@@ -14,6 +14,8 @@ from vfopt.model.kinematics import ChainArrays
 from vfopt.model.state import Configuration, FingerState, Mode, ObjectPose
 
 SLIDING_MODES = (Mode.SLIDE_RIGHT, Mode.SLIDE_LEFT)
+TRAVEL_TOL_M = 1e-9
+"""Slack of the finger-travel check, the same as the vectorised one (lattice round-off)."""
 
 
 def _cm(x_m: float) -> str:
@@ -33,9 +35,7 @@ class KinematicModel:
 
     # -- sliding modes -------------------------------------------------------------
     def chain(self, state: FingerState, mode: Mode) -> ChainArrays:
-        return kinematics.chain(
-            self.hand, self.obj, mode, state.d_left_m, state.d_right_m, state.quarter_turns
-        )
+        return kinematics.chain(self.hand, self.obj, mode, state.d_left_m, state.d_right_m, state.quarter_turns)
 
     def is_feasible(self, state: FingerState, mode: Mode) -> bool:
         return not self.violations(state, mode)
@@ -47,11 +47,11 @@ class KinematicModel:
         for name, d in (("d_left", state.d_left_m), ("d_right", state.d_right_m)):
             if not math.isfinite(d):
                 found.append(f"{name} is not a finite number")
-            elif d < hand.travel_min_m:
+            elif d < hand.travel_min_m - TRAVEL_TOL_M:
                 found.append(
                     f"{name} = {_cm(d)} is below finger travel {_cm(hand.travel_min_m)} by {_cm(hand.travel_min_m - d)}"
                 )
-            elif d > hand.travel_max_m:
+            elif d > hand.travel_max_m + TRAVEL_TOL_M:
                 found.append(
                     f"{name} = {_cm(d)} exceeds finger travel {_cm(hand.travel_max_m)} by {_cm(d - hand.travel_max_m)}"
                 )
@@ -69,13 +69,11 @@ class KinematicModel:
             ("theta_right", float(sol.theta_right), hand.right_range),
         ):
             if theta < limits.min_rad - 1e-9:
-                found.append(
-                    f"{name} = {_deg(theta)} is below its joint limit {_deg(limits.min_rad)} by {_deg(limits.min_rad - theta)}"
-                )
+                low, by = _deg(limits.min_rad), _deg(limits.min_rad - theta)
+                found.append(f"{name} = {_deg(theta)} is below its joint limit {low} by {by}")
             elif theta > limits.max_rad + 1e-9:
-                found.append(
-                    f"{name} = {_deg(theta)} exceeds its joint limit {_deg(limits.max_rad)} by {_deg(theta - limits.max_rad)}"
-                )
+                high, by = _deg(limits.max_rad), _deg(theta - limits.max_rad)
+                found.append(f"{name} = {_deg(theta)} exceeds its joint limit {high} by {by}")
         return tuple(found)
 
     def configuration(self, state: FingerState, mode: Mode) -> Configuration:
@@ -108,10 +106,8 @@ class KinematicModel:
         """
         if mode is Mode.SLIDE_LEFT:
             mirrored = KinematicModel(self.hand.mirrored(), self.obj)
-            s = mirrored.state_from_position(
-                self.hand.palm_width_m - x_m, y_m, -quarter_turns, Mode.SLIDE_RIGHT
-            )
-            return FingerState(s.d_right_m, s.d_left_m, quarter_turns % 4)
+            image = mirrored.state_from_position(self.hand.palm_width_m - x_m, y_m, -quarter_turns, Mode.SLIDE_RIGHT)
+            return FingerState(image.d_right_m, image.d_left_m, quarter_turns % 4)
         if mode is not Mode.SLIDE_RIGHT:
             raise ValueError(f"expected a sliding mode, found {mode}")
         hand = self.hand
@@ -147,11 +143,7 @@ class KinematicModel:
 
     # -- rotation ------------------------------------------------------------------
     def roll_feasible(self, state: FingerState, ccw: bool) -> bool:
-        return bool(
-            roll.roll_feasible(
-                self.hand, self.obj, ccw, state.d_left_m, state.d_right_m, state.quarter_turns
-            )
-        )
+        return bool(roll.roll_feasible(self.hand, self.obj, ccw, state.d_left_m, state.d_right_m, state.quarter_turns))
 
     def roll_end(self, state: FingerState, ccw: bool) -> FingerState:
         dl, dr, dk = roll.roll_shift(self.obj, ccw, state.quarter_turns)
@@ -160,9 +152,7 @@ class KinematicModel:
     def roll_path(self, state: FingerState, ccw: bool, samples: int = roll.ROLL_SAMPLES) -> list[Configuration]:
         """Configurations along the roll, phi from 0 to 90 deg (the last one is the end state)."""
         phi = np.linspace(0.0, math.pi / 2.0, samples)
-        sol = roll.roll_chain(
-            self.hand, self.obj, ccw, state.d_left_m, state.d_right_m, state.quarter_turns, phi
-        )
+        sol = roll.roll_chain(self.hand, self.obj, ccw, state.d_left_m, state.d_right_m, state.quarter_turns, phi)
         end = self.roll_end(state, ccw)
         return [
             Configuration(

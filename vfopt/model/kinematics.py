@@ -111,7 +111,6 @@ def slide_right_chain(
     """Object flush on the left pad, sliding along the right finger ({high, low})."""
     d_left = np.asarray(d_left, dtype=float)
     d_right = np.asarray(d_right, dtype=float)
-    along, across = obj.extents(quarter_turns)
     f_w = hand.finger_width_m
     (top_sigma, top_tau), (bottom_sigma, bottom_tau) = obj.far_vertices(quarter_turns)
     tl_top, tr_top, cos_top = point_on_right_pad(

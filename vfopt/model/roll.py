@@ -130,17 +130,25 @@ def roll_feasible(
     d_left, d_right = d_left.ravel(), d_right.ravel()
     dl, dr, _ = roll_shift(obj, ccw, quarter_turns)
     ok = within_travel(hand, d_left, d_right) & within_travel(hand, d_left + dl, d_right + dr)
+    # Evaluate the four-bar only where the travel allows the roll at all.
+    idx = np.flatnonzero(ok)
     phi = np.linspace(0.0, HALF_PI, samples)
-    sol = roll_chain(hand, obj, ccw, d_left[..., None], d_right[..., None], quarter_turns, phi)
-    ok &= (sol.closes & within_limits(hand, sol.theta_left, sol.theta_right)).all(axis=-1)
+    sol = roll_chain(hand, obj, ccw, d_left[idx, None], d_right[idx, None], quarter_turns, phi)
+    fits = np.asarray((sol.closes & within_limits(hand, sol.theta_left, sol.theta_right)).all(axis=-1))
     # The pinned corners hold only while no other corner is pushed into a pad. At
     # phi = 0 the squeeze re-seats the object from its fingertip corner onto D, so the
     # check starts at the first sample after it. Checked only where all else holds.
-    idx = np.nonzero(ok)
+    sub = np.flatnonzero(fits)
     gaps = pad_gaps(
-        hand, obj, sol.theta_left[idx][:, 1:], sol.theta_right[idx][:, 1:],
-        sol.x[idx][:, 1:], sol.y[idx][:, 1:], sol.yaw[idx][:, 1:],
+        hand,
+        obj,
+        sol.theta_left[sub, 1:],
+        sol.theta_right[sub, 1:],
+        sol.x[sub, 1:],
+        sol.y[sub, 1:],
+        sol.yaw[sub, 1:],
     )
     worst = np.minimum(gaps.left.min(axis=-1), gaps.right.min(axis=-1))
-    ok[idx] = (worst >= -PENETRATION_TOL_M).all(axis=-1)
+    fits[sub] = (worst >= -PENETRATION_TOL_M).all(axis=-1)
+    ok[idx] = fits
     return np.asarray(ok, dtype=bool).reshape(shape)

@@ -1,6 +1,6 @@
 """Planners: the protocol and results, the registry, the A* family on the lattice."""
 
-from vfopt.planning.base import Budget, Planner, PlanMetrics, PlanResult, PlanStatus, SearchStats, Waypoint
+from vfopt.planning.base import Budget, PlanMetrics, Planner, PlanResult, PlanStatus, SearchStats, Waypoint
 from vfopt.planning.registry import REGISTRY, ParamSpec, Registry, SolverSpec
 
 __all__ = [

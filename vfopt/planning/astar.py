@@ -29,7 +29,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from vfopt.model import FingerState, KinematicModel, Mode
+from vfopt.model import Action, FingerState, KinematicModel, Mode
 from vfopt.planning.base import Budget, PlanResult, PlanStatus, SearchStats
 from vfopt.planning.heuristics import heuristic_table
 from vfopt.planning.lattice import ACTIONS, Lattice
@@ -283,9 +283,9 @@ def _search(
     return found, stats, (parent, parent_action), expanded, closest
 
 
-def _trace(lattice: Lattice, parents: tuple[list[int], list[int]], end: int) -> list:  # type: ignore[type-arg]
+def _trace(lattice: Lattice, parents: tuple[list[int], list[int]], end: int) -> list[tuple[Action, FingerState]]:
     parent, parent_action = parents
-    steps = []
+    steps: list[tuple[Action, FingerState]] = []
     key = end
     while parent[key] >= 0:
         steps.append((ACTIONS[parent_action[key]], lattice.state(key)))

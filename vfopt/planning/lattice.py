@@ -14,12 +14,13 @@ i_right. All feasibility is computed once, vectorised, when the lattice is built
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 
-from vfopt.model import Action, FingerState, KinematicModel, Mode
-from vfopt.model import kinematics
+from vfopt.model import Action, FingerState, KinematicModel, Mode, kinematics
 from vfopt.model.roll import roll_feasible, roll_shift
 
 ACTIONS = tuple(Action)
@@ -65,21 +66,14 @@ class Lattice:
 
         slide_ok: dict[Mode, np.ndarray] = {}
         for mode in (Mode.SLIDE_LEFT, Mode.SLIDE_RIGHT):
-            by_parity = [
-                kinematics.feasible(
-                    hand, kinematics.chain(hand, model.obj, mode, grid_left, grid_right, k), grid_left, grid_right
-                )
-                for k in (0, 1)
-            ]
+            by_parity = _per_parity(model, partial(_slide_feasible, model, mode, grid_left, grid_right))
             slide_ok[mode] = np.stack([by_parity[k % 2] for k in range(4)])
 
         roll_ok: dict[bool, np.ndarray] = {}
         roll_steps: dict[bool, tuple[tuple[int, int], ...]] = {}
         rounding = 0.0
         for ccw in (True, False):
-            by_parity = [
-                roll_feasible(hand, model.obj, ccw, grid_left, grid_right, k) for k in (0, 1)
-            ]
+            by_parity = _per_parity(model, partial(roll_feasible, hand, model.obj, ccw, grid_left, grid_right))
             roll_ok[ccw] = np.stack([by_parity[k % 2] for k in range(4)])
             steps = []
             for k in range(4):
@@ -90,7 +84,16 @@ class Lattice:
             roll_steps[ccw] = tuple(steps)
         successors = _successor_tables(n_left, n_right, slide_ok, roll_ok, roll_steps)
         return cls(
-            model, step_m, d0_left, d0_right, n_left, n_right, slide_ok, roll_ok, roll_steps, rounding,
+            model,
+            step_m,
+            d0_left,
+            d0_right,
+            n_left,
+            n_right,
+            slide_ok,
+            roll_ok,
+            roll_steps,
+            rounding,
             successors,
         )
 
@@ -123,7 +126,9 @@ class Lattice:
 
     def node_feasible(self, key: int) -> bool:
         i_left, i_right, k = self.unpack(key)
-        return bool(self.slide_ok[Mode.SLIDE_LEFT][k, i_left, i_right] or self.slide_ok[Mode.SLIDE_RIGHT][k, i_left, i_right])
+        return bool(
+            self.slide_ok[Mode.SLIDE_LEFT][k, i_left, i_right] or self.slide_ok[Mode.SLIDE_RIGHT][k, i_left, i_right]
+        )
 
     # -- edges -----------------------------------------------------------------------
     def roll_cost_m(self, gamma_rotate_m: float) -> float:
@@ -149,6 +154,19 @@ class Lattice:
         return seen
 
 
+def _slide_feasible(
+    model: KinematicModel, mode: Mode, grid_left: np.ndarray, grid_right: np.ndarray, k: int
+) -> np.ndarray:
+    sol = kinematics.chain(model.hand, model.obj, mode, grid_left, grid_right, k)
+    return kinematics.feasible(model.hand, sol, grid_left, grid_right)
+
+
+def _per_parity(model: KinematicModel, compute: Callable[[int], np.ndarray]) -> list[np.ndarray]:
+    """``compute(k)`` for k = 0 and 1; once only when the object looks the same both ways."""
+    even = compute(0)
+    return [even, even if model.obj.is_square else compute(1)]
+
+
 def _successor_tables(
     n_left: int,
     n_right: int,
@@ -167,11 +185,14 @@ def _successor_tables(
                 k_next = (k + (1 if ccw else -1)) % 4
                 dst = _shifted(keys[k_next], di_left, di_right)
                 # The end must be a node where the hand can go on (feasible in a slide mode).
-                end_ok = _shifted(
-                    (slide_ok[Mode.SLIDE_LEFT][k_next] | slide_ok[Mode.SLIDE_RIGHT][k_next]).astype(np.int64),
-                    di_left,
-                    di_right,
-                ) == 1
+                end_ok = (
+                    _shifted(
+                        (slide_ok[Mode.SLIDE_LEFT][k_next] | slide_ok[Mode.SLIDE_RIGHT][k_next]).astype(np.int64),
+                        di_left,
+                        di_right,
+                    )
+                    == 1
+                )
                 succ[k] = np.where(roll_ok[ccw][k] & end_ok & (dst >= 0), dst, -1)
         else:
             ok = slide_ok[action.mode]

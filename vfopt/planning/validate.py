@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 
-from vfopt.model import Action, KinematicModel, Mode
+from vfopt.model import Action, FingerState, KinematicModel, Mode
 from vfopt.model.contact import pad_gaps
 from vfopt.model.roll import roll_shift
 from vfopt.planning.base import PlanResult, count_switches
@@ -34,7 +34,9 @@ def plan_violations(result: PlanResult, model: KinematicModel, step_m: float | N
         label = f"waypoint {i} ({wp.action.value if wp.action else 'start'})"
         if not (hand.left_range.min_rad - ANGLE_TOL_RAD <= c.theta_left_rad <= hand.left_range.max_rad + ANGLE_TOL_RAD):
             problems.append(f"{label}: theta_left {math.degrees(c.theta_left_rad):.3f} deg outside its range")
-        if not (hand.right_range.min_rad - ANGLE_TOL_RAD <= c.theta_right_rad <= hand.right_range.max_rad + ANGLE_TOL_RAD):
+        if not (
+            hand.right_range.min_rad - ANGLE_TOL_RAD <= c.theta_right_rad <= hand.right_range.max_rad + ANGLE_TOL_RAD
+        ):
             problems.append(f"{label}: theta_right {math.degrees(c.theta_right_rad):.3f} deg outside its range")
         for name, d in (("d_left", c.state.d_left_m), ("d_right", c.state.d_right_m)):
             if not (hand.travel_min_m - 1e-9 <= d <= hand.travel_max_m + 1e-9):
@@ -69,7 +71,14 @@ def _sticking_pad(action: Action | None, mode: Mode) -> str | None:
     return "right"
 
 
-def _step_violations(label, action, prev, state, model, step_m) -> list[str]:  # type: ignore[no-untyped-def]
+def _step_violations(
+    label: str,
+    action: Action | None,
+    prev: FingerState,
+    state: FingerState,
+    model: KinematicModel,
+    step_m: float | None,
+) -> list[str]:
     if action is None:
         return [f"{label}: a waypoint after the start has no action"]
     dl = state.d_left_m - prev.d_left_m

@@ -1,0 +1,11 @@
+#!/usr/bin/env bash
+# Create .venv (if missing) and install vfopt into it with the given extras, e.g. "plot" or "dev".
+set -euo pipefail
+cd "$(dirname "$0")/.."
+extras="${1:-plot}"
+python="${PYTHON:-python3}"
+if [ ! -x .venv/bin/python ]; then
+  "$python" -m venv .venv
+  .venv/bin/python -m pip install --quiet --upgrade pip
+fi
+.venv/bin/python -m pip install --quiet --disable-pip-version-check -e ".[${extras}]"

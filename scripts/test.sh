@@ -1,0 +1,8 @@
+#!/usr/bin/env bash
+# Set up .venv with the development extras, then lint, type-check and run the tests.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash scripts/setup.sh dev
+.venv/bin/ruff check vfopt tests benchmarks
+.venv/bin/mypy
+.venv/bin/pytest -q "$@"

@@ -1,0 +1,3 @@
+from vfopt.cli import main
+
+raise SystemExit(main())

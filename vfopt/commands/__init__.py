@@ -1,0 +1,11 @@
+"""One module per ``vfopt`` subcommand, each with ``register(subparsers)``.
+
+A command's module imports only argparse-level things at the top; the work (and any
+heavy library) is imported inside its handler, so ``vfopt --help`` and ``vfopt plan``
+start fast.
+"""
+
+COMMAND_MODULES = (
+    "vfopt.commands.plan",
+    "vfopt.commands.solvers",
+)
