@@ -445,3 +445,20 @@ def test_the_shipped_start_goal_text_loads(tmp_path: Path) -> None:
     """The module's own example text is valid (guards the BAD cases' building blocks)."""
     assert load_problem(write(tmp_path, START_GOAL)).start == FingerState(0.07, 0.075, 3)
     assert load_problem(write(tmp_path, START + GOAL, "ok.toml")).name == "ok"
+
+
+def test_limits_section_converts_degrees_and_rejects_negative_switch_time(tmp_path: Path) -> None:
+    import math
+
+    from vfopt.model.limits import MotionLimits
+
+    base = "[start]\nd_left_cm = 7\nd_right_cm = 7\n[goal]\nd_left_cm = 9\nd_right_cm = 9\n"
+    path = tmp_path / "limits.toml"
+    path.write_text(base + "[limits]\nmax_finger_speed_deg_s = 90\nfriction_switch_s = 0.2\n")
+    problem = load_problem(path)
+    assert problem.limits.max_finger_speed_rad_s == pytest.approx(math.pi / 2)
+    assert problem.limits.friction_switch_s == 0.2
+    assert problem.limits.max_finger_accel_rad_s2 == MotionLimits().max_finger_accel_rad_s2
+    path.write_text(base + "[limits]\nfriction_switch_s = -1\n")
+    with pytest.raises(ConfigError, match=r"limits\.friction_switch_s: expected a number >= 0"):
+        load_problem(path)

@@ -33,6 +33,7 @@ from vfopt.model import (
     Mode,
     Rectangle,
 )
+from vfopt.model.limits import MotionLimits
 from vfopt.model.state import quarter_turns_from_deg
 from vfopt.tomlio import read_toml
 
@@ -61,6 +62,7 @@ class Problem:
     model: KinematicModel = field(default_factory=KinematicModel)
     true_model: KinematicModel = field(default_factory=KinematicModel)
     tolerances: Tolerances = field(default_factory=Tolerances)
+    limits: MotionLimits = field(default_factory=MotionLimits)
     name: str = "problem"
     source: str | None = None
     description: str = ""
@@ -145,7 +147,8 @@ _CARTESIAN_KEYS = ("x_cm", "y_cm", "yaw_deg", "mode")
 _TOLERANCE_KEYS = ("position_cm", "orientation_deg")
 _MODEL_KEYS = ("hand", "object")
 _SET_KEYS = ("generator", "count", "seed", "orientation", "step_cm")
-_TOP_KEYS = ("name", "description", "hand", "object", "model", "tolerance", "start", "goal", "set")
+_LIMIT_KEYS = ("max_finger_speed_deg_s", "max_finger_accel_deg_s2", "friction_switch_s")
+_TOP_KEYS = ("name", "description", "hand", "object", "model", "tolerance", "limits", "start", "goal", "set")
 _MAX_SET_COUNT = 10_000
 
 
@@ -163,6 +166,7 @@ class _Common:
     model: KinematicModel
     true_model: KinematicModel
     tolerances: Tolerances
+    limits: MotionLimits
 
 
 # ---------------------------------------------------------------------------------------
@@ -335,7 +339,9 @@ def _common(top: _Table) -> _Common:
         model = KinematicModel(_hand(believed.table("hand"), true_hand), obj)
         if model == true_model:
             model = true_model
-    return _Common(name, description, model, true_model, _tolerances(top.table("tolerance")))
+    return _Common(
+        name, description, model, true_model, _tolerances(top.table("tolerance")), _limits(top.table("limits"))
+    )
 
 
 def _hand(t: _Table | None, base: HandGeometry) -> HandGeometry:
@@ -395,6 +401,23 @@ def _tolerances(t: _Table | None) -> Tolerances:
     )
 
 
+def _limits(t: _Table | None) -> MotionLimits:
+    default = MotionLimits()
+    if t is None:
+        return default
+    t.check_keys(_LIMIT_KEYS)
+    speed = t.number("max_finger_speed_deg_s", "deg/s", positive=True)
+    accel = t.number("max_finger_accel_deg_s2", "deg/s^2", positive=True)
+    switch = t.number("friction_switch_s", "s")
+    if switch is not None and switch < 0:
+        raise t.error("friction_switch_s", f"expected a number >= 0 (s), found {_fmt(switch)}")
+    return MotionLimits(
+        max_finger_speed_rad_s=default.max_finger_speed_rad_s if speed is None else math.radians(speed),
+        max_finger_accel_rad_s2=default.max_finger_accel_rad_s2 if accel is None else math.radians(accel),
+        friction_switch_s=default.friction_switch_s if switch is None else switch,
+    )
+
+
 def _single_problem(top: _Table, common: _Common) -> Problem:
     start = _pose(top, "start", common)
     goal = _pose(top, "goal", common)
@@ -404,6 +427,7 @@ def _single_problem(top: _Table, common: _Common) -> Problem:
         model=common.model,
         true_model=common.true_model,
         tolerances=common.tolerances,
+        limits=common.limits,
         name=common.name,
         source=top.source,
         description=common.description,
@@ -513,6 +537,7 @@ def _expand_set(top: _Table, common: _Common) -> list[Problem]:
             model=common.model,
             true_model=common.true_model,
             tolerances=common.tolerances,
+        limits=common.limits,
             name=f"{common.name}-{i}",
             source=top.source,
             description=common.description,
