@@ -147,3 +147,21 @@ def test_lattice_is_cached_per_planner() -> None:
     first = planner.lattice(MODEL, FIG4.start)
     assert planner.lattice(MODEL, FingerState(0.09, 0.1, 0)) is first
     assert planner.lattice(MODEL, FingerState(0.0905, 0.1, 0)) is not first
+
+
+def test_rectangle_plans_with_a_roll_on_its_chains() -> None:
+    from vfopt.model import Rectangle
+    from vfopt.planning.validate import plan_violations
+
+    model = KinematicModel(obj=Rectangle(0.02, 0.03))
+    problem = Problem(FingerState(0.08, 0.08, 1), FingerState(0.11, 0.12, 0), model=model, true_model=model)
+    result = REGISTRY.create("astar", heuristic="shift").solve(problem)
+    assert result.status.value == "exact"
+    assert result.metrics.rotations == 1
+    assert plan_violations(result, model, STEP) == []
+    # the roll from k = 1 moves (d_L, d_R) by (-h, +a) = (-2 cm, +3 cm) for a clockwise roll
+    # or (+a, -h) = (+3 cm, -2 cm) counter-clockwise, with a the extent across the grasp
+    roll = next(i for i, w in enumerate(result.waypoints) if w.action is not None and w.action.is_rotation)
+    before, after = result.waypoints[roll - 1].configuration.state, result.waypoints[roll].configuration.state
+    shift = (round((after.d_left_m - before.d_left_m) * 100, 6), round((after.d_right_m - before.d_right_m) * 100, 6))
+    assert shift in ((-2.0, 3.0), (3.0, -2.0))
