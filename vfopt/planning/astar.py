@@ -21,6 +21,7 @@ The search ends with status ``infeasible`` once the reachable lattice is exhaust
 
 from __future__ import annotations
 
+import enum
 import heapq
 import math
 import time
@@ -35,6 +36,13 @@ from vfopt.planning.heuristics import heuristic_table
 from vfopt.planning.lattice import ACTIONS, Lattice
 from vfopt.planning.waypoints import build_waypoints
 from vfopt.problem import Problem
+
+
+class _Outcome(enum.Enum):
+    FOUND = "found"
+    EXHAUSTED = "exhausted"  # the open list emptied: every reachable state was explored
+    BUDGET = "budget"
+
 
 _CHECK_EVERY = 512  # expansions between clock reads
 _LATTICE_CACHE_SIZE = 8
@@ -132,14 +140,15 @@ class BestFirstSearch:
                 "the lattice node nearest the goal is infeasible (the goal lies within half a step of a limit)",
             )
         h = heuristic_table(lattice, goal_key, self.heuristic, self.gamma_rotate_m)
-        found, stats, parents, expanded, closest = _search(
+        outcome, stats, parents, expanded, closest = _search(
             lattice, h, start, goal_key, self.epsilon, self.beta, self.gamma_rotate_m, budget, started,
             self.record_expanded,
         )
         expanded_states = _states_of(lattice, expanded)
+        found = outcome is _Outcome.FOUND
         if found:
             status, end, message = PlanStatus.EXACT, goal_key, "reached the goal's lattice node"
-        elif stats.time_s >= 0 and _budget_hit(budget, stats, started):
+        elif outcome is _Outcome.BUDGET:
             status, end = PlanStatus.TIMEOUT, closest
             message = f"budget exhausted after {stats.expansions} expansions; plan ends at the node nearest the goal"
         else:
@@ -204,12 +213,6 @@ def _clamped_nearest(lattice: Lattice, state: FingerState) -> int:
     return lattice.key(i_left, i_right, state.quarter_turns)
 
 
-def _budget_hit(budget: Budget, stats: SearchStats, started: float) -> bool:
-    if budget.max_expansions is not None and stats.expansions >= budget.max_expansions:
-        return True
-    return budget.time_s is not None and time.perf_counter() - started >= budget.time_s
-
-
 def _search(
     lattice: Lattice,
     h: list[float],
@@ -221,8 +224,8 @@ def _search(
     budget: Budget,
     started: float,
     record: bool,
-) -> tuple[bool, SearchStats, tuple[list[int], list[int]], list[int], int]:
-    """The A* loop. Returns (found, stats, (parent, parent_action), expanded, closest)."""
+) -> tuple[_Outcome, SearchStats, tuple[list[int], list[int]], list[int], int]:
+    """The A* loop. Returns (outcome, stats, (parent, parent_action), expanded, closest)."""
     successors = lattice.successors
     costs = [lattice.roll_cost_m(gamma_rotate_m) if a.is_rotation else lattice.step_m for a in ACTIONS]
     edges = list(zip(range(len(ACTIONS)), successors, costs))
@@ -239,14 +242,14 @@ def _search(
     closest, closest_h = start, h[start]
     max_expansions = budget.max_expansions if budget.max_expansions is not None else -1
     deadline = started + budget.time_s if budget.time_s is not None else math.inf
-    found = False
+    outcome = _Outcome.EXHAUSTED
     push, pop = heapq.heappush, heapq.heappop
     while heap:
         _, _, _, key, g_key = pop(heap)
         if g_key != g[key]:
             continue  # stale entry: a cheaper path to key was found after this push
         if key == goal:
-            found = True
+            outcome = _Outcome.FOUND
             break
         if closed[key]:
             reopened += 1
@@ -256,9 +259,8 @@ def _search(
             expanded.append(key)
         if h[key] < closest_h:
             closest, closest_h = key, h[key]
-        if expansions == max_expansions or (
-            expansions % _CHECK_EVERY == 0 and time.perf_counter() >= deadline
-        ):
+        if expansions == max_expansions or (expansions % _CHECK_EVERY == 0 and time.perf_counter() >= deadline):
+            outcome = _Outcome.BUDGET
             break
         arrived_by = parent_action[key]
         for action, table, cost in edges:
@@ -280,7 +282,7 @@ def _search(
         reopened=reopened,
         time_s=time.perf_counter() - started,
     )
-    return found, stats, (parent, parent_action), expanded, closest
+    return outcome, stats, (parent, parent_action), expanded, closest
 
 
 def _trace(lattice: Lattice, parents: tuple[list[int], list[int]], end: int) -> list[tuple[Action, FingerState]]:
