@@ -1,0 +1,420 @@
+r"""Find the two markers in a frame and measure the object's pose relative to the reference.
+
+Works on any 8-bit frame, rendered or from a real camera: it uses only the camera's
+intrinsics (:meth:`Camera.matrix`, ``Camera.distortion``) and the :class:`MarkerLayout`.
+
+1. ``cv2.aruco.ArucoDetector`` (OpenCV >= 4.7 API) finds the markers; its parameters are
+   tuned for this scene (one adaptive-threshold window, a threshold constant above the
+   sensor noise, sub-pixel corner refinement), see :func:`detector_parameters`.
+2. :func:`refine_corners` moves each corner to the intersection of straight lines
+   fitted to the marker's outer edges (``cornerSubPix`` alone leaves the corners 0.2 to
+   0.3 px inside the marker, which costs about a millimetre).
+3. ``cv2.solvePnPGeneric`` with ``SOLVEPNP_IPPE_SQUARE`` gives each marker's pose in the
+   camera frame, :math:`{}^{C}T_{R}` (reference) and :math:`{}^{C}T_{O}` (object). A square
+   seen nearly head-on has two poses (its tilt's sign is ambiguous); of those, the pair
+   whose planes are closest to parallel is taken (the object lies flat in the hand), and
+   a pair more than ``max_tilt_rad`` (10 deg) apart is rejected as implausible.
+4. The object marker in the reference marker's frame is the relative pose
+
+   .. math::
+
+       {}^{R}T_{O} = ({}^{C}T_{R})^{-1}\, {}^{C}T_{O}, \qquad
+       {}^{R}p_{O} = R_R^\top (t_O - t_R), \quad {}^{R}R_{O} = R_R^\top R_O,
+
+   projected onto the gripper plane: (x, y) of :math:`{}^{R}p_{O}` and the yaw
+   :math:`\operatorname{atan2}(R_{10}, R_{00})` of :math:`{}^{R}R_{O}`. Composed with the
+   reference marker's known pose on the gripper this is the object's centre and yaw in
+   the gripper frame. It is not the difference of camera-frame yaws (the original
+   code's weakness): a camera tilted or rotated with respect to the gripper changes both
+   camera-frame poses, not the relative one.
+
+A frame gives ``None``, never an exception, when either marker is not found (out of
+view, occluded, too blurred), a marker id appears twice (the pose would be ambiguous), a
+marker's edges cannot be refined (part of its border or white margin hidden), or the two
+markers' planes disagree by more than ``max_tilt_rad``. A frame of the wrong size or type
+is a :class:`ConfigError` (a programming error, not a lost frame).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from vfopt.errors import ConfigError
+from vfopt.model.state import ObjectPose
+from vfopt.vision.camera import Camera, FloatArray, is_finite_real
+from vfopt.vision.features import features_from_corners
+from vfopt.vision.markers import MarkerLayout, aruco_dictionary, marker_corners
+
+log = logging.getLogger(__name__)
+
+MAX_TILT_RAD = math.radians(10.0)
+"""Largest angle between the two markers' planes of a plausible measurement."""
+_UNDISTORT = (3, 30, 1e-9)  # cv2.TERM_CRITERIA_COUNT | EPS: iterate to convergence, not OpenCV's fixed 5 steps
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class MarkerObservation:
+    """What one frame says about the object.
+
+    Attributes
+    ----------
+    pose
+        Object centre and yaw in the gripper frame, from the object marker's pose relative
+        to the reference marker (see the module docstring).
+    object_corners_px
+        (4, 2) corners of the object marker in the image as detected (distorted pixels
+        for a real camera), OpenCV's order: top-left, top-right, bottom-right, bottom-left
+        of the printed marker.
+    features
+        IBVS features (u_c, v_c, angle): the object marker's centre (pixels, undistorted)
+        and the image angle of its x axis (rad, atan2 in pixel axes, v down), see
+        :mod:`vfopt.vision.features`.
+    """
+
+    pose: ObjectPose
+    object_corners_px: np.ndarray
+    features: np.ndarray
+
+
+def detector_parameters(min_side_px: float = 12.0, image_side_px: int = 640) -> Any:
+    """``cv2.aruco.DetectorParameters`` tuned for two markers of a few tens of pixels.
+
+    - one adaptive-threshold window of 15 px instead of three (3, 13, 23): the markers'
+      cells are 5 to 15 px wide, and one pass is 2-3 times faster;
+    - threshold constant 15 grey levels instead of 7: with sensor noise of a few grey
+      levels the default turns flat regions into speckle whose contours cost half the
+      detection time; a printed marker's contrast is far above 15;
+    - candidates from ``min_side_px`` up to the whole image: ``minMarkerPerimeterRate`` is
+      relative to the image's larger side;
+    - sub-pixel corner refinement (``cornerSubPix``, 5 px window): the start of
+      :func:`refine_corners`, and the corners used with ``refine_edges=False``.
+    """
+    import cv2
+
+    params = cv2.aruco.DetectorParameters()
+    params.adaptiveThreshWinSizeMin = 15
+    params.adaptiveThreshWinSizeMax = 15
+    params.adaptiveThreshWinSizeStep = 10
+    params.adaptiveThreshConstant = 15.0
+    params.minMarkerPerimeterRate = 4.0 * min_side_px / image_side_px
+    params.maxMarkerPerimeterRate = 4.0
+    params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
+    params.cornerRefinementWinSize = 5
+    params.cornerRefinementMaxIterations = 50
+    params.cornerRefinementMinAccuracy = 0.005
+    return params
+
+
+class MarkerDetector:
+    """Detects the reference and object markers and measures the object's pose.
+
+    Parameters
+    ----------
+    camera
+        The camera's intrinsics (and distortion, for a real camera).
+    layout
+        The marker ids, sizes and the reference marker's pose on the gripper.
+    refine_edges
+        Refine the detector's corners by fitting lines to the markers' edges
+        (:func:`refine_corners`, the default); False keeps ``cornerSubPix``'s corners,
+        which are biased (benchmarks/vision.py compares the two).
+    max_tilt_rad
+        Largest angle between the two markers' planes of a plausible measurement.
+
+    The cv2 detector is built once here; :meth:`detect` keeps no state between frames.
+    """
+
+    def __init__(
+        self,
+        camera: Camera,
+        layout: MarkerLayout,
+        *,
+        refine_edges: bool = True,
+        max_tilt_rad: float = MAX_TILT_RAD,
+    ) -> None:
+        import cv2
+
+        self.camera = camera
+        self.layout = layout
+        self.refine_edges = refine_edges
+        if not (is_finite_real(max_tilt_rad) and 0.0 < max_tilt_rad <= math.pi):
+            raise ConfigError(f"expected an angle in (0, pi] rad, found {max_tilt_rad!r}", key="max_tilt_rad")
+        self.max_tilt_rad = float(max_tilt_rad)
+        self._cv2 = cv2
+        self._detector = cv2.aruco.ArucoDetector(
+            aruco_dictionary(layout.dictionary),
+            detector_parameters(image_side_px=max(camera.width_px, camera.height_px)),
+        )
+        self._matrix = camera.matrix()
+        self._distortion = camera.distortion_array() if camera.distortion else None
+        self._object_points = {
+            layout.reference_id: marker_corners(layout.reference_marker_m),
+            layout.object_id: marker_corners(layout.object_marker_m),
+        }
+
+    def detect(self, image: np.ndarray) -> MarkerObservation | None:
+        """The object's pose and image features in ``image``, or None (see the module docstring).
+
+        ``image`` is a (height_px, width_px) uint8 grey frame, or a (height_px, width_px, 3)
+        BGR one (converted to grey). A frame of another size is a ConfigError: the
+        intrinsics would not apply.
+        """
+        cv2 = self._cv2
+        grey = self._grey(image)
+        corners, ids, _rejected = self._detector.detectMarkers(grey)
+        if ids is None:
+            return None
+        found: dict[int, FloatArray] = {}
+        seen: set[int] = set()
+        for marker_corners_px, marker_id in zip(corners, ids.ravel()):
+            key = int(marker_id)
+            if key not in self._object_points:
+                continue
+            if key in seen:
+                log.debug("marker %d appears twice; the pose is ambiguous", key)
+                return None
+            seen.add(key)
+            found[key] = np.asarray(marker_corners_px, dtype=np.float64).reshape(4, 2)
+        layout = self.layout
+        if layout.reference_id not in found or layout.object_id not in found:
+            return None
+        keys = (layout.reference_id, layout.object_id)
+        if self.refine_edges:
+            refined, ok = refine_corners(grey, np.stack([found[k] for k in keys]), layout.cells)
+            if not ok.all():
+                log.debug("marker edges could not be refined (occluded or too blurred)")
+                return None
+            found = {k: refined[i] for i, k in enumerate(keys)}
+        raw_object = found[layout.object_id]
+        if self._distortion is not None:
+            for key, pts in found.items():
+                found[key] = cv2.undistortPoints(
+                    pts.reshape(-1, 1, 2), self._matrix, self._distortion, P=self._matrix, criteria=_UNDISTORT
+                ).reshape(4, 2)
+        pair = self._consistent_poses(found[layout.reference_id], found[layout.object_id])
+        if pair is None:
+            return None
+        (rot_ref, t_ref), (rot_obj, t_obj) = pair
+        pose = relative_planar_pose(rot_ref, t_ref, rot_obj, t_obj, layout.reference_pose)
+        corners_out = raw_object.copy()
+        corners_out.setflags(write=False)
+        feats = features_from_corners(found[layout.object_id])
+        feats.setflags(write=False)
+        return MarkerObservation(pose=pose, object_corners_px=corners_out, features=feats)
+
+    # -- helpers -----------------------------------------------------------------------
+    def _grey(self, image: np.ndarray) -> np.ndarray:
+        img = np.asarray(image)
+        cam = self.camera
+        if img.ndim == 3 and img.shape[2] == 3:
+            img = self._cv2.cvtColor(img, self._cv2.COLOR_BGR2GRAY)
+        if img.ndim != 2 or img.shape != (cam.height_px, cam.width_px):
+            raise ConfigError(
+                f"expected a ({cam.height_px}, {cam.width_px}) grey or ({cam.height_px}, {cam.width_px}, 3) BGR image "
+                f"(the camera's size), found shape {image.shape}",
+                key="image",
+            )
+        if img.dtype != np.uint8:
+            raise ConfigError(f"expected an 8-bit (uint8) image, found dtype {img.dtype}", key="image")
+        return img
+
+    def _marker_poses(self, marker_id: int, corners_px: FloatArray) -> list[tuple[FloatArray, FloatArray]]:
+        """The plausible (R, t) of a marker in the camera frame from its undistorted corners.
+
+        IPPE gives the two poses a square's image allows (nearly equally good when the
+        marker faces the camera: its tilt's sign is ambiguous); both are kept unless one
+        reprojects clearly worse (twice the better one's error plus 0.2 px).
+        """
+        cv2 = self._cv2
+        count, rvecs, tvecs, errors = cv2.solvePnPGeneric(
+            self._object_points[marker_id], corners_px, self._matrix, None, flags=cv2.SOLVEPNP_IPPE_SQUARE
+        )
+        found = []
+        for i in range(int(count)):
+            rvec, tvec, err = np.ravel(rvecs[i]), np.ravel(tvecs[i]), float(np.ravel(errors)[i])
+            if np.all(np.isfinite(rvec)) and np.all(np.isfinite(tvec)) and tvec[2] > 0 and math.isfinite(err):
+                found.append((err, rvec, tvec))
+        if not found:
+            log.debug("solvePnP found no pose of marker %d", marker_id)
+            return []
+        best = min(err for err, _, _ in found)
+        return [
+            (np.asarray(cv2.Rodrigues(rvec)[0], dtype=float), np.asarray(tvec, dtype=float))
+            for err, rvec, tvec in found
+            if err <= 2.0 * best + 0.2
+        ]
+
+    def _consistent_poses(
+        self, reference_px: FloatArray, object_px: FloatArray
+    ) -> tuple[tuple[FloatArray, FloatArray], tuple[FloatArray, FloatArray]] | None:
+        """The reference and object poses whose marker planes are closest to parallel.
+
+        The object lies flat in the hand, so its top face is parallel to the gripper
+        plane: of the IPPE candidates, the pair with the smallest angle between the
+        markers' normals is the consistent one. A pair more than ``max_tilt_rad`` apart
+        is an implausible measurement (corners off by pixels): None.
+        """
+        refs = self._marker_poses(self.layout.reference_id, reference_px)
+        objs = self._marker_poses(self.layout.object_id, object_px)
+        best = None
+        best_cos = -2.0
+        for ref in refs:
+            for obj in objs:
+                cos = float(ref[0][:, 2] @ obj[0][:, 2])
+                if cos > best_cos:
+                    best, best_cos = (ref, obj), cos
+        if best is None:
+            return None
+        if best_cos < math.cos(self.max_tilt_rad):
+            apart = math.degrees(math.acos(max(-1.0, best_cos)))
+            log.debug("the markers' planes are %.1f deg apart: implausible", apart)
+            return None
+        return best
+
+
+def relative_planar_pose(
+    rot_ref: FloatArray,
+    t_ref: FloatArray,
+    rot_obj: FloatArray,
+    t_obj: FloatArray,
+    reference_pose: ObjectPose,
+) -> ObjectPose:
+    r"""The object's planar pose in the gripper frame from the two markers' camera-frame poses.
+
+    :math:`p = R_R^\top (t_O - t_R)` and :math:`R = R_R^\top R_O` put the object marker in
+    the reference marker's frame; (p_x, p_y) and yaw = atan2(R_10, R_00) are its pose in
+    the reference marker's plane, and the reference marker's pose on the gripper
+    (x_r, y_r, psi_r) takes them to the gripper frame:
+    x = x_r + cos(psi_r) p_x - sin(psi_r) p_y, y = y_r + sin(psi_r) p_x + cos(psi_r) p_y,
+    yaw = psi_r + atan2(R_10, R_00).
+
+    An error e (rad) in the reference marker's estimated tilt moves the result by about
+    e times the object's height (the object marker is that much above the reference's
+    plane); an error in its estimated depth scales its offset from the optical axis.
+    """
+    p = rot_ref.T @ (t_obj - t_ref)
+    rel = rot_ref.T @ rot_obj
+    yaw_rel = math.atan2(rel[1, 0], rel[0, 0])
+    c, s = math.cos(reference_pose.yaw_rad), math.sin(reference_pose.yaw_rad)
+    x = reference_pose.x_m + c * p[0] - s * p[1]
+    y = reference_pose.y_m + s * p[0] + c * p[1]
+    yaw = math.remainder(reference_pose.yaw_rad + yaw_rel, 2.0 * math.pi)
+    return ObjectPose(float(x), float(y), float(yaw))
+
+
+EDGE_SAMPLES = 24
+"""Edge profiles per marker side used by :func:`refine_corners`."""
+PROFILE_SAMPLES = 21
+"""Samples along each profile, across the edge."""
+MIN_CONTRAST = 20.0
+"""Grey-level difference between a profile's two ends below which it is not an edge."""
+SECOND_PASS_PX = 0.5
+"""A marker whose corners the first pass moved farther than this is refined once more, from
+profiles centred on the first pass's edges (under heavy blur the detector's corners are
+pixels off). Where they are close, a second pass adds nothing but noise."""
+MAX_EDGE_RMS_PX = 0.5
+"""Largest RMS distance of a side's edge points from its fitted line for a trusted side."""
+
+
+def refine_corners(grey: np.ndarray, corners: FloatArray, cells: int) -> tuple[FloatArray, np.ndarray]:
+    """Markers' corners from straight lines fitted to their outer edges: (k, 4, 2) in, ((k, 4, 2), (k,) ok) out.
+
+    ``cv2.cornerSubPix`` (the detector's sub-pixel refinement) is biased on a marker's
+    L-shaped corners: it pulls them 0.2 to 0.3 px toward the marker's inside (1 to 3 px
+    off under heavy blur), which makes each marker look 0.5 % farther away and shifts the
+    relative pose by up to a millimetre. Instead, for each side of each marker,
+    :data:`EDGE_SAMPLES` intensity profiles across the black border's outer edge (sampled
+    bilinearly, between 15 and 85 % of the side, reaching 0.7 cells to either side) give
+    the edge's sub-pixel position where the profile crosses halfway between its dark and
+    bright ends; a line x = a + b t fitted to them (with one pass of outlier rejection) is
+    the side, and adjacent sides intersect in the corners. For an edge blurred by any
+    symmetric point spread function the halfway crossing is unbiased. A marker whose
+    corners moved by more than :data:`SECOND_PASS_PX` is refined a second time.
+
+    ``ok`` is False for a marker where a side has fewer than a third of its profiles
+    clean (occluded, out of view, no white margin), or its edge points scatter more
+    than :data:`MAX_EDGE_RMS_PX` about the line, or a corner moved more than half a cell;
+    such a marker's corners are returned unchanged.
+    """
+    c = np.asarray(corners, dtype=float)
+    out, ok = _refine_once(grey, c, cells)
+    again = ok & (np.linalg.norm(out - c, axis=-1).max(axis=1) > SECOND_PASS_PX)
+    if again.any():
+        out2, ok2 = _refine_once(grey, out[again], cells)
+        out[again], ok[again] = out2, ok2
+    cell = np.linalg.norm(np.roll(c, -1, axis=1) - c, axis=-1).min(axis=1) / cells
+    ok &= (np.linalg.norm(out - c, axis=-1).max(axis=1) <= 0.5 * cell) & np.isfinite(out).all(axis=(1, 2))
+    return np.where(ok[:, None, None], out, c), ok
+
+
+def _refine_once(grey: np.ndarray, c: FloatArray, cells: int) -> tuple[FloatArray, np.ndarray]:
+    import cv2
+
+    k = c.shape[0]
+    nxt = np.roll(c, -1, axis=1)
+    vec = nxt - c  # (k, 4, 2): side j from corner j to corner j + 1
+    length = np.linalg.norm(vec, axis=-1)
+    d = vec / length[..., None]
+    n = np.stack([d[..., 1], -d[..., 0]], axis=-1)
+    outward = np.sign(np.sum(((c + nxt) / 2.0 - c.mean(axis=1, keepdims=True)) * n, axis=-1))
+    n = n * outward[..., None]
+    half = np.clip(0.7 * length.min(axis=1) / cells, 1.5, 6.0)  # (k,) profile half-length, px
+    unit = np.linspace(-1.0, 1.0, PROFILE_SAMPLES)
+    offsets = half[:, None] * unit  # (k, S)
+    t = np.linspace(0.15, 0.85, EDGE_SAMPLES)
+    base = c[:, :, None, :] + t[None, None, :, None] * vec[:, :, None, :]  # (k, 4, M, 2)
+    pts = base[:, :, :, None, :] + offsets[:, None, None, :, None] * n[:, :, None, None, :]  # (k, 4, M, S, 2)
+    rows = k * 4 * EDGE_SAMPLES
+    map_x = np.ascontiguousarray(pts[..., 0].reshape(rows, PROFILE_SAMPLES), dtype=np.float32)
+    map_y = np.ascontiguousarray(pts[..., 1].reshape(rows, PROFILE_SAMPLES), dtype=np.float32)
+    prof = cv2.remap(grey, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).astype(np.float64)
+    dark = prof[:, :2].mean(axis=1)
+    bright = prof[:, -2:].mean(axis=1)
+    level = 0.5 * (dark + bright)
+    idx = np.argmax(prof >= level[:, None], axis=1)
+    valid = ((bright - dark) > MIN_CONTRAST) & (idx >= 1)
+    idx = np.maximum(idx, 1)
+    r = np.arange(rows)
+    p0, p1 = prof[r, idx - 1], prof[r, idx]
+    rise = p1 - p0
+    frac = np.where(rise > 0, (level - p0) / np.where(rise > 0, rise, 1.0), 0.5)
+    half_rows = np.repeat(half, 4 * EDGE_SAMPLES)
+    x = ((unit[idx - 1] + frac * (2.0 / (PROFILE_SAMPLES - 1))) * half_rows).reshape(k, 4, EDGE_SAMPLES)
+    w = valid.reshape(k, 4, EDGE_SAMPLES).astype(np.float64)
+    a, b = _line_fit(t, x, w)
+    resid = np.abs(x - a[..., None] - b[..., None] * t)
+    w = w * (resid < np.maximum(0.2, 2.5 * _rms(resid, w))[..., None])
+    a, b = _line_fit(t, x, w)
+    rms = _rms(np.abs(x - a[..., None] - b[..., None] * t), w)
+    # Side j: p(s) = c_j + a_j n_j + s (vec_j + b_j n_j); corner j joins sides j - 1 and j.
+    point = c + a[..., None] * n
+    direction = vec + b[..., None] * n
+    pa, da = np.roll(point, 1, axis=1), np.roll(direction, 1, axis=1)
+    cross = da[..., 0] * direction[..., 1] - da[..., 1] * direction[..., 0]
+    diff = point - pa
+    s = (diff[..., 0] * direction[..., 1] - diff[..., 1] * direction[..., 0]) / np.where(cross == 0, np.nan, cross)
+    out = pa + s[..., None] * da
+    ok = ((w.sum(axis=-1) >= EDGE_SAMPLES // 3) & (rms <= MAX_EDGE_RMS_PX)).all(axis=-1)
+    ok &= np.isfinite(out).all(axis=(-1, -2))
+    return np.where(ok[:, None, None], out, c), ok
+
+
+def _rms(resid: FloatArray, w: FloatArray) -> FloatArray:
+    return np.asarray(np.sqrt(np.sum(w * resid**2, axis=-1) / np.maximum(w.sum(axis=-1), 1.0)))
+
+
+def _line_fit(t: FloatArray, x: FloatArray, w: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Weighted least squares x = a + b t along the last axis; (a, b) of the leading shape."""
+    s0 = w.sum(axis=-1)
+    s1 = (w * t).sum(axis=-1)
+    s2 = (w * t * t).sum(axis=-1)
+    sx = (w * x).sum(axis=-1)
+    stx = (w * t * x).sum(axis=-1)
+    det = s0 * s2 - s1 * s1
+    det = np.where(np.abs(det) < 1e-12, np.nan, det)
+    return (s2 * sx - s1 * stx) / det, (s0 * stx - s1 * sx) / det
