@@ -552,3 +552,14 @@ def test_vectorised_and_scalar_feasibility_agree():
                 for ra, rb in zip(dl, dr, strict=True)
             ])
             np.testing.assert_array_equal(vec, scalar)
+
+
+def test_state_from_position_with_exactly_parallel_fingers() -> None:
+    # Found by hypothesis: here theta_R - theta_L is 1e-16, both far corners touch and
+    # rounding made neither corner's inverse look consistent.
+    model = KinematicModel(obj=RECT)
+    state = FingerState(0.13, 0.10, 0)
+    config = model.configuration(state, Mode.SLIDE_RIGHT)
+    back = model.state_from_position(config.object.x_m, config.object.y_m, 0, Mode.SLIDE_RIGHT)
+    assert back.d_left_m == pytest.approx(0.13, abs=1e-9)
+    assert back.d_right_m == pytest.approx(0.10, abs=1e-9)

@@ -132,10 +132,10 @@ class KinematicModel:
             pad = math.sqrt(pad_sq)
             theta_right = math.atan2(py, px) - math.atan2(f_w, pad)
             candidates.append((sigma, pad, theta_right))
-        # The touching corner is the fingertip one where the fingers converge.
+        # The touching corner is the fingertip one where the fingers converge, the palm
+        # one where they diverge; with parallel fingers both touch and give the same d.
         for sigma, pad, theta_right in candidates:
-            converging = theta_right >= theta_left
-            if (sigma == 0.0) == converging:
+            if (theta_right >= theta_left - 1e-12) if sigma == 0.0 else (theta_right <= theta_left + 1e-12):
                 return FingerState(d_left, pad - sigma, quarter_turns % 4)
         raise InfeasibleStateError(
             f"no finger state puts the object centre at ({_cm(x_m)}, {_cm(y_m)}) in {mode.value}"
