@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from vfopt.model import FingerState, HandGeometry, KinematicModel
+from vfopt.model import Action, FingerState, HandGeometry, KinematicModel
 from vfopt.planning.base import Budget, PlanStatus
 from vfopt.planning.registry import REGISTRY
 from vfopt.planning.validate import plan_violations
@@ -34,10 +34,15 @@ def test_solves_with_a_valid_plan(name: str, problem: Problem) -> None:
     assert abs(last.d_right_m - problem.goal.d_right_m) <= STEP_M / 2 + 1e-12
     assert last.quarter_turns == problem.goal.quarter_turns
     assert plan_violations(result, problem.model, STEP_M) == []
-    assert result.metrics.rotations == (1 if problem is FIG4 else 0)
+    turns = 1 if problem is FIG4 else 0
+    if result.suboptimality_bound is None:  # no optimality claim (e.g. OMPL): the rolls need only add up to the turn
+        net = sum(1 if a is Action.ROTATE_CCW else -1 for a in result.actions if a.is_rotation)
+        assert (net - turns) % 4 == 0 and result.metrics.rotations >= turns
+    else:
+        assert result.metrics.rotations == turns
     assert result.metrics.path_length_m > problem.model.obj.width_m
     assert math.isfinite(result.cost) and result.cost > 0
-    assert result.suboptimality_bound is not None and result.suboptimality_bound >= 1.0
+    assert result.suboptimality_bound is None or result.suboptimality_bound >= 1.0
     assert result.stats.expansions > 0 and result.stats.generated >= result.stats.expansions - 1
 
 
@@ -66,11 +71,13 @@ def test_unreachable_goal_is_infeasible_not_a_hang(name: str) -> None:
 
 @pytest.mark.parametrize("name", AVAILABLE)
 def test_budget_ends_in_timeout_with_a_partial_plan(name: str) -> None:
-    result = _create(name).solve(FIG4, Budget(max_expansions=5))
+    planner = _create(name)
+    result = planner.solve(FIG4, Budget(max_expansions=5))
     assert result.status is PlanStatus.TIMEOUT
     assert result.stats.expansions == 5
     assert result.suboptimality_bound is None
-    assert 1 <= len(result.waypoints) <= 6
+    # One expansion adds one action (A*), or one control held for up to N steps (OMPL).
+    assert 1 <= len(result.waypoints) <= 1 + 5 * getattr(planner, "max_actions_per_expansion", 1)
     assert plan_violations(result, FIG4.model, STEP_M) == []
 
 

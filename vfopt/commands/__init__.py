@@ -8,4 +8,5 @@ start fast.
 COMMAND_MODULES = (
     "vfopt.commands.plan",
     "vfopt.commands.solvers",
+    "vfopt.commands.refine",
 )

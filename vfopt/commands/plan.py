@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from vfopt.commands.common import EXIT_FAILED, EXIT_OK, resolve_solver, select_problem, write_json
+from vfopt.commands.refine import add_refine_arguments, prepare_plan_refinement
 from vfopt.errors import ConfigError
 
 if TYPE_CHECKING:
@@ -32,6 +33,7 @@ def register(commands: argparse._SubParsersAction) -> None:
         "--plot", metavar="FILE.png",
         help="write the finger-space figure to FILE.png and the hand view to FILE_hand.png",
     )
+    add_refine_arguments(plan, flag=True)  # --refine, --objective, ...: see vfopt/commands/refine.py
     plan.set_defaults(handler=run)
 
 
@@ -45,7 +47,10 @@ def run(args: argparse.Namespace) -> int:
     solver, params, source = resolve_solver(args.solver, args.settings)
     planner = REGISTRY.create(solver, source=source, **params)
     problem = select_problem(args.problem, args.case)
+    refine = prepare_plan_refinement(args)
     result = planner.solve(problem, Budget(time_s=args.time_limit))
+    if refine is not None:
+        return refine(result, problem)
     plots = write_plots(result, problem, args.plot) if args.plot else []
     if args.json:
         write_json(plan_to_json(result, problem))

@@ -199,5 +199,11 @@ def _astar_family() -> list[SolverSpec]:
     ]
 
 
-REGISTRY = Registry(_astar_family())
+def _optimization_family() -> list[SolverSpec]:
+    from vfopt.optimize.planners import solver_specs  # imports casadi only when a solver runs
+
+    return solver_specs()
+
+
+REGISTRY = Registry([*_astar_family(), *_optimization_family()])
 """The package's solvers. Register your own with ``REGISTRY.register(SolverSpec(...))``."""

@@ -1,0 +1,208 @@
+"""The CasADi refiner: residuals, limits, goal accuracy, not worse than the plan, reuse, fallback, bad input."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+pytest.importorskip("casadi")
+
+from vfopt.errors import ConfigError
+from vfopt.model import FingerState, HandGeometry, KinematicModel, Mode
+from vfopt.model.contact import pad_gaps
+from vfopt.optimize.checks import trajectory_violations
+from vfopt.optimize.objective import Objective, ObjectiveKind
+from vfopt.optimize.refine import CasadiRefiner, Refiner, RefineStatus
+from vfopt.optimize.segments import SegmentKind
+from vfopt.optimize.timing import time_parametrize
+from vfopt.planning.base import PlanResult, PlanStatus
+from vfopt.planning.registry import REGISTRY
+from vfopt.problem import Problem
+
+FIG4 = Problem(FingerState(0.070, 0.075, 3), FingerState(0.12, 0.12, 0), name="fig4")
+
+
+@pytest.fixture(scope="module")
+def plan() -> PlanResult:
+    return REGISTRY.create("wastar-smooth").solve(FIG4)
+
+
+@pytest.fixture(scope="module")
+def refiner() -> CasadiRefiner:
+    return CasadiRefiner()
+
+
+@pytest.fixture(scope="module")
+def refined(refiner: CasadiRefiner, plan: PlanResult):  # type: ignore[no-untyped-def]
+    return refiner.refine(FIG4, plan)
+
+
+def test_fig4_reaches_the_goal_on_its_chains_within_limits(refined) -> None:  # type: ignore[no-untyped-def]
+    assert isinstance(CasadiRefiner(), Refiner)
+    assert refined.status is RefineStatus.SOLVED, refined.message
+    samples = refined.trajectory.samples
+    model = FIG4.model
+    goal = model.configuration(FIG4.goal, Mode.SLIDE_LEFT).object
+    assert samples[-1].object.distance_to(goal) <= 1e-4  # within 0.1 mm (in fact ~1e-12)
+    assert refined.metrics.goal_error_m < 1e-9 and refined.metrics.goal_reached
+    assert samples[0].state == FIG4.start
+    # Every knot on its mode's closed chain, checked here independently of the refiner's own checks.
+    for s in samples:
+        g = pad_gaps(model.hand, model.obj, s.theta_left_rad, s.theta_right_rad, s.object.x_m, s.object.y_m,
+                     s.object.yaw_rad)
+        if s.mode is Mode.SLIDE_RIGHT:
+            assert float(g.residual("left")) <= 1e-6
+        elif s.mode is Mode.SLIDE_LEFT:
+            assert float(g.residual("right")) <= 1e-6
+        else:  # a roll: one corner on each pad, none inside
+            assert abs(g.left.min()) <= 1e-6 and abs(g.right.min()) <= 1e-6
+            assert min(g.left.min(), g.right.min()) >= -1e-6
+        assert model.hand.left_range.min_rad <= s.theta_left_rad <= model.hand.left_range.max_rad
+        assert model.hand.right_range.min_rad <= s.theta_right_rad <= model.hand.right_range.max_rad
+        assert model.hand.travel_min_m <= min(s.state.d_left_m, s.state.d_right_m)
+        assert max(s.state.d_left_m, s.state.d_right_m) <= model.hand.travel_max_m
+    speed = FIG4.limits.max_finger_speed_rad_s
+    for a, b in zip(samples, samples[1:]):
+        move = max(abs(b.theta_left_rad - a.theta_left_rad), abs(b.theta_right_rad - a.theta_right_rad))
+        assert move <= speed * (b.t_s - a.t_s) * (1 + 1e-6) + 1e-12
+    assert trajectory_violations(refined.trajectory, FIG4) == []
+    assert refined.metrics.max_violation_m <= 1e-6
+
+
+def test_fig4_is_not_worse_than_the_time_parametrised_plan(refined, plan) -> None:  # type: ignore[no-untyped-def]
+    baseline = refined.baseline
+    assert baseline is not None
+    lattice = time_parametrize(FIG4, plan)
+    assert baseline.duration_s == pytest.approx(lattice.duration_s)
+    assert refined.metrics.duration_s <= baseline.duration_s
+    assert refined.metrics.path_length_m <= baseline.path_length_m
+    assert refined.metrics.switches <= baseline.switches == plan.metrics.switches == 3
+    # Measured: 7.96 s against 8.15 s, 24.73 cm against 25.21 cm (the roll moves to d_R ~ 10 cm).
+    assert refined.metrics.duration_s < baseline.duration_s - 0.1
+    assert refined.sequence == (
+        SegmentKind.SLIDE_RIGHT, SegmentKind.ROLL_CCW, SegmentKind.SLIDE_RIGHT, SegmentKind.SLIDE_LEFT
+    )
+
+
+def test_the_second_solve_reuses_the_built_nlp_and_warm_starts(refiner, plan, refined) -> None:  # type: ignore[no-untyped-def]
+    builds = refiner.builds
+    again = refiner.refine(FIG4, plan)
+    assert refiner.builds == builds  # not rebuilt
+    assert again.stats.reused and again.stats.build_time_s == 0.0
+    assert again.objective == pytest.approx(refined.objective, rel=1e-9)
+    nearby = replace(FIG4, goal=FingerState(0.1205, 0.1195, 0))
+    nearby_plan = REGISTRY.create("wastar-smooth").solve(nearby)
+    cold = refiner.refine(nearby, nearby_plan)
+    warm = refiner.refine(nearby, nearby_plan, warm_start=refined)
+    assert refiner.builds == builds
+    assert cold.success and warm.success and warm.stats.warm_started and not cold.stats.warm_started
+    assert warm.objective == pytest.approx(cold.objective, rel=1e-6)
+    assert warm.stats.iterations < cold.stats.iterations
+    # The goal is off the lattice (the plan ends 0.5 mm away): the refined trajectory reaches it exactly.
+    assert warm.metrics.goal_reached and warm.metrics.goal_error_m < 1e-9
+    assert nearby_plan.waypoints[-1].configuration.state != nearby.goal
+
+
+def test_a_failed_nlp_falls_back_to_the_valid_time_parametrised_plan(plan) -> None:  # type: ignore[no-untyped-def]
+    result = CasadiRefiner(max_iterations=2).refine(FIG4, plan)
+    assert result.status is RefineStatus.FALLBACK and not result.success
+    assert "did not converge" in result.message and "Maximum_Iterations_Exceeded" in result.message
+    assert result.message.endswith("the trajectory is the plan, time-parametrised")
+    assert result.trajectory == time_parametrize(FIG4, plan)
+    assert trajectory_violations(result.trajectory, FIG4) == []
+    assert math.isnan(result.objective)
+
+
+def test_a_sequence_that_cannot_reach_the_goal_exactly_falls_back_before_solving(refiner) -> None:  # type: ignore[no-untyped-def]
+    # Only d_R slides; the goal's d_L differs from the start's by 0.3 mm, which no switch point changes.
+    problem = Problem(FingerState(0.09, 0.09, 0), FingerState(0.0903, 0.11, 0))
+    plan = REGISTRY.create("astar").solve(problem)
+    assert plan.status is PlanStatus.EXACT and {w.mode for w in plan.waypoints[1:]} == {Mode.SLIDE_RIGHT}
+    result = refiner.refine(problem, plan)
+    assert result.status is RefineStatus.FALLBACK
+    assert "the final d_left equals the goal's" in result.message and "whatever the switch points" in result.message
+    assert result.stats.iterations == 0
+
+
+def test_objectives_trade_time_for_length(refiner, plan, refined) -> None:  # type: ignore[no-untyped-def]
+    shortest = refiner.refine(FIG4, plan, Objective.preset(ObjectiveKind.LENGTH))
+    assert shortest.success
+    assert shortest.metrics.path_length_m <= refined.metrics.path_length_m + 1e-9
+    assert refined.metrics.duration_s <= shortest.metrics.duration_s + 1e-9
+    smooth = refiner.refine(FIG4, plan, Objective.preset(ObjectiveKind.SMOOTH))
+    assert smooth.success and smooth.objective_kind is ObjectiveKind.SMOOTH
+    assert _squared_acceleration(smooth) < _squared_acceleration(refined)
+
+
+def _squared_acceleration(result) -> float:  # type: ignore[no-untyped-def]
+    """Sum over slide segments of (second difference of the angles)^2 / dt^3."""
+    total = 0.0
+    for mode, samples in result.trajectory.segments():
+        if mode not in (Mode.SLIDE_LEFT, Mode.SLIDE_RIGHT) or len(samples) < 3:
+            continue
+        t = np.array([s.t_s for s in samples])
+        dt = np.diff(t).mean()
+        for name in ("theta_left_rad", "theta_right_rad"):
+            theta = np.array([getattr(s, name) for s in samples])
+            total += float(np.sum(np.diff(theta, 2) ** 2) / dt**3)
+    return total
+
+
+def test_sqpmethod_also_solves_fig4(plan, refined) -> None:  # type: ignore[no-untyped-def]
+    result = CasadiRefiner("sqpmethod").refine(FIG4, plan)
+    assert result.status is RefineStatus.SOLVED, result.message
+    assert result.stats.solver == "sqpmethod"
+    assert trajectory_violations(result.trajectory, FIG4) == []
+    assert result.metrics.duration_s <= result.baseline.duration_s
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"solver": "fatrop"}, "fatrop solves optimal-control problems in stage structure"),
+        ({"solver": "snopt"}, "expected an NLP solver among ipopt, sqpmethod, fatrop, found 'snopt'"),
+        ({"solver_options": {"max_itr": 5}}, "No such IPOPT option: max_itr"),
+        ({"solver_options": {"max_iter": "many"}}, "expected options that ipopt accepts"),
+        ({"slide_knots": 1}, "expected an integer from 2 to 200, found 1"),
+        ({"time_limit_s": 0}, "expected a time limit > 0 s, found 0"),
+    ],
+)
+def test_bad_refiner_settings_raise_config_errors(kwargs, message: str) -> None:  # type: ignore[no-untyped-def]
+    solver = kwargs.pop("solver", "ipopt")
+    with pytest.raises(ConfigError, match=message.replace("(", r"\(").replace(")", r"\)")):
+        CasadiRefiner(solver, **kwargs)
+
+
+@pytest.mark.parametrize(
+    ("weights", "message"),
+    [
+        ({"time": -1.0}, "objective.time: expected a finite weight >= 0, found -1.0"),
+        ({"length": math.nan}, "objective.length: expected a finite weight >= 0, found nan"),
+        ({"time": 0.0}, "expected a time weight > 0"),
+        ({"speed": 1.0}, "expected a weight named time, length or smooth, found 'speed'"),
+    ],
+)
+def test_bad_objective_weights_raise(weights, message: str) -> None:  # type: ignore[no-untyped-def]
+    with pytest.raises(ConfigError, match=message):
+        Objective.parse("time", weights)
+
+
+def test_empty_inconsistent_and_foreign_plans_are_errors(refiner, plan) -> None:  # type: ignore[no-untyped-def]
+    failed = REGISTRY.create("astar").solve(Problem(FIG4.start, FingerState(0.13, 0.07, 0)))
+    with pytest.raises(ConfigError, match=r"expected a plan with waypoints, found an empty plan \(status invalid_goal"):
+        refiner.refine(FIG4, failed)
+    # A waypoint moved off its chain.
+    waypoints = list(plan.waypoints)
+    c = waypoints[20].configuration
+    waypoints[20] = replace(waypoints[20], configuration=replace(c, theta_left_rad=c.theta_left_rad + 0.01))
+    with pytest.raises(ConfigError, match=r"waypoint 20 .* off its closed chain"):
+        refiner.refine(FIG4, replace(plan, waypoints=tuple(waypoints)))
+    # The same plan for a hand with a wider palm.
+    wide = KinematicModel(HandGeometry(palm_width_m=0.055))
+    with pytest.raises(ConfigError, match="was the plan made for a different hand geometry"):
+        refiner.refine(replace(FIG4, model=wide, true_model=wide), plan)
+    with pytest.raises(ConfigError, match=r"expected the plan to start at the problem's start \(7.100 cm"):
+        refiner.refine(replace(FIG4, start=FingerState(0.071, 0.075, 3)), plan)

@@ -1,0 +1,245 @@
+"""Independent checks and metrics of a :class:`~vfopt.trajectory.Trajectory`.
+
+Every trajectory the refiner returns passes :func:`trajectory_violations`, which uses only
+the contact geometry (:func:`vfopt.model.contact.pad_gaps`), the limits of the problem and
+the numpy closed forms, never the NLP's own expressions:
+
+- each sample is on its mode's closed chain: in a slide, flush on the sticking pad, touching
+  the other, penetrating neither; in a roll, the pinned corners on both pads and no corner
+  in a pad (the four-bar); residual <= ``CHAIN_TOL_M``;
+- a slide sample's angles are the closed form's at its finger state;
+- joint angles and finger travel within the hand's limits;
+- finger speed between consecutive samples at most ``max_finger_speed_rad_s``, and every
+  change of friction configuration given ``friction_switch_s`` of standstill.
+
+Pure numpy.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from vfopt.model import Configuration, FingerState, KinematicModel, Mode, ObjectPose
+from vfopt.model import kinematics as kin
+from vfopt.model.contact import pad_gaps
+from vfopt.problem import Problem
+from vfopt.trajectory import Trajectory, TrajectorySample
+
+CHAIN_TOL_M = 1e-6
+"""Largest accepted distance of a sample from its closed chain (the issue's 1e-6 m)."""
+ANGLE_TOL_RAD = 1e-7
+"""Slack of joint limits and of a slide sample's angles against the closed form."""
+TRAVEL_TOL_M = 1e-9
+SPEED_RTOL = 1e-6
+"""Relative slack of the speed check (the NLP's constraint tolerance is far below it)."""
+TIME_TOL_S = 1e-9
+GOAL_STATE_TOL_M = 1e-6
+"""A trajectory reaches the goal when its last finger state is this close (max norm)."""
+
+
+@dataclass(frozen=True, slots=True)
+class TrajectoryMetrics:
+    """What the issue measures of a trajectory.
+
+    ``duration_s`` includes the friction switches; ``path_length_m`` is the polyline
+    through the object centres of the samples; ``switches`` changes of friction
+    configuration; ``goal_error_m`` the distance of the final object centre from the goal
+    pose (the goal state on the final sample's chain); ``goal_reached`` whether the final
+    finger state is the goal's; ``max_violation_m`` the largest chain residual;
+    ``max_finger_speed_rad_s`` the fastest finger between two samples.
+    """
+
+    duration_s: float
+    path_length_m: float
+    switches: int
+    goal_error_m: float
+    goal_reached: bool
+    max_violation_m: float
+    max_finger_speed_rad_s: float
+    samples: int
+
+
+def sample(t_s: float, mode: Mode, config: Configuration) -> TrajectorySample:
+    """A sample of ``config`` at time ``t_s`` with ``mode`` in force."""
+    return TrajectorySample(t_s, mode, config.theta_left_rad, config.theta_right_rad, config.state, config.object)
+
+
+def friction_changes(a: Mode, b: Mode) -> bool:
+    """Whether going from mode ``a`` to ``b`` switches a friction surface (none at the start)."""
+    if Mode.NONE in (a, b):
+        return False
+    return a.friction != b.friction
+
+
+def step_time(limits_speed: float, switch_s: float, a: TrajectorySample, b: TrajectorySample) -> float:
+    """Least time from sample ``a`` to ``b``: the friction switch, then the slower finger at full speed."""
+    move = max(abs(b.theta_left_rad - a.theta_left_rad), abs(b.theta_right_rad - a.theta_right_rad))
+    return (switch_s if friction_changes(a.mode, b.mode) else 0.0) + move / limits_speed
+
+
+def chain_residuals(trajectory: Trajectory, model: KinematicModel) -> np.ndarray:
+    """Distance (m) of each sample from the closed chain of its mode (0 when exact)."""
+    samples = trajectory.samples
+    if not samples:
+        return np.zeros(0)
+    gaps = pad_gaps(
+        model.hand,
+        model.obj,
+        np.array([s.theta_left_rad for s in samples]),
+        np.array([s.theta_right_rad for s in samples]),
+        np.array([s.object.x_m for s in samples]),
+        np.array([s.object.y_m for s in samples]),
+        np.array([s.object.yaw_rad for s in samples]),
+    )
+    left = np.asarray(gaps.residual("left"))
+    right = np.asarray(gaps.residual("right"))
+    # A roll: one corner pinned on each pad, no corner in a pad (not flush on either).
+    pinned = np.maximum(np.abs(gaps.left.min(axis=-1)), np.abs(gaps.right.min(axis=-1)))
+    penetration = np.maximum(0.0, -np.minimum(gaps.left.min(axis=-1), gaps.right.min(axis=-1)))
+    roll = np.maximum(pinned, penetration)
+    modes = [s.mode for s in samples]
+    out = np.where(
+        [m is Mode.SLIDE_RIGHT for m in modes],
+        left,
+        np.where(
+            [m is Mode.SLIDE_LEFT for m in modes],
+            right,
+            np.where([m is Mode.ROTATE for m in modes], roll, np.minimum(left, right)),
+        ),
+    )
+    return np.asarray(out, dtype=float)
+
+
+def goal_pose(model: KinematicModel, goal: FingerState, final_mode: Mode) -> ObjectPose | None:
+    """The object pose of ``goal`` on the chain the trajectory ends on (None if it has none)."""
+    modes: Sequence[Mode] = (final_mode,) if final_mode in (Mode.SLIDE_LEFT, Mode.SLIDE_RIGHT) else (
+        Mode.SLIDE_RIGHT,
+        Mode.SLIDE_LEFT,
+    )
+    for mode in modes:
+        if model.is_feasible(goal, mode):
+            return model.configuration(goal, mode).object
+    return None
+
+
+def _final_chain(trajectory: Trajectory) -> Mode:
+    """The sliding chain of the last sample (a roll ends flush, on the chain it rolled onto)."""
+    return trajectory.samples[-1].mode
+
+
+def trajectory_metrics(trajectory: Trajectory, problem: Problem) -> TrajectoryMetrics:
+    model = problem.model
+    samples = trajectory.samples
+    if not samples:
+        return TrajectoryMetrics(0.0, 0.0, 0, math.inf, False, 0.0, 0.0, 0)
+    residuals = chain_residuals(trajectory, model)
+    last = samples[-1]
+    reached = _state_error(last.state, problem.goal) <= GOAL_STATE_TOL_M
+    target = goal_pose(model, problem.goal, _final_chain(trajectory))
+    error = math.inf if target is None else last.object.distance_to(target)
+    speed = 0.0
+    for a, b in zip(samples, samples[1:]):
+        dt = b.t_s - a.t_s
+        move = max(abs(b.theta_left_rad - a.theta_left_rad), abs(b.theta_right_rad - a.theta_right_rad))
+        if dt > 0:
+            speed = max(speed, move / dt)
+        elif move > 0:
+            speed = math.inf
+    return TrajectoryMetrics(
+        duration_s=trajectory.duration_s,
+        path_length_m=trajectory.path_length_m,
+        switches=trajectory.switches,
+        goal_error_m=error,
+        goal_reached=reached,
+        max_violation_m=float(residuals.max()),
+        max_finger_speed_rad_s=speed,
+        samples=len(samples),
+    )
+
+
+def trajectory_violations(trajectory: Trajectory, problem: Problem, *, require_goal: bool = True) -> list[str]:
+    """Everything wrong with ``trajectory`` for ``problem``; an empty list when it is valid.
+
+    With ``require_goal`` the last finger state must be the problem's goal (within
+    ``GOAL_STATE_TOL_M``). The first sample must be the problem's start.
+    """
+    model = problem.model
+    hand = model.hand
+    samples = trajectory.samples
+    if not samples:
+        return ["the trajectory has no samples"]
+    found: list[str] = []
+    if _state_error(samples[0].state, problem.start) > GOAL_STATE_TOL_M:
+        found.append(f"sample 0: state {_fmt(samples[0].state)} is not the problem's start {_fmt(problem.start)}")
+    residuals = chain_residuals(trajectory, model)
+    for i in np.flatnonzero(residuals > CHAIN_TOL_M)[:5]:
+        found.append(f"sample {i} ({samples[i].mode.value}): off its closed chain by {residuals[i]:.2e} m")
+    for i, s in enumerate(samples):
+        for name, theta, limits in (
+            ("theta_left", s.theta_left_rad, hand.left_range),
+            ("theta_right", s.theta_right_rad, hand.right_range),
+        ):
+            if not limits.min_rad - ANGLE_TOL_RAD <= theta <= limits.max_rad + ANGLE_TOL_RAD:
+                found.append(
+                    f"sample {i}: {name} {math.degrees(theta):.4f} deg outside its range "
+                    f"[{math.degrees(limits.min_rad):.4f}, {math.degrees(limits.max_rad):.4f}] deg"
+                )
+        for name, d in (("d_left", s.state.d_left_m), ("d_right", s.state.d_right_m)):
+            if not hand.travel_min_m - TRAVEL_TOL_M <= d <= hand.travel_max_m + TRAVEL_TOL_M:
+                found.append(f"sample {i}: {name} {d * 100:.4f} cm outside finger travel")
+    found += _closed_form_mismatches(trajectory, model)
+    speed = problem.limits.max_finger_speed_rad_s
+    switch_s = problem.limits.friction_switch_s
+    for i, (a, b) in enumerate(zip(samples, samples[1:]), start=1):
+        dt = b.t_s - a.t_s
+        move = max(abs(b.theta_left_rad - a.theta_left_rad), abs(b.theta_right_rad - a.theta_right_rad))
+        needed = (switch_s if friction_changes(a.mode, b.mode) else 0.0) + move / (speed * (1.0 + SPEED_RTOL))
+        if dt < needed - TIME_TOL_S:
+            found.append(
+                f"sample {i}: {dt:.6f} s after the previous one, {needed:.6f} s needed "
+                f"(finger speed limit {speed:.4f} rad/s, friction switch {switch_s:g} s)"
+            )
+    if require_goal:
+        error = _state_error(samples[-1].state, problem.goal)
+        if error > GOAL_STATE_TOL_M:
+            found.append(f"the last state {_fmt(samples[-1].state)} is not the goal {_fmt(problem.goal)}")
+    return found
+
+
+def _closed_form_mismatches(trajectory: Trajectory, model: KinematicModel) -> list[str]:
+    """A slide sample's angles must be the closed form's at its state (one call per chain and k)."""
+    found: list[str] = []
+    groups: dict[tuple[Mode, int], list[int]] = {}
+    for i, s in enumerate(trajectory.samples):
+        if s.mode in (Mode.SLIDE_LEFT, Mode.SLIDE_RIGHT):
+            groups.setdefault((s.mode, s.state.quarter_turns), []).append(i)
+    for (mode, k), indices in groups.items():
+        chosen = [trajectory.samples[i] for i in indices]
+        d_left = np.array([s.state.d_left_m for s in chosen])
+        d_right = np.array([s.state.d_right_m for s in chosen])
+        sol = kin.chain(model.hand, model.obj, mode, d_left, d_right, k)
+        off = np.maximum(
+            np.abs(sol.theta_left - np.array([s.theta_left_rad for s in chosen])),
+            np.abs(sol.theta_right - np.array([s.theta_right_rad for s in chosen])),
+        )
+        bad = ~(off <= ANGLE_TOL_RAD)
+        for j in np.flatnonzero(bad)[:3]:
+            found.append(
+                f"sample {indices[j]} ({mode.value}): angles differ from the closed form at its state by "
+                f"{off[j]:.2e} rad"
+            )
+    return found
+
+
+def _state_error(a: FingerState, b: FingerState) -> float:
+    if a.quarter_turns % 4 != b.quarter_turns % 4:
+        return math.inf
+    return max(abs(a.d_left_m - b.d_left_m), abs(a.d_right_m - b.d_right_m))
+
+
+def _fmt(state: FingerState) -> str:
+    return f"({state.d_left_m * 100:.4f} cm, {state.d_right_m * 100:.4f} cm, {state.alpha_deg:g} deg)"

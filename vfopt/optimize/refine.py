@@ -1,0 +1,530 @@
+"""Refine a plan into a continuous, time-stamped trajectory: the ``Refiner`` protocol and CasADi.
+
+:class:`CasadiRefiner` takes a plan's mode sequence and switch points as the initial guess,
+solves the NLP of :mod:`vfopt.optimize.nlp` (built once per sequence shape and cached in
+the refiner), and returns a :class:`RefineResult`. The result's trajectory always passes
+:func:`vfopt.optimize.checks.trajectory_violations`: if the NLP fails, or its solution fails
+a check, the status is ``fallback`` and the trajectory is the plan itself, time-parametrised
+(:func:`vfopt.optimize.timing.time_parametrize`).
+
+By default the refined trajectory is also constrained to be no slower and no longer than
+that time-parametrised plan (``not_worse=True``), when the plan ends at the goal; a plan
+that ends at the lattice node nearest an off-lattice goal is not comparable (the
+refinement has further to go), and its metrics are only reported.
+
+Importing this module does not import CasADi; creating a :class:`CasadiRefiner` does.
+"""
+
+from __future__ import annotations
+
+import enum
+import importlib.util
+import logging
+import math
+import time
+from collections import OrderedDict
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
+
+import numpy as np
+
+from vfopt.errors import ConfigError
+from vfopt.model import Configuration, FingerState, ObjectPose
+from vfopt.model.roll import roll_feasible
+from vfopt.optimize.checks import (
+    TrajectoryMetrics,
+    sample,
+    trajectory_metrics,
+    trajectory_violations,
+)
+from vfopt.optimize.objective import Objective, ObjectiveKind
+from vfopt.optimize.segments import SegmentKind, kinds_of, same_state, segments_from_plan, switch_count
+from vfopt.optimize.timing import time_parametrize
+from vfopt.planning.base import PlanResult
+from vfopt.problem import Problem
+from vfopt.trajectory import Trajectory, TrajectorySample
+
+if TYPE_CHECKING:
+    from vfopt.optimize.nlp import NlpOutcome, NlpSolution, SequenceNlp
+
+log = logging.getLogger(__name__)
+
+INSTALL_HINT = "pip install 'vfopt[optimize]'"
+NOT_WORSE_RTOL = 1e-4
+"""Relative slack of the not-worse-than-the-plan bounds. Where the sequence leaves no freedom
+(every switch point fixed by the goal) the plan's own timing is about the optimum, and the
+NLP's knot grid (uniform in time) can come out a few ppm slower than the plan's 1 mm steps
+on the same path (measured: 6e-6 relative); a bound without slack would make such NLPs
+infeasible."""
+
+
+class RefineStatus(enum.Enum):
+    SOLVED = "solved"  # the NLP converged, every check passed, the trajectory ends at the goal
+    FALLBACK = "fallback"  # the NLP failed or its solution failed a check: the plan, time-parametrised
+
+    @property
+    def success(self) -> bool:
+        return self is RefineStatus.SOLVED
+
+
+class NlpSolverName(enum.Enum):
+    """The NLP solvers the refiner can use (the values are CasADi plugin names)."""
+
+    IPOPT = "ipopt"
+    SQPMETHOD = "sqpmethod"
+    FATROP = "fatrop"
+
+
+def available(solver: NlpSolverName | str = NlpSolverName.IPOPT) -> str | None:
+    """None if the refiner can run with ``solver``, else why not and what to install."""
+    name = solver.value if isinstance(solver, NlpSolverName) else str(solver)
+    if importlib.util.find_spec("casadi") is None:
+        return f"CasADi is not installed: {INSTALL_HINT}"
+    if name == NlpSolverName.FATROP.value:
+        return (
+            "fatrop solves optimal-control problems in stage structure (states, controls, dynamics as "
+            "equalities); the refinement NLP does not have it (a roll's constraints depend on its start "
+            "state, the durations are global): use ipopt or sqpmethod"
+        )
+    import casadi
+
+    plugin = name
+    if not casadi.has_nlpsol(plugin):
+        return f"this CasADi install has no {plugin} plugin: {INSTALL_HINT}"
+    if name == NlpSolverName.SQPMETHOD.value and not casadi.has_conic("qpoases"):
+        return f"sqpmethod needs the qpoases QP solver, which this CasADi install lacks: {INSTALL_HINT}"
+    return None
+
+
+@dataclass(frozen=True, slots=True)
+class RefineStats:
+    """Where the time went and what the solver did.
+
+    ``build_time_s`` is 0 when the NLP came from the cache (``reused``). ``solve_time_s``
+    is the wall time of the solver calls; ``solver_time_s`` the part the solver itself
+    reports, of which ``function_time_s`` was spent in CasADi's function evaluations;
+    ``total_time_s`` the whole :meth:`Refiner.refine` call (checks and Python included).
+    """
+
+    solver: str = ""
+    solver_status: str = ""
+    iterations: int = 0
+    nlp_solves: int = 0
+    reused: bool = False
+    warm_started: bool = False
+    variables: int = 0
+    constraints: int = 0
+    build_time_s: float = 0.0
+    solve_time_s: float = 0.0
+    solver_time_s: float = math.nan
+    function_time_s: float = math.nan
+    total_time_s: float = 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class RefineResult:
+    """The outcome of a refinement. ``trajectory`` always passes the checks of
+    :mod:`vfopt.optimize.checks`; with status ``fallback`` it is the time-parametrised plan.
+
+    ``objective`` is the NLP's objective value (nan for a fallback); ``baseline`` the
+    metrics of the time-parametrised plan (None when there was no plan, as for the
+    optimization planners); ``sequence`` the mode sequence refined.
+    """
+
+    status: RefineStatus
+    message: str
+    objective_kind: ObjectiveKind
+    weights: Objective
+    objective: float
+    trajectory: Trajectory
+    metrics: TrajectoryMetrics
+    baseline: TrajectoryMetrics | None
+    sequence: tuple[SegmentKind, ...]
+    stats: RefineStats
+    solution: NlpSolution | None = field(default=None, repr=False, compare=False)
+
+    @property
+    def success(self) -> bool:
+        return self.status.success
+
+
+@runtime_checkable
+class Refiner(Protocol):
+    """Turns a plan into a trajectory (DESIGN.md data flow: ``Refiner.refine(problem, plan)``)."""
+
+    def refine(
+        self,
+        problem: Problem,
+        plan: PlanResult,
+        objective: Objective | None = None,
+        warm_start: RefineResult | None = None,
+    ) -> RefineResult: ...
+
+
+@dataclass(frozen=True, slots=True)
+class SequenceGuess:
+    """An initial guess for a mode sequence: where each slide segment ends (the moving d)."""
+
+    kinds: tuple[SegmentKind, ...]
+    slide_ends: tuple[float, ...]
+
+
+@dataclass(frozen=True, slots=True)
+class SequenceOutcome:
+    """What :meth:`CasadiRefiner.solve_sequence` found: a checked trajectory, or why not."""
+
+    ok: bool
+    message: str
+    trajectory: Trajectory | None
+    objective: float
+    stats: RefineStats
+    solution: NlpSolution | None
+    slide_ends: tuple[float, ...]
+
+
+class CasadiRefiner:
+    """The CasADi refiner (IPOPT by default).
+
+    Parameters
+    ----------
+    solver
+        ``"ipopt"`` (default) or ``"sqpmethod"`` (SQP with qpOASES; the chains are then
+        evaluated with a clipped law-of-cosines argument so that no trial step is NaN).
+        ``"fatrop"`` is refused with the reason (see :func:`available`).
+    slide_knots
+        Knot intervals per slide segment (2..200).
+    time_limit_s, max_iterations
+        Limits of one NLP solve.
+    solver_options
+        Extra options: IPOPT option names for ipopt (``{"max_iter": 100}``), nlpsol
+        options for sqpmethod; ``casadi.<name>`` for CasADi's own nlpsol options. Checked
+        when the refiner is made: an unknown name or a bad value raises ConfigError.
+    not_worse
+        Constrain the refined trajectory to be no slower and no longer than the plan's
+        time-parametrisation.
+    warm_dual
+        Warm starts also pass the previous multipliers, to a second IPOPT instance with
+        ``warm_start_init_point`` (built on the first warm start, about 0.1 s). Measured on
+        Fig. 4's neighbours: 4 iterations and ~14 ms, against 15 iterations and ~25 ms from
+        the primal solution alone (``benchmarks/refine.py``). ``False``: primal only.
+    cache_size
+        Built NLPs kept, by sequence shape.
+    """
+
+    def __init__(
+        self,
+        solver: NlpSolverName | str = NlpSolverName.IPOPT,
+        *,
+        slide_knots: int = 12,
+        time_limit_s: float = 5.0,
+        max_iterations: int = 500,
+        solver_options: Mapping[str, object] | None = None,
+        not_worse: bool = True,
+        warm_dual: bool = True,
+        cache_size: int = 16,
+    ) -> None:
+        try:
+            self.solver = solver if isinstance(solver, NlpSolverName) else NlpSolverName(solver)
+        except ValueError:
+            names = ", ".join(s.value for s in NlpSolverName)
+            raise ConfigError(f"expected an NLP solver among {names}, found {solver!r}", key="solver") from None
+        why_not = available(self.solver)
+        if why_not is not None:
+            raise ConfigError(f"NLP solver {self.solver.value!r} is not available: {why_not}", key="solver")
+        if isinstance(slide_knots, bool) or not isinstance(slide_knots, int) or not 2 <= slide_knots <= 200:
+            raise ConfigError(f"expected an integer from 2 to 200, found {slide_knots!r}", key="slide_knots")
+        if not (isinstance(time_limit_s, int | float) and math.isfinite(time_limit_s) and time_limit_s > 0):
+            raise ConfigError(f"expected a time limit > 0 s, found {time_limit_s!r}", key="time_limit_s")
+        if isinstance(max_iterations, bool) or not isinstance(max_iterations, int) or max_iterations < 1:
+            raise ConfigError(f"expected an integer >= 1, found {max_iterations!r}", key="max_iterations")
+        if isinstance(cache_size, bool) or not isinstance(cache_size, int) or cache_size < 1:
+            raise ConfigError(f"expected an integer >= 1, found {cache_size!r}", key="cache_size")
+        from vfopt.optimize import nlp
+
+        self._nlp = nlp
+        kind = nlp.NlpSolver(self.solver.value)
+        self._kind = kind
+        self.slide_knots = slide_knots
+        self.time_limit_s = float(time_limit_s)
+        self.max_iterations = max_iterations
+        self.not_worse = not_worse
+        self.warm_dual = warm_dual
+        self.cache_size = cache_size
+        user = dict(solver_options or {})
+        base = nlp.default_options(kind, self.time_limit_s, max_iterations)
+        if kind is nlp.NlpSolver.SQPMETHOD:
+            base["qpsol"] = "qpoases"
+            base["qpsol_options"] = {"printLevel": "none", "error_on_fail": False}
+        self._options = nlp.merged_options(kind, base, user)
+        if user:
+            nlp.check_options(kind, self._options)
+        self._warm_options: dict[str, Any] | None = None
+        if warm_dual and kind is nlp.NlpSolver.IPOPT:
+            warm = nlp.merged_options(kind, self._options, {
+                "warm_start_init_point": "yes",
+                "warm_start_bound_push": 1e-9,
+                "warm_start_mult_bound_push": 1e-9,
+                "warm_start_slack_bound_push": 1e-9,
+                "mu_init": 1e-6,
+            })
+            self._warm_options = warm
+        self._cache: OrderedDict[Any, SequenceNlp] = OrderedDict()
+        self.builds = 0
+        """How many NLPs this refiner has built (a cached shape is not rebuilt)."""
+
+    # ------------------------------------------------------------------------------
+    def refine(
+        self,
+        problem: Problem,
+        plan: PlanResult,
+        objective: Objective | None = None,
+        warm_start: RefineResult | None = None,
+    ) -> RefineResult:
+        """Refine ``plan`` for ``problem``; see the module docstring.
+
+        Raises
+        ------
+        ConfigError
+            For an empty plan, or one inconsistent with ``problem`` (another start, another
+            hand geometry, a waypoint off its chain).
+        """
+        started = time.perf_counter()
+        objective = objective or Objective.preset(ObjectiveKind.TIME)
+        segments = segments_from_plan(problem, plan)
+        lattice = time_parametrize(problem, plan)
+        baseline = trajectory_metrics(lattice, problem)
+        kinds = kinds_of(segments)
+
+        def fallback(message: str, stats: RefineStats) -> RefineResult:
+            return RefineResult(
+                RefineStatus.FALLBACK,
+                message + "; the trajectory is the plan, time-parametrised",
+                objective.kind,
+                objective,
+                math.nan,
+                lattice,
+                baseline,
+                baseline,
+                kinds,
+                replace(stats, total_time_s=time.perf_counter() - started),
+            )
+
+        if not segments:
+            if same_state(problem.start, problem.goal, 1e-12):
+                return RefineResult(
+                    RefineStatus.SOLVED, "the start is the goal: nothing to refine", objective.kind, objective,
+                    0.0, lattice, baseline, baseline, (), RefineStats(total_time_s=time.perf_counter() - started),
+                )
+            return fallback("the plan has no actions, but the goal is not the start", RefineStats())
+        slides = [s for s in segments if not s.kind.is_roll]
+        slide_ends = tuple(s.end.d_left_m if s.kind.moves_left else s.end.d_right_m for s in slides)
+        bounds = self._baseline_bounds(problem, lattice, baseline) if self.not_worse else (math.inf, math.inf)
+        outcome = self.solve_sequence(
+            problem, SequenceGuess(kinds, slide_ends), objective, bounds,
+            warm_start.solution if warm_start is not None else None,
+        )
+        if not outcome.ok or outcome.trajectory is None:
+            return fallback(outcome.message, outcome.stats)
+        metrics = trajectory_metrics(outcome.trajectory, problem)
+        message = (
+            f"{outcome.message}; duration {metrics.duration_s:.3f} s (plan {baseline.duration_s:.3f} s), "
+            f"path {metrics.path_length_m * 100:.2f} cm (plan {baseline.path_length_m * 100:.2f} cm), "
+            f"{metrics.switches} switches (plan {baseline.switches})"
+        )
+        return RefineResult(
+            RefineStatus.SOLVED,
+            message,
+            objective.kind,
+            objective,
+            outcome.objective,
+            outcome.trajectory,
+            metrics,
+            baseline,
+            kinds,
+            replace(outcome.stats, total_time_s=time.perf_counter() - started),
+            outcome.solution,
+        )
+
+    def _baseline_bounds(
+        self, problem: Problem, lattice: Trajectory, baseline: TrajectoryMetrics
+    ) -> tuple[float, float]:
+        """(motion time, path length) the refined trajectory may not exceed: the plan's.
+
+        Only when the plan ends at the goal: a plan that stops at the lattice node nearest an
+        off-lattice goal has done less than the refinement must (its slides are shorter), so
+        there the bounds are left off and the metrics are only reported.
+        """
+        if not same_state(lattice.samples[-1].state, problem.goal, 1e-9):
+            return math.inf, math.inf
+        switches = baseline.switches * problem.limits.friction_switch_s
+        motion = baseline.duration_s - switches
+        return motion * (1 + NOT_WORSE_RTOL), baseline.path_length_m * (1 + NOT_WORSE_RTOL)
+
+    # ------------------------------------------------------------------------------
+    def nlp_for(self, kinds: Sequence[SegmentKind]) -> tuple[SequenceNlp, bool]:
+        """The NLP of ``kinds`` (built now, or from the cache) and whether it was cached."""
+        nlp = self._nlp
+        shape = nlp.NlpShape(tuple(kinds), self.slide_knots, 30)
+        key = (shape, self._kind)
+        built = self._cache.get(key)
+        if built is not None:
+            self._cache.move_to_end(key)
+            return built, True
+        built = nlp.SequenceNlp(shape, self._kind, self._options, self._warm_options,
+                                safe=self._kind is not nlp.NlpSolver.IPOPT)
+        self.builds += 1
+        self._cache[key] = built
+        while len(self._cache) > self.cache_size:
+            self._cache.popitem(last=False)
+        return built, False
+
+    def solve_sequence(
+        self,
+        problem: Problem,
+        guess: SequenceGuess,
+        objective: Objective,
+        bounds: tuple[float, float] = (math.inf, math.inf),
+        warm: NlpSolution | None = None,
+    ) -> SequenceOutcome:
+        """Solve the NLP of ``guess.kinds`` from ``guess`` (or from ``warm``, a solution of the
+        same shape) and check the result with :mod:`vfopt.optimize.checks`."""
+        nlp = self._nlp
+        model = problem.model
+        kinds = guess.kinds
+        turns = _turns(problem.start.quarter_turns, kinds)
+        built, reused = self.nlp_for(kinds)
+        stats = RefineStats(
+            solver=self.solver.value,
+            reused=reused,
+            variables=built.n_x,
+            constraints=built.n_g,
+            build_time_s=0.0 if reused else built.build_time_s,
+        )
+        data = nlp.NlpData(
+            model, problem.limits, problem.start, problem.goal, objective, turns, bounds[0], bounds[1]
+        )
+        knots = _guess_knots(problem.start, kinds, guess.slide_ends, model, self.slide_knots)
+        warm_ok = warm is not None and warm.shape == built.shape
+        x0 = warm.x if warm is not None and warm_ok else built.guess(data, knots)
+        stats = replace(stats, warm_started=warm_ok)
+        check = built.precheck(data, built.parameters(data))
+        if not check.ok:
+            return SequenceOutcome(
+                False, f"the mode sequence cannot satisfy a constraint: {check.message}", None, math.nan, stats,
+                None, (),
+            )
+        outcome = built.solve(data, x0, warm if (warm_ok and self.warm_dual) else None)
+        stats = _add(stats, outcome)
+        if not outcome.success:
+            detail = ""
+            if outcome.trace:
+                bad = built.violated_labels(data, outcome.x, built.parameters(data))
+                detail = f" (violated: {'; '.join(bad)})" if bad else ""
+            return SequenceOutcome(
+                False, f"the NLP did not converge: {outcome.message}{detail}", None, math.nan, stats, None, ()
+            )
+        trajectory = _trajectory(built, outcome, kinds, turns, problem)
+        problems = _check(trajectory, problem, kinds, built)
+        if problems:
+            more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
+            return SequenceOutcome(
+                False, f"the NLP's solution failed a check: {problems[0]}{more}", None, math.nan, stats, None, ()
+            )
+        slide_ends = tuple(float(k[-1]) for k in built.slide_knots_of(outcome.x))
+        return SequenceOutcome(True, outcome.message, trajectory, outcome.objective, stats, outcome.solution,
+                               slide_ends)
+
+
+def _turns(k0: int, kinds: Sequence[SegmentKind]) -> tuple[int, ...]:
+    out = []
+    k = k0
+    for kind in kinds:
+        out.append(k % 4)
+        k += kind.turns
+    return tuple(out)
+
+
+def _guess_knots(
+    start: FingerState, kinds: Sequence[SegmentKind], slide_ends: Sequence[float], model: Any, n: int
+) -> list[np.ndarray]:
+    """Knots 1..n of each slide, evenly spaced in d from its start to its end.
+
+    (Measured on Fig. 4, Fig. 5 and Table II: fewer IPOPT iterations than knots spread
+    evenly in time along the plan's path, which start with every speed limit active.)
+    """
+    state = start
+    ends = iter(slide_ends)
+    knots: list[np.ndarray] = []
+    for kind in kinds:
+        if kind.is_roll:
+            state = model.roll_end(state, ccw=kind is SegmentKind.ROLL_CCW)
+            continue
+        end = next(ends)
+        if kind.moves_left:
+            knots.append(np.linspace(state.d_left_m, end, n + 1)[1:])
+            state = FingerState(end, state.d_right_m, state.quarter_turns)
+        else:
+            knots.append(np.linspace(state.d_right_m, end, n + 1)[1:])
+            state = FingerState(state.d_left_m, end, state.quarter_turns)
+    return knots
+
+
+def _add(stats: RefineStats, outcome: NlpOutcome) -> RefineStats:
+    def plus(a: float, b: float) -> float:
+        if math.isnan(a):
+            return b
+        return a if math.isnan(b) else a + b
+
+    return replace(
+        stats,
+        solver_status=outcome.return_status,
+        iterations=stats.iterations + outcome.iterations,
+        nlp_solves=stats.nlp_solves + 1,
+        solve_time_s=stats.solve_time_s + outcome.solve_time_s,
+        solver_time_s=plus(stats.solver_time_s, outcome.solver_time_s),
+        function_time_s=plus(stats.function_time_s, outcome.function_time_s),
+    )
+
+
+def _trajectory(
+    built: SequenceNlp, outcome: NlpOutcome, kinds: Sequence[SegmentKind], turns: Sequence[int], problem: Problem
+) -> Trajectory:
+    trace = outcome.trace
+    last_roll = built.shape.roll_intervals
+    samples: list[TrajectorySample] = []
+    for i, info in enumerate(built.samples):
+        if info.segment < 0:
+            k = problem.start.quarter_turns
+        else:
+            k = turns[info.segment]
+            if info.roll_index == last_roll:
+                k += kinds[info.segment].turns
+        state = FingerState(float(trace["d_left"][i]), float(trace["d_right"][i]), k % 4)
+        config = Configuration(
+            state,
+            info.mode,
+            float(trace["theta_left"][i]),
+            float(trace["theta_right"][i]),
+            ObjectPose(float(trace["x"][i]), float(trace["y"][i]), float(trace["yaw"][i])),
+        )
+        samples.append(sample(float(trace["t"][i]), info.mode, config))
+    return Trajectory(tuple(samples))
+
+
+def _check(trajectory: Trajectory, problem: Problem, kinds: Sequence[SegmentKind], built: SequenceNlp) -> list[str]:
+    """The trajectory checks, every roll's start feasible by the numpy four-bar (31 samples),
+    and the friction switches those of the mode sequence."""
+    found = trajectory_violations(trajectory, problem)
+    if found:
+        return found
+    model = problem.model
+    starts = [trajectory.samples[i].state for i, info in enumerate(built.samples) if info.roll_index == 1]
+    rolls = [k for k in kinds if k.is_roll]
+    for kind, state in zip(rolls, starts):
+        ccw = kind is SegmentKind.ROLL_CCW
+        if not bool(roll_feasible(model.hand, model.obj, ccw, state.d_left_m, state.d_right_m, state.quarter_turns)):
+            found.append(f"the {kind.value} roll from {state} does not fit (numpy four-bar check)")
+    if switch_count(kinds) != trajectory.switches:
+        found.append(f"{trajectory.switches} friction switches, the mode sequence has {switch_count(kinds)}")
+    return found
