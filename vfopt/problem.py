@@ -509,18 +509,18 @@ def _expand_set(top: _Table, common: _Common) -> list[Problem]:
     # Imported here: problem_sets needs the planning lattice, and planning imports Problem.
     import numpy as np
 
-    from vfopt.problem_sets import DEFAULT_STEP_M, GENERATORS, Orientation, random_feasible_pairs
+    from vfopt.problem_sets import DEFAULT_STEP_M, GENERATOR_FUNCTIONS, GENERATORS, Orientation
 
     t = top.table("set")
     assert t is not None
     t.check_keys(_SET_KEYS)
-    t.choice("generator", GENERATORS)  # only "random_feasible" so far, the default
+    generate = GENERATOR_FUNCTIONS[t.choice("generator", GENERATORS) or "random_feasible"]
     count = t.integer("count", 1, _MAX_SET_COUNT)
     seed = t.integer("seed", 0)
     orientation = Orientation(t.choice("orientation", [o.value for o in Orientation]) or "same")
     step_m = t.length_m("step_cm", DEFAULT_STEP_M)
     try:
-        pairs = random_feasible_pairs(
+        pairs = generate(
             common.model,
             count,
             np.random.default_rng(seed),

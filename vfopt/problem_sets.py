@@ -20,6 +20,7 @@ from __future__ import annotations
 import difflib
 import enum
 import math
+from collections.abc import Callable
 
 import numpy as np
 
@@ -33,8 +34,11 @@ DEFAULT_STEP_M = 0.001
 MIN_SEPARATION_M = 0.01
 """Least |dd_L| + |dd_R| between a start and its goal."""
 
-GENERATORS = ("random_feasible",)
-"""Names accepted by ``[set] generator``."""
+GENERATORS = ("random_feasible", "hard")
+"""Names accepted by ``[set] generator`` (:data:`GENERATOR_FUNCTIONS` maps them to functions)."""
+
+HARD_MARGIN_M = 0.01
+"""``hard`` sets: start and goal each have a d within this of an end of finger travel."""
 
 _ATTEMPTS_PER_PAIR = 50
 _ATTEMPTS_MIN = 200
@@ -74,6 +78,8 @@ def random_feasible_pairs(
     true_model: KinematicModel | None = None,
     step_m: float = DEFAULT_STEP_M,
     min_separation_m: float = MIN_SEPARATION_M,
+    node_filter: Callable[[Lattice], np.ndarray] | None = None,
+    quarter_turns: int | None = None,
 ) -> list[tuple[FingerState, FingerState]]:
     """Draw ``count`` distinct feasible (start, goal) pairs, reproducibly.
 
@@ -96,6 +102,11 @@ def random_feasible_pairs(
         Lattice step gamma_slide (m).
     min_separation_m
         Least |d_L' - d_L| + |d_R' - d_R| between start and goal (m).
+    node_filter
+        Optional further rule on start and goal: a (4, n_left, n_right) bool mask of the
+        lattice's nodes (as :func:`hard_pairs` uses).
+    quarter_turns
+        Optional: the goal's label is the start's plus this many quarter turns (mod 4).
 
     Returns
     -------
@@ -133,6 +144,8 @@ def random_feasible_pairs(
     node_ok = (lattice.slide_ok[SLIDING_MODES[0]] | lattice.slide_ok[SLIDING_MODES[1]]).ravel()
     if true_model is not None:
         node_ok &= _grid_feasible(true_model, lattice).ravel()
+    if node_filter is not None:
+        node_ok &= node_filter(lattice).ravel()
     candidates = np.flatnonzero(node_ok)
     if candidates.size == 0:
         raise ConfigError(
@@ -154,6 +167,8 @@ def random_feasible_pairs(
         goal_ok = lattice.reachable(start_key) & node_ok
         goal_ok &= (np.abs(i_left_of - il0) + np.abs(i_right_of - ir0)) >= min_steps
         goal_ok &= (k_of == k0) if rule is Orientation.SAME else (k_of != k0)
+        if quarter_turns is not None:
+            goal_ok &= (k_of - k0) % 4 == quarter_turns % 4
         goals = np.flatnonzero(goal_ok)
         if goals.size == 0:
             continue
@@ -186,3 +201,54 @@ def _grid_feasible(model: KinematicModel, lattice: Lattice) -> np.ndarray:
             sol = kinematics.chain(hand, model.obj, mode, grid_left, grid_right, k)
             ok[k] |= kinematics.feasible(hand, sol, grid_left, grid_right)
     return ok
+
+
+def hard_pairs(
+    model: KinematicModel,
+    count: int,
+    rng: np.random.Generator,
+    orientation: Orientation | str,
+    *,
+    true_model: KinematicModel | None = None,
+    step_m: float = DEFAULT_STEP_M,
+    margin_m: float = HARD_MARGIN_M,
+) -> list[tuple[FingerState, FingerState]]:
+    """Like :func:`random_feasible_pairs`, near the ends of finger travel and half a turn apart.
+
+    Start and goal each have d_L or d_R within ``margin_m`` of travel_min or travel_max,
+    where a roll (which shifts d_L and d_R by the object's width) often does not fit, and
+    the goal's label is the start's plus two quarter turns, so a plan needs at least two
+    rolls, mostly made away from where it starts and ends.
+    ``orientation`` must be ``"different"`` (the only rule these pairs satisfy).
+    """
+    if Orientation.parse(orientation) is not Orientation.DIFFERENT:
+        raise ConfigError(
+            "expected orientation 'different' for generator 'hard' (goals half a turn from the start), "
+            f"found {Orientation.parse(orientation).value!r}",
+            key="orientation",
+        )
+    if not (math.isfinite(margin_m) and margin_m > 0.0):
+        raise ConfigError(f"expected a margin > 0 (m), found {margin_m!r}", key="margin")
+    hand = model.hand
+
+    def near_travel_ends(lattice: Lattice) -> np.ndarray:
+        d_left = lattice.d0_left_m + lattice.step_m * np.arange(lattice.n_left)
+        d_right = lattice.d0_right_m + lattice.step_m * np.arange(lattice.n_right)
+        near_left = (d_left <= hand.travel_min_m + margin_m + 1e-9) | (d_left >= hand.travel_max_m - margin_m - 1e-9)
+        near_right = (d_right <= hand.travel_min_m + margin_m + 1e-9) | (
+            d_right >= hand.travel_max_m - margin_m - 1e-9
+        )
+        near = near_left[:, None] | near_right[None, :]
+        return np.broadcast_to(near, (4, lattice.n_left, lattice.n_right))
+
+    return random_feasible_pairs(
+        model, count, rng, Orientation.DIFFERENT, true_model=true_model, step_m=step_m,
+        node_filter=near_travel_ends, quarter_turns=2,
+    )
+
+
+GENERATOR_FUNCTIONS: dict[str, Callable[..., list[tuple[FingerState, FingerState]]]] = {
+    "random_feasible": random_feasible_pairs,
+    "hard": hard_pairs,
+}
+"""``[set] generator`` name -> function(model, count, rng, orientation, *, true_model, step_m)."""

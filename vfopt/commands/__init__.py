@@ -9,4 +9,6 @@ COMMAND_MODULES = (
     "vfopt.commands.plan",
     "vfopt.commands.solvers",
     "vfopt.commands.refine",
+    "vfopt.commands.bench",
+    "vfopt.commands.report",
 )

@@ -199,11 +199,17 @@ def _astar_family() -> list[SolverSpec]:
     ]
 
 
+def _ompl_family() -> list[SolverSpec]:
+    from vfopt.planning.ompl_planners import solver_specs  # imports ompl only when a solver runs
+
+    return solver_specs()
+
+
 def _optimization_family() -> list[SolverSpec]:
     from vfopt.optimize.planners import solver_specs  # imports casadi only when a solver runs
 
     return solver_specs()
 
 
-REGISTRY = Registry([*_astar_family(), *_optimization_family()])
+REGISTRY = Registry([*_astar_family(), *_ompl_family(), *_optimization_family()])
 """The package's solvers. Register your own with ``REGISTRY.register(SolverSpec(...))``."""

@@ -1,0 +1,134 @@
+"""What the benchmark harness costs on top of the solvers: measures, never asserts.
+
+Run from the repository root::
+
+    .venv/bin/python benchmarks/bench_overhead.py                       # random100 x the A* family
+    .venv/bin/python benchmarks/bench_overhead.py --solvers astar,ompl-kpiece1 --problems problems/hard.toml
+
+1. bare: one process, one planner per solver (as a worker keeps), ``planner.solve`` over
+   every (problem, solver) run in the benchmark's order: the solvers' own time, nothing else.
+2. ``run_benchmark(jobs=1)``: the same runs through the harness (a worker process, chunks,
+   a JSON line per run). Overhead = its wall time / the bare loop's - 1; also the time
+   outside ``solve`` in the worker (the records' ``overhead_s``) against the time inside.
+3. ``run_benchmark(jobs=2)``: wall time and speed-up over the bare loop.
+4. ``write_report`` with and without plots (not part of the run loop: it reads the JSON lines
+   once at the end, or on ``vfopt report``).
+5. Memory: this (parent) process's peak RSS at the start, after the bare loop (which solved
+   in this process) and after the benchmarks, and each worker's peak over its runs (first and
+   last run): flat means results are not accumulated.
+
+Every time is ``time.perf_counter`` wall time; the first line prints the load average, since
+other processes on a shared machine make the parallel numbers noisy.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import resource
+import shutil
+import statistics
+import sys
+import tempfile
+import time
+from collections import defaultdict
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parent.parent
+if str(REPO) not in sys.path:  # run as a script from anywhere, without installing
+    sys.path.insert(0, str(REPO))
+
+from vfopt.bench.config import load_cases, parse_solvers  # noqa: E402
+from vfopt.bench.report import write_report  # noqa: E402
+from vfopt.bench.runner import BenchConfig, enumerate_tasks, run_benchmark  # noqa: E402
+from vfopt.bench.store import ResultStore  # noqa: E402
+from vfopt.planning.base import Budget  # noqa: E402
+
+
+def rss_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--problems", nargs="+", default=["problems/random100.toml"])
+    parser.add_argument("--solvers", default="astar,astar-smooth,wastar,wastar-smooth")
+    parser.add_argument("--runs", type=int, default=1)
+    parser.add_argument("--time-limit", type=float, default=10.0)
+    args = parser.parse_args()
+
+    print(f"load average {os.getloadavg()[0]:.2f} {os.getloadavg()[1]:.2f}; {os.cpu_count()} CPUs")
+    cases, failures = load_cases(args.problems)
+    for failure in failures:
+        print(f"skipped {failure.problem_file}: {failure.reason}")
+    solvers = parse_solvers(args.solvers)
+    config = BenchConfig(runs=args.runs, time_limit_s=args.time_limit, jobs=1)
+    tasks = enumerate_tasks(cases, solvers, config)
+    print(f"{len(tasks)} runs: {len(cases)} problems x {len(solvers)} solvers x {args.runs}")
+    rss_start = rss_mb()
+
+    planners = {s.label: s.create(0) for s in solvers}
+    started = time.perf_counter()
+    for task in tasks:
+        planner = planners[task.solver.label]
+        if task.solver.seeded and hasattr(planner, "reseeded"):
+            planner = planner.reseeded(task.key.seed)
+        planner.solve(task.problem, Budget(time_s=args.time_limit))
+    bare_s = time.perf_counter() - started
+    rss_bare = rss_mb()
+    print(f"\n1. bare loop (this process)        {bare_s:8.2f} s")
+
+    tmp = Path(tempfile.mkdtemp(prefix="vfopt-overhead-"))
+    try:
+        results = {}
+        rss_after: dict[int, float] = {}
+        for jobs in (1, 2):
+            out = tmp / f"jobs{jobs}"
+            outcome = run_benchmark(cases, solvers, out, BenchConfig(runs=args.runs, time_limit_s=args.time_limit,
+                                                                     jobs=jobs), progress=False)
+            records = list(ResultStore(outcome.results_path).records())
+            solve = sum(r.time_s or 0.0 for r in records)
+            inside = sum(r.overhead_s or 0.0 for r in records)
+            results[jobs] = (outcome, records, solve, inside)
+            del records
+            rss_after[jobs] = rss_mb()
+        outcome, records, solve, inside = results[1]
+        print(f"2. run_benchmark(jobs=1)           {outcome.wall_s:8.2f} s   vs bare loop "
+              f"{100 * (outcome.wall_s / bare_s - 1):+.1f} % (solver times vary between processes too)")
+        print(f"   harness time: wall - time inside solve = {outcome.wall_s - solve:.3f} s = "
+              f"{100 * (outcome.wall_s - solve) / solve:.2f} % of the solvers' time (pool start-up, IPC, writes)")
+        chunk = outcome.worker_s - outcome.solve_s
+        print(f"   time inside solve (sum)         {solve:8.2f} s   worker time outside solve "
+              f"{inside:.3f} s = {100 * inside / solve:.2f} % of it; chunk time outside solve "
+              f"{chunk:.3f} s = {100 * chunk / solve:.2f} %")
+        overheads = sorted(r.overhead_s or 0.0 for r in records)
+        print(f"   per-run overhead_s              median {1e6 * statistics.median(overheads):.0f} us, "
+              f"max {1e3 * overheads[-1]:.2f} ms")
+        outcome2, records2, solve2, _ = results[2]
+        print(f"3. run_benchmark(jobs=2)           {outcome2.wall_s:8.2f} s   speed-up over bare "
+              f"{bare_s / outcome2.wall_s:.2f}x; solve times summed {solve2:.2f} s (jobs=1: {solve:.2f} s)")
+
+        out = tmp / "jobs2"
+        started = time.perf_counter()
+        write_report(out, plots=False)
+        no_plots = time.perf_counter() - started
+        started = time.perf_counter()
+        write_report(out, plots=True)
+        with_plots = time.perf_counter() - started
+        print(f"4. write_report                    {no_plots:8.2f} s without plots, {with_plots:.2f} s with plots")
+
+        by_pid: dict[int, list[float]] = defaultdict(list)
+        for r in records2:  # file order = finishing order
+            if r.pid is not None and r.peak_rss_mb is not None:
+                by_pid[r.pid].append(r.peak_rss_mb)
+        workers = ", ".join(f"{v[0]:.1f} -> {v[-1]:.1f} MB over {len(v)} runs" for v in by_pid.values())
+        print(f"5. memory: parent peak RSS {rss_start:.1f} MB at start, {rss_bare:.1f} after the bare loop, "
+              f"{rss_after[1]:.1f} after jobs=1, {rss_after[2]:.1f} after jobs=2, {rss_mb():.1f} after the "
+              f"reports (matplotlib); worker peaks {workers}")
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
