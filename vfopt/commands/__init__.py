@@ -11,4 +11,5 @@ COMMAND_MODULES = (
     "vfopt.commands.refine",
     "vfopt.commands.bench",
     "vfopt.commands.report",
+    "vfopt.commands.run",
 )

@@ -1,0 +1,168 @@
+"""Execution benchmark: controller steps, detection, rendering, the plant. Measures, never asserts.
+
+Run from the repository root::
+
+    .venv/bin/python benchmarks/control.py [--repeats 15] [--frames 60]
+
+1. Controller step: the issue's budget is 1 ms per step, so that the loop runs at the
+   camera's 30 frames/s with room to spare. Each method (IBVS, hybrid, feedforward) runs
+   Fig. 5 and the five Table II task 3 problems on the simulator (rendered camera, ArUco
+   detection); every (state, feedback) the controller saw is kept, and each step is then
+   timed again ``--repeats`` times with the garbage collector off (median of the repeats).
+   "decision" steps are those that take a fresh measurement and choose the next move (the
+   IBVS law, the slide selection); the others only advance a motion or wait for a frame.
+2. Detection of one 640x480 frame (noise 2, blur 0.7, as the simulator renders them) with
+   :class:`vfopt.vision.detect.MarkerDetector`, and the rendering itself, over ``--frames``
+   frames of configurations along a run (the issue's budget for detection: 2 ms).
+3. One plant step (1/30 s) of :class:`vfopt.sim.SimHand` without a camera.
+
+Times are ``time.perf_counter`` wall times in this process; the first line prints the load
+average, since other processes on the machine inflate single times.
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import os
+import statistics
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+REPO = Path(__file__).resolve().parent.parent
+if str(REPO) not in sys.path:  # run as a script from anywhere, without installing
+    sys.path.insert(0, str(REPO))
+
+import numpy as np  # noqa: E402
+
+from vfopt.backends import SAFE, Command  # noqa: E402
+from vfopt.control import make_controller  # noqa: E402
+from vfopt.control.base import Feedback  # noqa: E402
+from vfopt.execution import run  # noqa: E402
+from vfopt.planning.registry import REGISTRY  # noqa: E402
+from vfopt.problem import Problem, load_problem, load_problems  # noqa: E402
+from vfopt.sim import CameraSettings, Faults, SimHand  # noqa: E402
+
+
+class Recorder:
+    """Wraps a controller and keeps every (state, feedback) it is stepped with."""
+
+    def __init__(self, controller: Any) -> None:
+        self.controller = controller
+        self.name = controller.name
+        self.calls: list[tuple[Any, Feedback, bool]] = []
+
+    def start(self, feedback: Feedback) -> Any:
+        return self.controller.start(feedback)
+
+    def step(self, state: Any, feedback: Feedback) -> Any:
+        out = self.controller.step(state, feedback)
+        decided = getattr(out.state, "iteration", 0) != getattr(state, "iteration", 0)
+        self.calls.append((state, feedback, decided))
+        return out
+
+
+def time_steps(recorder: Recorder, repeats: int) -> tuple[list[float], list[float]]:
+    """Median times of every recorded step, split into (decision steps, the others)."""
+    decisions, others = [], []
+    gc.disable()
+    try:
+        for state, feedback, decided in recorder.calls:
+            samples = []
+            for _ in range(repeats):
+                started = time.perf_counter()
+                recorder.controller.step(state, feedback)
+                samples.append(time.perf_counter() - started)
+            (decisions if decided else others).append(statistics.median(samples))
+    finally:
+        gc.enable()
+    return decisions, others
+
+
+def describe(times: list[float]) -> str:
+    if not times:
+        return "none"
+    a = np.array(times) * 1e3
+    return (f"n {len(a):5d}  median {np.median(a):6.3f} ms  p95 {np.percentile(a, 95):6.3f} ms  "
+            f"max {a.max():6.3f} ms")
+
+
+def controller_section(problems: list[Problem], repeats: int) -> None:
+    print("1. Controller step (median of repeats per recorded step)")
+    planner = REGISTRY.create("wastar-smooth", epsilon=2.0, beta=0.1)
+    for method in ("ibvs", "hybrid", "feedforward"):
+        decisions: list[float] = []
+        others: list[float] = []
+        for i, problem in enumerate(problems):
+            plan = None if method == "ibvs" else planner.solve(problem)
+            recorder = Recorder(make_controller(method, problem, plan=plan))
+            run(recorder, SimHand(problem, Faults(), CameraSettings()), problem, seed=10 + i)
+            d, o = time_steps(recorder, repeats)
+            decisions += d
+            others += o
+        print(f"   {method:12} decision steps  {describe(decisions)}")
+        print(f"   {'':12} other steps     {describe(others)}")
+
+
+def vision_section(problem: Problem, frames: int) -> None:
+    from vfopt.vision import Camera, MarkerDetector, MarkerLayout, RenderOptions, render
+
+    print(f"2. Vision, {frames} frames of a Fig. 5 run (640x480, noise 2, blur 0.7)")
+    plan = REGISTRY.create("wastar-smooth", epsilon=2.0, beta=0.1).solve(problem)
+    configs = [w.configuration for w in plan.waypoints]
+    picks = [configs[i] for i in np.linspace(0, len(configs) - 1, frames).round().astype(int)]
+    camera, layout = Camera(), MarkerLayout()
+    options = RenderOptions(noise_std=2.0, blur_px=0.7)
+    detector = MarkerDetector(camera, layout)
+    rng = np.random.default_rng(0)
+    images, render_times, detect_times, errors = [], [], [], []
+    for c in picks:
+        started = time.perf_counter()
+        image = render(camera, layout, problem.true_model.hand, problem.true_model.obj, c.theta_left_rad,
+                       c.theta_right_rad, c.object, options, rng)
+        render_times.append(time.perf_counter() - started)
+        images.append(image)
+    for image, c in zip(images, picks):
+        started = time.perf_counter()
+        found = detector.detect(image)
+        detect_times.append(time.perf_counter() - started)
+        if found is not None:
+            errors.append(found.pose.distance_to(c.object))
+    print(f"   render   {describe(render_times)}")
+    print(f"   detect   {describe(detect_times)}")
+    if errors:
+        print(f"   detected {len(errors)} of {len(picks)}; position error median {np.median(errors) * 1e3:.3f} mm, "
+              f"max {max(errors) * 1e3:.3f} mm")
+
+
+def plant_section(problem: Problem, steps: int = 600) -> None:
+    print("3. Plant step (1/30 s, no camera)")
+    times = []
+    with SimHand(problem, Faults()) as hand:
+        hand.reset(0)
+        for _ in range(steps):
+            started = time.perf_counter()
+            hand.step(SAFE if len(times) % 2 else Command(), 1 / 30)
+            times.append(time.perf_counter() - started)
+    print(f"   step     {describe(times)}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--repeats", type=int, default=15, help="timed repeats of each recorded step (default 15)")
+    parser.add_argument("--frames", type=int, default=60, help="frames rendered and detected (default 60)")
+    args = parser.parse_args(argv)
+    load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
+    print(f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}; python {sys.version.split()[0]}")
+    fig5 = load_problem(REPO / "problems" / "fig5.toml")
+    problems = [fig5, *load_problems(REPO / "problems" / "table2_task3.toml")]
+    controller_section(problems, args.repeats)
+    vision_section(fig5, args.frames)
+    plant_section(fig5)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

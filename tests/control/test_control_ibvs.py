@@ -1,0 +1,196 @@
+"""IBVS (vfopt/control/ibvs.py): the law, the slide selection, the servo's endings."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from standin_perception import no_render, truth
+
+from vfopt.backends import Command, Finger, Observation
+from vfopt.control.base import Feedback, Verdict
+from vfopt.control.ibvs import (
+    Ibvs,
+    IbvsParams,
+    Phase,
+    quarter_turns_from,
+    select_slide,
+    staging_states,
+    velocity_reference,
+)
+from vfopt.execution import RunStatus, run
+from vfopt.model import Action, FingerState, KinematicModel, Mode, ObjectPose, kinematics
+from vfopt.model.roll import roll_feasible
+from vfopt.problem import load_problem, load_problems
+from vfopt.sim import CameraSettings, Faults, SimHand
+from vfopt.vision import Camera, interaction_matrix
+
+MODEL = KinematicModel()
+FIG5 = load_problem("problems/fig5.toml")
+STATE = FingerState(0.09, 0.10, 0)
+
+
+def test_velocity_reference_is_minus_lambda_pinv_l_e() -> None:
+    camera = Camera()
+    L = interaction_matrix(camera)
+    e = np.array([12.0, -7.0, 0.05])
+    v = velocity_reference(L, e, 0.5)
+    assert np.allclose(v, -0.5 * np.linalg.pinv(L) @ e)
+    assert np.allclose(L @ v, -0.5 * e)  # the features move back along the error
+
+
+def sliding_velocity(mode: Mode, state: FingerState, delta: float) -> np.ndarray:
+    """(dx, dy) of the object for a slide of ``delta`` on ``mode`` (finite difference of the chain)."""
+    if mode is Mode.SLIDE_RIGHT:
+        moved = FingerState(state.d_left_m, state.d_right_m + delta, state.quarter_turns)
+    else:
+        moved = FingerState(state.d_left_m + delta, state.d_right_m, state.quarter_turns)
+    a, b = MODEL.configuration(state, mode).object, MODEL.configuration(moved, mode).object
+    return np.array([b.x_m - a.x_m, b.y_m - a.y_m])
+
+
+@pytest.mark.parametrize(("mode", "sign", "action"), [
+    (Mode.SLIDE_RIGHT, 1, Action.RIGHT_SLIDE_UP), (Mode.SLIDE_RIGHT, -1, Action.RIGHT_SLIDE_DOWN),
+    (Mode.SLIDE_LEFT, 1, Action.LEFT_SLIDE_UP), (Mode.SLIDE_LEFT, -1, Action.LEFT_SLIDE_DOWN),
+])
+def test_the_slide_whose_predicted_velocity_is_closest_to_v_ref_wins(mode: Mode, sign: int, action: Action) -> None:
+    """``v_ref`` is what the slide itself must do (the servo takes the re-seat jump out first)."""
+    seat = Mode.SLIDE_RIGHT
+    v_ref = sliding_velocity(mode, STATE, sign * 0.001)  # exactly what that slide does
+    for rule in ("paper", "decompose"):
+        choice = select_slide(MODEL, STATE, seat, v_ref, rule=rule)
+        assert choice is not None and choice.mode is mode and choice.action is action
+        assert choice.driver is {Action.RIGHT_SLIDE_UP: Finger.LEFT, Action.RIGHT_SLIDE_DOWN: Finger.RIGHT,
+                                 Action.LEFT_SLIDE_UP: Finger.RIGHT, Action.LEFT_SLIDE_DOWN: Finger.LEFT}[action]
+        sliding = choice.predicted_velocity - choice.jump
+        assert np.allclose(sliding, v_ref, rtol=0.05, atol=2e-5)  # a linearised prediction of a 1 mm slide
+        d = choice.target.d_right_m - STATE.d_right_m if mode is Mode.SLIDE_RIGHT else (
+            choice.target.d_left_m - STATE.d_left_m)
+        assert d == pytest.approx(sign * 0.001, rel=0.05)
+
+
+def test_the_prediction_uses_the_models_jacobian() -> None:
+    """J theta_dot of the chosen slide agrees with the chain's finite difference (object_jacobian)."""
+    for mode in (Mode.SLIDE_RIGHT, Mode.SLIDE_LEFT):
+        sol = MODEL.chain(STATE, mode)
+        jac = kinematics.object_jacobian(MODEL.hand, MODEL.obj, mode, sol, STATE.d_left_m, STATE.d_right_m, 0)[:2]
+        h = 1e-6
+        stick = (lambda s: float(s.theta_left)) if mode is Mode.SLIDE_RIGHT else (lambda s: float(s.theta_right))
+        moved = (FingerState(STATE.d_left_m, STATE.d_right_m + h, 0) if mode is Mode.SLIDE_RIGHT
+                 else FingerState(STATE.d_left_m + h, STATE.d_right_m, 0))
+        dtheta = stick(MODEL.chain(moved, mode)) - stick(sol)
+        assert np.allclose(jac * dtheta, sliding_velocity(mode, STATE, h), atol=1e-10)
+
+
+def test_a_slide_never_leaves_the_believed_workspace() -> None:
+    edge = FingerState(0.09, 0.1295, 0)
+    choice = select_slide(MODEL, edge, Mode.SLIDE_RIGHT, np.array([-0.02, 0.02]), modes=(Mode.SLIDE_RIGHT,))
+    if choice is not None:
+        assert MODEL.is_feasible(choice.target, Mode.SLIDE_RIGHT)
+        assert choice.target.d_right_m <= MODEL.hand.travel_max_m
+
+
+def test_the_label_comes_from_the_yaw_relative_to_the_sticking_finger() -> None:
+    for k in range(4):
+        config = MODEL.configuration(FingerState(0.09, 0.10, k), Mode.SLIDE_RIGHT)
+        assert quarter_turns_from(config.object.yaw_rad, config.theta_left_rad) == k
+
+
+def test_staging_states_are_deep_inside_the_roll_region() -> None:
+    states = staging_states(MODEL, True, 0, 0.003, 0.002)
+    assert len(states) > 0
+    assert roll_feasible(MODEL.hand, MODEL.obj, True, states[:, 0], states[:, 1], 0).all()
+    assert roll_feasible(MODEL.hand, MODEL.obj, True, states[:, 0] + 0.003, states[:, 1], 0).all()
+    assert (states[:, 1] - states[:, 0]).min() > 0.02  # a CCW roll fits where the fingers lean far left
+
+
+def test_a_step_is_pure(monkeypatch: pytest.MonkeyPatch) -> None:
+    no_render(monkeypatch)
+    ibvs = Ibvs.for_problem(FIG5)
+    with SimHand(FIG5, Faults.none(), CameraSettings(drop_rate=0.0)) as hand:
+        obs = hand.reset(0)
+        obs = hand.step(Command(capture=True), 0.2)
+        feedback = Feedback(obs, truth(hand, 0.0)(obs))
+        state = ibvs.start(feedback)
+        first = ibvs.step(state, feedback)
+        second = ibvs.step(state, feedback)
+    assert first.command == second.command and first.state == second.state
+    assert state.phase is Phase.MEASURE and first.state.phase is Phase.MOVE
+
+
+@pytest.mark.parametrize(("path", "case"), [("problems/fig5.toml", 0), ("problems/table2_task3.toml", 2)])
+def test_ibvs_reaches_the_goal_on_the_simulator(path: str, case: int, monkeypatch: pytest.MonkeyPatch) -> None:
+    no_render(monkeypatch)
+    problem = load_problems(path)[case]
+    hand = SimHand(problem, Faults(), CameraSettings())
+    result = run(Ibvs.for_problem(problem), hand, problem, seed=1, perceive=truth(hand))
+    assert result.status is RunStatus.REACHED, result.message
+    assert result.metrics.position_error_m <= 0.001
+    assert result.metrics.switches >= 1
+
+
+def test_no_marker_ends_the_run_as_lost_marker(monkeypatch: pytest.MonkeyPatch) -> None:
+    no_render(monkeypatch)
+    hand = SimHand(FIG5, Faults(), CameraSettings())
+    result = run(Ibvs.for_problem(FIG5), hand, FIG5, perceive=lambda obs: None)
+    assert result.status is RunStatus.LOST_MARKER
+    assert "no marker in 15 consecutive frames" in result.message
+    assert result.metrics.time_s < 5.0 and len(result.samples) > 10
+
+
+def test_no_frames_at_all_end_the_run_as_lost_marker() -> None:
+    hand = SimHand(FIG5, Faults())  # no camera
+    result = run(Ibvs.for_problem(FIG5), hand, FIG5, perceive=lambda obs: None)
+    assert result.status is RunStatus.LOST_MARKER and "no camera frame for 2 s" in result.message
+
+
+def test_a_goal_out_of_reach_within_the_caps_is_not_reached(monkeypatch: pytest.MonkeyPatch) -> None:
+    no_render(monkeypatch)
+    hand = SimHand(FIG5, Faults(), CameraSettings())
+    ibvs = Ibvs.for_problem(FIG5, IbvsParams(max_iterations=3))
+    result = run(ibvs, hand, FIG5, perceive=truth(hand))
+    assert result.status is RunStatus.NOT_REACHED and "iteration cap of 3" in result.message
+
+
+class _StuckHand:
+    """A simulated hand whose motors ignore every command (they only hold): nothing ever moves."""
+
+    def __init__(self, hand: SimHand) -> None:
+        self.hand, self.name, self.deterministic = hand, "stuck", True
+
+    def open(self) -> None:
+        self.hand.open()
+
+    def close(self) -> None:
+        self.hand.close()
+
+    def __enter__(self) -> _StuckHand:
+        self.hand.open()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.hand.close()
+
+    def reset(self, seed: int | None = None) -> Observation:
+        return self.hand.reset(seed)
+
+    def step(self, command: Command, duration_s: float) -> Observation:
+        return self.hand.step(Command(*command.friction, capture=command.capture), duration_s)
+
+    def true_pose(self) -> ObjectPose:
+        return self.hand.true_pose()
+
+
+def test_no_progress_ends_the_run_as_stalled(monkeypatch: pytest.MonkeyPatch) -> None:
+    no_render(monkeypatch)
+    sim = SimHand(FIG5, Faults(), CameraSettings())
+    ibvs = Ibvs.for_problem(FIG5, IbvsParams(stall_iterations=4))
+    result = run(ibvs, _StuckHand(sim), FIG5, perceive=truth(sim))
+    assert result.status is RunStatus.STALLED and "no progress toward the goal over 4 iterations" in result.message
+    assert result.samples[-1].theta_left_rad == pytest.approx(result.samples[0].theta_left_rad, abs=0.1)
+
+
+def test_verdicts_say_whether_they_end_the_run() -> None:
+    assert not Verdict.CONTINUE.final and Verdict.REACHED.final and Verdict.LOST_MARKER.final
+    assert math.isfinite(IbvsParams().gain)

@@ -1,0 +1,86 @@
+"""Motion primitives (vfopt/control/motion.py): friction sequencing, drivers, move completion."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from vfopt.backends import Drive, Finger, Observation
+from vfopt.control.motion import Motion, MotionSettings, Stage, advance, begin, driver_of, friction_step, slide_action
+from vfopt.model import Action, HandGeometry, Mode
+from vfopt.model.state import Friction
+
+HL, LH, HH = (Friction.HIGH, Friction.LOW), (Friction.LOW, Friction.HIGH), (Friction.HIGH, Friction.HIGH)
+HAND = HandGeometry()
+SETTINGS = MotionSettings()
+
+
+def obs(t: float, friction: tuple[Friction, Friction], left: float = 1.5, right: float = 1.6,
+        moving_left: bool = False, moving_right: bool = False) -> Observation:
+    return Observation(t, left, right, friction[0], friction[1], moving_left, moving_right)
+
+
+def test_each_action_is_driven_by_the_finger_that_opens() -> None:
+    assert driver_of(Action.RIGHT_SLIDE_UP) is Finger.LEFT
+    assert driver_of(Action.RIGHT_SLIDE_DOWN) is Finger.RIGHT
+    assert driver_of(Action.LEFT_SLIDE_UP) is Finger.RIGHT
+    assert driver_of(Action.LEFT_SLIDE_DOWN) is Finger.LEFT
+    assert driver_of(Action.ROTATE_CCW) is Finger.RIGHT
+    assert driver_of(Action.ROTATE_CW) is Finger.LEFT
+    assert slide_action(Mode.SLIDE_RIGHT, 0.01) is Action.RIGHT_SLIDE_UP
+    assert slide_action(Mode.SLIDE_LEFT, -0.01) is Action.LEFT_SLIDE_DOWN
+
+
+def test_changing_the_held_finger_goes_through_high_high() -> None:
+    assert friction_step(HL, LH) == HH
+    assert friction_step(HH, LH) == LH
+    assert friction_step(HL, HH) == HH
+    progress = begin(Motion(Mode.SLIDE_LEFT, Finger.RIGHT, delta_rad=-0.1), HL)
+    command, progress = advance(progress, obs(0.0, HL), HAND, SETTINGS)
+    assert command.friction == HH and command.left.drive is Drive.HOLD and command.right.drive is Drive.HOLD
+    command, progress = advance(progress, obs(0.1, HL), HAND, SETTINGS)  # still switching: wait
+    assert command.friction == HH
+    command, progress = advance(progress, obs(0.5, HH), HAND, SETTINGS)
+    assert command.friction == LH and progress.stage is Stage.FRICTION
+    command, progress = advance(progress, obs(1.0, LH), HAND, SETTINGS)  # reported: dwell first
+    assert command.right.drive is Drive.HOLD
+    command, progress = advance(progress, obs(1.0 + SETTINGS.switch_dwell_s, LH, right=1.6), HAND, SETTINGS)
+    assert progress.stage is Stage.MOVE
+    assert command.right.drive is Drive.POSITION and command.right.target_rad == pytest.approx(1.5)
+    assert command.left.drive is Drive.SQUEEZE
+
+
+def test_a_move_ends_at_its_target_or_when_the_driver_stops_short() -> None:
+    motion = Motion(Mode.SLIDE_RIGHT, Finger.LEFT, target_rad=1.7)
+    progress = begin(motion, HL)
+    _, progress = advance(progress, obs(0.0, HL), HAND, SETTINGS)
+    assert progress.stage is Stage.MOVE  # no switch needed, no dwell
+    _, progress = advance(progress, obs(0.1, HL, left=1.6, moving_left=True), HAND, SETTINGS)
+    assert not progress.done
+    _, progress = advance(progress, obs(0.2, HL, left=1.7), HAND, SETTINGS)
+    assert progress.done and not progress.blocked
+    blocked = begin(motion, HL)
+    _, blocked = advance(blocked, obs(0.0, HL), HAND, SETTINGS)
+    _, blocked = advance(blocked, obs(0.1, HL, left=1.6), HAND, SETTINGS)
+    assert not blocked.done
+    _, blocked = advance(blocked, obs(0.1 + SETTINGS.still_s, HL, left=1.6), HAND, SETTINGS)
+    assert blocked.done and blocked.blocked
+
+
+def test_targets_stay_inside_the_joint_limits() -> None:
+    progress = begin(Motion(Mode.SLIDE_RIGHT, Finger.LEFT, target_rad=math.pi), HL)
+    command, _ = advance(progress, obs(0.0, HL), HAND, SETTINGS)
+    assert command.left.target_rad == pytest.approx(HAND.left_range.max_rad - SETTINGS.joint_margin_rad)
+
+
+def test_a_roll_first_seats_the_object_on_its_pad() -> None:
+    progress = begin(Motion(Mode.ROTATE, Finger.RIGHT, delta_rad=-1.0, seat=Mode.SLIDE_RIGHT), LH)
+    command, progress = advance(progress, obs(0.0, LH), HAND, SETTINGS)
+    assert command.friction == HH and progress.stage is Stage.SEAT
+    command, progress = advance(progress, obs(0.5, HH), HAND, SETTINGS)
+    assert command.friction == HL
+    command, progress = advance(progress, obs(1.0, HL), HAND, SETTINGS)
+    _, progress = advance(progress, obs(1.2, HL), HAND, SETTINGS)
+    command, progress = advance(progress, obs(1.3, HL), HAND, SETTINGS)
+    assert command.friction == HH  # now the roll's own friction

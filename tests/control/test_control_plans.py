@@ -1,0 +1,90 @@
+"""Feedforward and hybrid (vfopt/control/feedforward.py, hybrid.py, segments.py)."""
+
+from __future__ import annotations
+
+import pytest
+from standin_perception import no_render, truth
+
+import vfopt
+from vfopt.backends import Finger
+from vfopt.control import ControllerKind, make_controller
+from vfopt.control.feedforward import Feedforward
+from vfopt.control.hybrid import Hybrid
+from vfopt.control.segments import plan_segments, trajectory_segments
+from vfopt.errors import ConfigError
+from vfopt.execution import RunStatus, run
+from vfopt.model import Action, Mode
+from vfopt.problem import load_problem, load_problems
+from vfopt.sim import CameraSettings, Faults, SimHand
+
+FIG4 = load_problem("problems/fig4.toml")
+FIG5 = load_problem("problems/fig5.toml")
+
+
+@pytest.fixture(scope="module")
+def fig4_plan() -> vfopt.PlanResult:
+    return vfopt.plan(FIG4, epsilon=2.0, beta=0.1)
+
+
+def test_plan_segments_are_runs_of_one_action_with_the_right_driver(fig4_plan: vfopt.PlanResult) -> None:
+    segments = plan_segments(fig4_plan, FIG4.model)
+    actions = [s.action for s in segments]
+    assert len(segments) == fig4_plan.metrics.switches + 1
+    assert Action.ROTATE_CCW in actions
+    for s in segments:
+        assert s.driver is {Action.RIGHT_SLIDE_UP: Finger.LEFT, Action.LEFT_SLIDE_UP: Finger.RIGHT,
+                            Action.ROTATE_CCW: Finger.RIGHT}.get(s.action, s.driver)
+        assert FIG4.model.is_feasible(s.start.state, s.seat)
+    assert segments[-1].end.state == FIG4.goal
+
+
+def test_trajectory_segments_follow_the_modes(fig4_plan: vfopt.PlanResult) -> None:
+    pytest.importorskip("vfopt.optimize.timing")
+    from vfopt.optimize.timing import time_parametrize
+
+    trajectory = time_parametrize(FIG4, fig4_plan)
+    segments = trajectory_segments(trajectory, FIG4.model)
+    assert [s.action for s in segments] == [s.action for s in plan_segments(fig4_plan, FIG4.model)]
+    assert all(s.via and s.via[-1][0] > 0 for s in segments if not s.is_roll)
+
+
+@pytest.mark.parametrize("source", ["plan", "trajectory"])
+def test_feedforward_on_an_ideal_hand_ends_exactly_at_the_goal(source: str, fig4_plan: vfopt.PlanResult) -> None:
+    if source == "plan":
+        controller = Feedforward.from_plan(fig4_plan, FIG4)
+    else:
+        pytest.importorskip("vfopt.optimize.timing")
+        from vfopt.optimize.timing import time_parametrize
+
+        controller = Feedforward.from_trajectory(time_parametrize(FIG4, fig4_plan), FIG4)
+    result = run(controller, SimHand(FIG4, Faults.none()), FIG4)
+    assert result.status is RunStatus.REACHED, result.message
+    assert result.metrics.position_error_m < 1e-6
+    assert result.metrics.switches == fig4_plan.metrics.switches + 1  # and the final re-seat onto the goal's chain
+
+
+def test_feedforward_has_no_feedback_so_slip_and_a_wrong_model_show() -> None:
+    problem = load_problems("problems/table2_task3.toml")[2]
+    plan = vfopt.plan(problem, epsilon=2.0, beta=0.1)
+    result = run(make_controller("feedforward", problem, plan=plan), SimHand(problem, Faults()), problem, seed=3)
+    assert result.metrics.position_error_m > 0.002
+
+
+def test_hybrid_reaches_the_goal_with_the_model_error(monkeypatch: pytest.MonkeyPatch) -> None:
+    no_render(monkeypatch)
+    problem = load_problems("problems/table2_task3.toml")[2]
+    plan = vfopt.plan(problem, epsilon=2.0, beta=0.1)
+    hand = SimHand(problem, Faults(), CameraSettings())
+    result = run(Hybrid.from_plan(plan, problem), hand, problem, seed=3, perceive=truth(hand))
+    assert result.status is RunStatus.REACHED, result.message
+    assert result.metrics.position_error_m <= 0.001
+    assert plan.metrics.switches <= result.metrics.switches <= plan.metrics.switches + 6
+
+
+def test_make_controller_needs_a_plan_for_feedforward_and_hybrid() -> None:
+    with pytest.raises(ConfigError, match="expected a plan or a trajectory"):
+        make_controller(ControllerKind.HYBRID, FIG5)
+    with pytest.raises(ConfigError, match="expected a controller among"):
+        make_controller("pid", FIG5)
+    assert make_controller("ibvs", FIG5).name == "ibvs"
+    assert Mode.SLIDE_RIGHT.friction != Mode.SLIDE_LEFT.friction

@@ -1,0 +1,73 @@
+"""The conformance test every Hand backend must pass (vfopt.backends.check_hand).
+
+Add a backend here (a factory building it unopened) and it is checked like the others.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import pytest
+
+from vfopt.backends import Command, FingerCommand, Hand, Observation, check_hand
+from vfopt.model.state import Friction
+from vfopt.problem import Problem, load_problem, load_problems
+from vfopt.sim import CameraSettings, Faults, SimHand
+from vfopt.vision import available as vision_available
+
+FIG5 = load_problem("problems/fig5.toml")
+
+BACKENDS: dict[str, Callable[[], Hand]] = {
+    "sim-ideal": lambda: SimHand(FIG5, Faults.none()),
+    "sim-default-faults": lambda: SimHand(FIG5, Faults()),
+    "sim-task3-model-error": lambda: SimHand(load_problem_case("problems/table2_task3.toml", 0), Faults()),
+}
+if vision_available() is None:
+    BACKENDS["sim-camera"] = lambda: SimHand(FIG5, Faults(), CameraSettings())
+
+
+def load_problem_case(path: str, case: int) -> Problem:
+    return load_problems(path)[case]
+
+
+@pytest.mark.parametrize("name", sorted(BACKENDS))
+def test_backend_conforms(name: str) -> None:
+    assert check_hand(BACKENDS[name], seed=4) == []
+
+
+class _Broken:
+    """A backend that forgets the rules: it never raises and reports low friction at reset."""
+
+    name = "broken"
+    deterministic = False
+
+    def open(self) -> None: ...
+
+    def close(self) -> None: ...
+
+    def __enter__(self) -> _Broken:
+        return self
+
+    def __exit__(self, *exc: object) -> None: ...
+
+    def reset(self, seed: int | None = None) -> Observation:
+        return Observation(0.0, 1.5, 1.6, Friction.LOW, Friction.HIGH)
+
+    def step(self, command: Command, duration_s: float) -> Observation:
+        return Observation(0.0, 1.5, 1.6, Friction.LOW, Friction.HIGH)
+
+
+def test_the_checker_reports_what_a_broken_backend_gets_wrong() -> None:
+    failures = check_hand(_Broken)
+    text = "\n".join(failures)
+    assert "step before open/reset did not raise" in text
+    assert "expected both surfaces high" in text
+    assert "did not raise ConfigError" in text
+    assert "expected the clock to advance" in text
+
+
+def test_finger_commands_check_their_values() -> None:
+    with pytest.raises(ValueError, match="finite target"):
+        FingerCommand(FingerCommand.position(1.0).drive)
+    with pytest.raises(ValueError, match="current"):
+        FingerCommand.squeeze(-1.0)

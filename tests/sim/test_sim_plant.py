@@ -1,0 +1,236 @@
+"""The simulated plant: the true closed chain, its modes and its faults (vfopt/sim/plant.py, hand.py)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from vfopt.backends import SAFE, Command, Fault, FingerCommand, Observation
+from vfopt.errors import ConfigError, VfoptError
+from vfopt.model import FingerState, KinematicModel, Mode, Rectangle
+from vfopt.model.contact import pad_gaps
+from vfopt.model.state import Friction
+from vfopt.problem import Problem
+from vfopt.sim import Faults, SimHand
+
+DT = 1.0 / 30.0
+HL, LH, HH = (Friction.HIGH, Friction.LOW), (Friction.LOW, Friction.HIGH), (Friction.HIGH, Friction.HIGH)
+IDEAL = Faults.none()
+
+
+START = FingerState(0.09, 0.10, 0)
+
+
+def problem(start: FingerState = START, true_side: float = 0.025) -> Problem:
+    true = KinematicModel(obj=Rectangle.square(true_side))
+    return Problem(start, FingerState(0.12, 0.12, 0), model=KinematicModel(), true_model=true)
+
+
+def switch(hand: SimHand, friction: tuple[Friction, Friction], limit_s: float = 3.0) -> Observation:
+    command = Command(*friction)
+    obs = hand.step(command, DT)
+    waited = DT
+    while obs.friction != friction and waited < limit_s:
+        obs = hand.step(command, DT)
+        waited += DT
+    assert obs.friction == friction
+    return hand.step(command, 0.2)  # let the servos finish (jitter)
+
+
+def drive(hand: SimHand, friction: tuple[Friction, Friction], left: FingerCommand, right: FingerCommand,
+          seconds: float = 3.0) -> Observation:
+    command = Command(*friction, left, right)
+    obs = hand.step(command, DT)
+    for _ in range(round(seconds / DT)):
+        obs = hand.step(command, DT)
+        if obs.fault is not None or not (obs.moving_left or obs.moving_right):
+            break
+    return obs
+
+
+def test_slide_on_right_follows_the_true_chain_with_the_left_contact_fixed() -> None:
+    p = problem()
+    with SimHand(p, IDEAL) as hand:
+        hand.reset(0)
+        obs = switch(hand, HL)
+        target = obs.theta_left_rad + math.radians(8)
+        obs = drive(hand, HL, FingerCommand.position(target), FingerCommand.squeeze())
+        plant = hand.true_state()
+        assert obs.fault is None and obs.theta_left_rad == pytest.approx(target, abs=1e-9)
+        assert plant.state.d_left_m == pytest.approx(0.09, abs=1e-12)  # no slip: the sticking contact stays
+        assert plant.state.d_right_m > 0.10 + 0.005  # opening the left slides the object up the right finger
+        config = p.true_model.configuration(plant.state, Mode.SLIDE_RIGHT)
+        assert plant.left.theta_rad == pytest.approx(config.theta_left_rad, abs=1e-9)
+        assert plant.right.theta_rad == pytest.approx(config.theta_right_rad, abs=1e-9)
+        assert hand.true_pose().x_m == pytest.approx(config.object.x_m, abs=1e-12)
+
+
+def test_the_plant_uses_the_true_geometry_not_the_believed_one() -> None:
+    p = problem(true_side=0.025)
+    believed = replace(p, true_model=KinematicModel(obj=Rectangle.square(0.02)))
+    poses = []
+    for q in (p, believed):
+        with SimHand(q, IDEAL) as hand:
+            hand.reset(0)
+            poses.append(hand.true_pose())
+    assert poses[0] == p.true_model.configuration(p.start, Mode.SLIDE_RIGHT).object
+    assert poses[0].distance_to(poses[1]) > 0.001
+
+
+def test_changing_the_held_finger_reseats_the_object_on_the_other_chain() -> None:
+    p = problem()
+    with SimHand(p, IDEAL) as hand:
+        hand.reset(0)
+        switch(hand, HH)
+        switch(hand, LH)
+        plant = hand.true_state()
+        assert plant.seat is Mode.SLIDE_LEFT
+        config = p.true_model.configuration(p.start, Mode.SLIDE_LEFT)
+        assert hand.true_pose().x_m == pytest.approx(config.object.x_m, abs=1e-12)
+        gaps = pad_gaps(p.true_model.hand, p.true_model.obj, plant.left.theta_rad, plant.right.theta_rad,
+                        plant.pose.x_m, plant.pose.y_m, plant.pose.yaw_rad)
+        assert float(gaps.residual("right")) < 1e-9
+
+
+def test_a_direct_swap_of_the_held_finger_and_low_low_are_refused() -> None:
+    with SimHand(problem(), IDEAL) as hand:
+        hand.reset(0)
+        switch(hand, HL)
+        with pytest.raises(ConfigError, match=r"through \{high, high\}"):
+            hand.step(Command(*LH), DT)
+        with pytest.raises(ConfigError, match=r"\{low, low\}"):
+            hand.step(Command(Friction.LOW, Friction.LOW), DT)
+
+
+def test_slip_creeps_the_sticking_contact_by_the_configured_fraction() -> None:
+    faults = replace(IDEAL, slip_bias=0.05)
+    with SimHand(problem(), faults) as hand:
+        hand.reset(0)
+        obs = switch(hand, HL)
+        drive(hand, HL, FingerCommand.position(obs.theta_left_rad + math.radians(8)), FingerCommand.squeeze())
+        plant = hand.true_state()
+    slid = plant.state.d_right_m - 0.10
+    assert plant.state.d_left_m - 0.09 == pytest.approx(0.05 * slid, rel=0.05)
+
+
+def test_moves_fall_short_or_overshoot_by_seed() -> None:
+    faults = replace(IDEAL, step_scale_std=0.05)
+    reached = []
+    for seed in range(6):
+        with SimHand(problem(), faults) as hand:
+            hand.reset(seed)
+            obs = switch(hand, HL)
+            start = obs.theta_left_rad
+            obs = drive(hand, HL, FingerCommand.position(start + math.radians(10)), FingerCommand.squeeze())
+            reached.append((obs.theta_left_rad - start) / math.radians(10))
+    assert max(reached) > 1.0 > min(reached)  # some short, some over
+    assert all(abs(r - 1.0) < 0.25 for r in reached)
+    with SimHand(problem(), faults) as hand:  # the same seed, the same move
+        hand.reset(0)
+        obs = switch(hand, HL)
+        start = obs.theta_left_rad
+        obs = drive(hand, HL, FingerCommand.position(start + math.radians(10)), FingerCommand.squeeze())
+    assert (obs.theta_left_rad - start) / math.radians(10) == pytest.approx(reached[0], abs=1e-12)
+
+
+def test_encoders_are_noisy_and_quantized() -> None:
+    faults = replace(IDEAL, encoder_noise_rad=math.radians(0.05), quantum_rad=2 * math.pi / 4096)
+    with SimHand(problem(), faults) as hand:
+        hand.reset(3)
+        readings = [hand.step(SAFE, DT).theta_left_rad for _ in range(40)]
+        true = hand.true_state().left.theta_rad
+    ticks = np.array(readings) / (2 * math.pi / 4096)
+    assert np.allclose(ticks, np.round(ticks))
+    assert len(set(readings)) > 1
+    assert abs(np.mean(readings) - true) < math.radians(0.05)
+
+
+def test_a_friction_switch_delay_moves_the_finger_under_the_old_friction() -> None:
+    faults = replace(IDEAL, switch_delay_s=0.4)
+    p = problem()
+    with SimHand(p, faults) as hand:
+        hand.reset(0)
+        hand.step(Command(*HL), 1.5)  # long enough for the late servos
+        assert hand.true_state().friction == HL
+        command = Command(*HH)
+        started = hand.step(command, DT).t_s - DT
+        obs = hand.step(command, DT)
+        while obs.friction != HH:
+            obs = hand.step(command, DT)
+        assert hand.true_state().friction == HL  # reported {high, high}, still {high, low} in fact
+        assert obs.t_s - started == pytest.approx(p.limits.friction_switch_s, abs=DT + 1e-9)
+        left = FingerCommand.position(obs.theta_left_rad + math.radians(3))
+        obs = hand.step(Command(*HH, left, FingerCommand.squeeze()), 0.2)
+        assert hand.true_state().state.d_right_m > 0.10  # it slid, which {high, high} would not have allowed
+
+
+def test_a_position_target_beyond_the_joint_limit_stops_the_finger_there_with_a_fault() -> None:
+    p = problem()
+    limit = p.true_model.hand.left_range.max_rad
+    with SimHand(p, IDEAL) as hand:
+        hand.reset(0)
+        switch(hand, HL)
+        obs = drive(hand, HL, FingerCommand.position(limit + 0.3), FingerCommand.squeeze(), seconds=8)
+    assert obs.fault in (Fault.JOINT_LIMIT, Fault.TRAVEL_LIMIT)
+    if obs.fault is Fault.JOINT_LIMIT:
+        assert "joint limit" in obs.message
+    assert not obs.moving_left
+
+
+def test_the_end_of_travel_is_a_fault() -> None:
+    p = problem(start=FingerState(0.11, 0.125, 0))
+    with SimHand(p, IDEAL) as hand:
+        hand.reset(0)
+        obs = switch(hand, HL)
+        obs = drive(hand, HL, FingerCommand.position(obs.theta_left_rad + 0.4), FingerCommand.squeeze(), seconds=6)
+    assert obs.fault is Fault.TRAVEL_LIMIT
+    assert "end of the right finger's travel" in obs.message
+
+
+@pytest.mark.parametrize("ccw", [True, False])
+def test_a_roll_turns_the_object_a_quarter_and_shifts_the_contacts(ccw: bool) -> None:
+    start = FingerState(0.083, 0.119, 0) if ccw else FingerState(0.119, 0.083, 0)
+    p = problem(start=start)
+    seat_friction = HL if ccw else LH
+    with SimHand(p, IDEAL) as hand:
+        hand.reset(0)
+        if not ccw:
+            switch(hand, HH)
+        switch(hand, seat_friction)
+        obs = switch(hand, HH)
+        driver_angle = obs.theta_right_rad if ccw else obs.theta_left_rad
+        target = driver_angle - 2.0 if ccw else driver_angle + 2.0
+        command = FingerCommand.position(target)
+        if ccw:
+            obs = drive(hand, HH, FingerCommand.squeeze(), command, seconds=8)
+        else:
+            obs = drive(hand, HH, command, FingerCommand.squeeze(), seconds=8)
+        plant = hand.true_state()
+    assert obs.fault is None
+    end = p.true_model.roll_end(start, ccw)
+    assert plant.state == end  # (d_L + w, d_R - w, k + 1) for CCW, the mirror for CW
+    assert plant.rolled and not (obs.moving_left or obs.moving_right)  # wedged: the driver is blocked
+
+
+def test_a_roll_needs_its_seat_and_its_driver() -> None:
+    with SimHand(problem(start=FingerState(0.083, 0.119, 0)), IDEAL) as hand:
+        hand.reset(0)
+        obs = switch(hand, HH)  # seated flush on the left pad: only a CCW roll (right finger) applies
+        before = hand.true_state().state
+        obs = drive(hand, HH, FingerCommand.position(obs.theta_left_rad + 0.3), FingerCommand.squeeze(), seconds=1)
+        assert hand.true_state().state == before and hand.true_state().left.blocked
+
+
+def test_stepping_out_of_order_raises() -> None:
+    hand = SimHand(problem(), IDEAL)
+    with pytest.raises(VfoptError, match="not open"):
+        hand.step(SAFE, DT)
+    with hand:
+        hand.reset(0)
+        with pytest.raises(ConfigError, match="duration"):
+            hand.step(SAFE, 0.0)
+    with pytest.raises(VfoptError):
+        hand.step(SAFE, DT)

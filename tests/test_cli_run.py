@@ -1,0 +1,58 @@
+"""``vfopt run`` end to end on the simulator, with the rendered camera and ArUco detection."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from vfopt.cli import main
+from vfopt.vision import available
+
+ROOT = Path(__file__).resolve().parents[1]
+FIG5 = str(ROOT / "problems" / "fig5.toml")
+
+
+def run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+@pytest.mark.skipif(available() is not None, reason=str(available()))
+def test_fig5_hybrid_on_the_simulator_reaches_the_goal_within_a_millimetre(capsys: pytest.CaptureFixture[str]) -> None:
+    code, out, err = run(capsys, "run", FIG5, "--controller", "hybrid", "--backend", "sim", "--json")
+    assert code == 0, err
+    data = json.loads(out)
+    assert data["schema"] == "vfopt.run/1" and data["status"] == "reached"
+    assert data["controller"] == "hybrid" and data["backend"] == "sim" and data["seed"] == 0
+    metrics = data["metrics"]
+    assert metrics["position_error_m"] <= 0.001
+    assert metrics["time_s"] > 0 and metrics["path_length_m"] > 0.1 and metrics["switches"] >= 2
+    assert data["plan"]["status"] == "exact"
+    samples = data["samples"]
+    assert len(samples) > 100
+    assert all(s["object_true"] is not None for s in samples)
+    assert sum(1 for s in samples if s["object_measured"] is not None) > 10  # ArUco detections
+
+
+@pytest.mark.skipif(available() is not None, reason=str(available()))
+def test_ibvs_summary_plot_and_video(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    plot, video = tmp_path / "fig5.png", tmp_path / "fig5.gif"
+    code, out, err = run(capsys, "run", FIG5, "--controller", "ibvs", "--seed", "1", "--plot", str(plot),
+                         "--video", str(video))
+    assert code == 0, err
+    for word in ("reached", "accuracy", "time taken", "path length", "switches"):
+        assert word in out
+    assert plot.stat().st_size > 10_000 and video.read_bytes()[:6] in (b"GIF87a", b"GIF89a")
+
+
+def test_bad_input_is_one_line_and_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
+    code, _, err = run(capsys, "run", FIG5, "--video", "out.mp4")
+    assert code == 2 and err.strip().count("\n") == 0 and "expected a .gif file" in err
+    with pytest.raises(SystemExit) as exc:
+        main(["run", FIG5, "--controller", "pid"])
+    assert exc.value.code == 2 and "invalid choice" in capsys.readouterr().err
+    code, _, err = run(capsys, "run", str(ROOT / "problems" / "table2_task1.toml"))
+    assert code == 2 and "--case" in err

@@ -1,0 +1,171 @@
+"""``vfopt run``: plan (and refine), then execute on a hand backend and print the paper's metrics.
+
+Exit codes (DESIGN.md): 0 the run reached its goal, 1 it did not (any other status, or no
+plan), 2 bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from vfopt.commands.common import EXIT_FAILED, EXIT_OK, resolve_solver, select_problem, write_json
+from vfopt.commands.refine import add_refine_arguments
+from vfopt.errors import ConfigError
+
+if TYPE_CHECKING:
+    from vfopt.execution import RunResult
+    from vfopt.planning.base import PlanResult
+    from vfopt.problem import Problem
+
+CONTROLLERS = ("feedforward", "ibvs", "hybrid")
+BACKENDS = ("sim",)
+FAULT_SETS = ("default", "none")
+VIDEO_EVERY_S = 0.2
+
+
+def register(commands: argparse._SubParsersAction) -> None:
+    run = commands.add_parser("run", help="plan and execute a problem on a hand backend (the simulator)")
+    run.add_argument("problem", help="problem file (TOML), see problems/README.md")
+    run.add_argument("--controller", choices=CONTROLLERS, default="hybrid", help="default hybrid")
+    run.add_argument("--backend", choices=BACKENDS, default="sim", help="the hand: sim (the simulator; default)")
+    run.add_argument(
+        "--solver", default="wastar-smooth",
+        help="planner (name or preset file) for feedforward and hybrid; default wastar-smooth",
+    )
+    run.add_argument(
+        "--set", dest="settings", action="append", default=[], metavar="KEY=VALUE",
+        help="set a planner parameter (repeatable), e.g. --set epsilon=2",
+    )
+    run.add_argument("--case", type=int, help="which problem of a problem-set file (1-based)")
+    run.add_argument("--time-limit", type=float, default=10.0, help="planning time budget in s (default 10)")
+    run.add_argument("--seed", type=int, default=0, help="seed of the simulator's faults and camera (default 0)")
+    run.add_argument(
+        "--faults", choices=FAULT_SETS, default="default",
+        help="the simulator's faults: default (slip, move errors, noise, delays) or none",
+    )
+    run.add_argument("--json", action="store_true", help="print the run as JSON (schema vfopt.run/1)")
+    run.add_argument("--plot", metavar="FILE.png", help="write the Fig. 5-style object path to FILE.png")
+    run.add_argument("--video", metavar="FILE.gif", help="write the camera view as an animated GIF")
+    add_refine_arguments(run, flag=True)
+    run.set_defaults(handler=execute)
+
+
+def execute(args: argparse.Namespace) -> int:
+    from vfopt.control import ControllerKind, make_controller
+    from vfopt.execution import RunOptions, run
+    from vfopt.sim import CameraSettings, Faults, SimHand
+
+    if not args.time_limit > 0:
+        raise ConfigError(f"expected a time limit > 0 s, found {args.time_limit}", source="--time-limit")
+    if args.seed < 0:
+        raise ConfigError(f"expected a seed >= 0, found {args.seed}", source="--seed")
+    if args.video and not args.video.lower().endswith(".gif"):
+        raise ConfigError(f"expected a .gif file, found {args.video!r}", source="--video")
+    kind = ControllerKind(args.controller)
+    refiner = _refiner(args) if args.refine else None
+    problem = select_problem(args.problem, args.case)
+    plan = trajectory = None
+    extra: dict[str, Any] = {}
+    if kind.needs_plan or refiner is not None:
+        plan = _plan(args, problem)
+        extra["plan"] = _plan_summary(plan)
+        if not plan.success:
+            return _no_plan(args, problem, plan, extra)
+        if refiner is not None:
+            from vfopt.commands.refine import make_objective
+
+            refined = refiner.refine(problem, plan, make_objective(args))
+            trajectory = refined.trajectory
+            extra["refine"] = {"status": refined.status.value, "message": refined.message,
+                               "duration_s": trajectory.duration_s}
+    controller = make_controller(kind, problem, plan=plan, trajectory=trajectory)
+    faults = Faults() if args.faults == "default" else Faults.none()
+    hand = SimHand(problem, faults, CameraSettings())
+    options = RunOptions(video_every_s=VIDEO_EVERY_S if args.video else None)
+    result = run(controller, hand, problem, seed=args.seed, options=options)
+    written = []
+    if args.plot:
+        from vfopt.plot_run import plot_runs
+
+        written.append(plot_runs([(controller.name, result)], problem, args.plot, plan=plan, trajectory=trajectory))
+    if args.video:
+        from vfopt.plot_run import write_video
+
+        written.append(write_video(result, args.video))
+    if args.json:
+        from vfopt.run_serialize import run_to_json
+
+        write_json(run_to_json(result, problem.name, extra))
+    else:
+        print_summary(result, problem, extra, written)
+    return EXIT_OK if result.success else EXIT_FAILED
+
+
+def _refiner(args: argparse.Namespace) -> Any:
+    try:
+        from vfopt.commands.refine import make_refiner
+        from vfopt.optimize.refine import available
+    except ImportError:
+        raise ConfigError("refinement needs the optimize extra: pip install 'vfopt[optimize]'",
+                          source="--refine") from None
+    why_not = available(args.nlp_solver)
+    if why_not is not None:
+        raise ConfigError(f"refinement is not available: {why_not}", source="--refine")
+    return make_refiner(args)
+
+
+def _plan(args: argparse.Namespace, problem: Problem) -> PlanResult:
+    from vfopt.planning.base import Budget
+    from vfopt.planning.registry import REGISTRY
+
+    solver, params, source = resolve_solver(args.solver, args.settings)
+    planner = REGISTRY.create(solver, source=source, **params)
+    return planner.solve(problem, Budget(time_s=args.time_limit))
+
+
+def _plan_summary(plan: PlanResult) -> dict[str, Any]:
+    m = plan.metrics
+    return {"solver": plan.solver, "status": plan.status.value, "switches": m.switches,
+            "path_length_m": m.path_length_m, "actions": m.actions, "rotations": m.rotations}
+
+
+def _no_plan(args: argparse.Namespace, problem: Problem, plan: PlanResult, extra: dict[str, Any]) -> int:
+    message = f"no plan to execute: {plan.status.value}: {plan.message}"
+    if args.json:
+        write_json({"schema": "vfopt.run/1", "problem": problem.name, "status": "not_reached",
+                    "message": message, "controller": args.controller, "backend": args.backend, "seed": args.seed,
+                    "metrics": None, **extra, "samples": []})
+    else:
+        print(f"{problem.name}: not run ({args.controller} on {args.backend})\n  {message}")
+    return EXIT_FAILED
+
+
+def print_summary(result: RunResult, problem: Problem, extra: dict[str, Any], written: list[Path]) -> None:
+    m, s = result.metrics, result.stats
+    error = "n/a" if not math.isfinite(m.position_error_m) else f"{m.position_error_m * 100:.3f} cm"
+    lines = [
+        f"{problem.name}: {result.status.value} ({result.controller} on {result.backend}, seed {result.seed})",
+        f"  {result.message}",
+        f"  accuracy       {error} (orientation {m.orientation_error_deg:.1f} deg; "
+        f"tolerance {result.tolerance_m * 100:g} cm)",
+        f"  time taken     {m.time_s:.1f} s",
+        f"  path length    {m.path_length_m * 100:.1f} cm",
+        f"  switches       {m.switches}",
+        f"  loop           {s.steps} steps, {s.frames} frames, {s.detections} detections, "
+        f"controller {s.control_mean_s * 1e3:.3f} ms mean / {s.control_max_s * 1e3:.2f} ms max, "
+        f"detection {s.detect_mean_s * 1e3:.2f} ms mean",
+    ]
+    plan = extra.get("plan")
+    if plan:
+        lines.append(f"  plan           {plan['solver']}: {plan['status']}, {plan['switches']} switches, "
+                     f"{plan['path_length_m'] * 100:.1f} cm")
+    refine = extra.get("refine")
+    if refine:
+        lines.append(f"  refined        {refine['status']}: {refine['duration_s']:.2f} s")
+    for path in written:
+        lines.append(f"  wrote          {path}")
+    print("\n".join(lines))
+

@@ -1,0 +1,105 @@
+"""Controllers of the VF hand (paper sections IV-V): pure, observation in, command out.
+
+- :mod:`~vfopt.control.base`: the :class:`Controller` protocol, :class:`Feedback`, :class:`Verdict`;
+- :mod:`~vfopt.control.motion`: the motion primitives (friction, then one finger driven);
+- :mod:`~vfopt.control.segments`: a plan or a trajectory as runs of one action;
+- :mod:`~vfopt.control.feedforward`: open-loop execution of a plan or trajectory;
+- :mod:`~vfopt.control.ibvs`: image-based visual servoing, v_ref = -lambda L^+ e;
+- :mod:`~vfopt.control.hybrid`: the plan's intermediate goals fed to IBVS.
+
+:func:`make_controller` builds any of the three by :class:`ControllerKind`.
+"""
+
+from __future__ import annotations
+
+import enum
+from typing import TYPE_CHECKING, Any
+
+from vfopt.control.base import Controller, ControlOutput, Feedback, Verdict, goal_configuration
+from vfopt.errors import ConfigError
+
+if TYPE_CHECKING:
+    from vfopt.control.hybrid import HybridParams
+    from vfopt.control.ibvs import IbvsParams
+    from vfopt.planning.base import PlanResult
+    from vfopt.problem import Problem
+    from vfopt.trajectory import Trajectory
+    from vfopt.vision.camera import Camera
+    from vfopt.vision.markers import MarkerLayout
+
+__all__ = [
+    "ControlOutput",
+    "Controller",
+    "ControllerKind",
+    "Feedback",
+    "Verdict",
+    "goal_configuration",
+    "make_controller",
+]
+
+
+class ControllerKind(enum.Enum):
+    FEEDFORWARD = "feedforward"
+    IBVS = "ibvs"
+    HYBRID = "hybrid"
+
+    @property
+    def needs_plan(self) -> bool:
+        return self is not ControllerKind.IBVS
+
+
+def make_controller(
+    kind: ControllerKind | str,
+    problem: Problem,
+    *,
+    plan: PlanResult | None = None,
+    trajectory: Trajectory | None = None,
+    ibvs: IbvsParams | None = None,
+    hybrid: HybridParams | None = None,
+    camera: Camera | None = None,
+    layout: MarkerLayout | None = None,
+) -> Controller[Any]:
+    """A controller of ``kind`` for ``problem``.
+
+    Feedforward and hybrid need a ``plan`` or a ``trajectory`` (a refined one takes
+    precedence). Feedforward executes a plan through its time-parametrisation
+    (:func:`vfopt.optimize.timing.time_parametrize`, when that module is installed), or
+    segment by segment otherwise. Raises :class:`ConfigError` for an unknown kind or a
+    missing plan.
+    """
+    if not isinstance(kind, ControllerKind):
+        try:
+            kind = ControllerKind(kind)
+        except ValueError:
+            names = ", ".join(k.value for k in ControllerKind)
+            raise ConfigError(f"expected a controller among {names}, found {kind!r}", key="controller") from None
+    if kind is ControllerKind.IBVS:
+        from vfopt.control.ibvs import Ibvs
+
+        return Ibvs.for_problem(problem, ibvs, camera, layout)
+    if plan is None and trajectory is None:
+        raise ConfigError(f"expected a plan or a trajectory for the {kind.value} controller, found neither")
+    if kind is ControllerKind.HYBRID:
+        from vfopt.control.hybrid import Hybrid
+
+        if trajectory is not None:
+            return Hybrid.from_trajectory(trajectory, problem, ibvs, hybrid, camera, layout)
+        assert plan is not None
+        return Hybrid.from_plan(plan, problem, ibvs, hybrid, camera, layout)
+    from vfopt.control.feedforward import Feedforward
+
+    if trajectory is None:
+        assert plan is not None
+        timed = _time_parametrized(problem, plan)
+        if timed is None:
+            return Feedforward.from_plan(plan, problem)
+        trajectory = timed
+    return Feedforward.from_trajectory(trajectory, problem)
+
+
+def _time_parametrized(problem: Problem, plan: PlanResult) -> Trajectory | None:
+    try:
+        from vfopt.optimize.timing import time_parametrize
+    except ImportError:  # the optimize package is not part of this install
+        return None
+    return time_parametrize(problem, plan)

@@ -1,0 +1,99 @@
+"""What every controller shares: the protocol, its input and its output.
+
+A controller is pure: ``step(state, feedback)`` returns the command to send, its next
+state and a verdict, and changes nothing else. Its state is an immutable value of the
+controller's own type, so a run can be replayed, a state inspected or a step tested
+alone. The run loop (:mod:`vfopt.execution`) owns the backend and the detector and calls
+``start`` once with the first feedback, then ``step`` once per control period.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Generic, Protocol, TypeVar, runtime_checkable
+
+from vfopt.backends import Command, Observation
+from vfopt.model import SLIDING_MODES, Configuration, Mode
+from vfopt.model.state import ObjectPose
+
+if TYPE_CHECKING:
+    from vfopt.problem import Problem
+    from vfopt.vision.detect import MarkerObservation
+
+S = TypeVar("S")
+
+
+class Verdict(enum.Enum):
+    """What a controller says after a step."""
+
+    CONTINUE = "continue"
+    DONE = "done"  # its program is finished (feedforward); the run loop judges the result
+    REACHED = "reached"  # measured within its tolerance of the goal
+    NOT_REACHED = "not_reached"  # gave up at an iteration or time cap
+    STALLED = "stalled"  # no progress over its stall window
+    LOST_MARKER = "lost_marker"  # no marker detection for too long
+
+    @property
+    def final(self) -> bool:
+        return self is not Verdict.CONTINUE
+
+
+@dataclass(frozen=True, slots=True)
+class Feedback:
+    """One control period's input: the backend's observation and the marker seen in its frame.
+
+    ``marker`` is None when there was no frame, or the frame showed no marker.
+    """
+
+    observation: Observation
+    marker: MarkerObservation | None = None
+
+    @property
+    def t_s(self) -> float:
+        return self.observation.t_s
+
+    @property
+    def measured(self) -> ObjectPose | None:
+        return None if self.marker is None else self.marker.pose
+
+
+@dataclass(frozen=True, slots=True)
+class ControlOutput(Generic[S]):
+    """A controller's answer: the command, its next state, and whether it is finished."""
+
+    command: Command
+    state: S
+    verdict: Verdict = Verdict.CONTINUE
+    message: str = ""
+
+
+def goal_configuration(problem: Problem) -> Configuration:
+    """The goal as a configuration of the believed model: what every controller aims at.
+
+    A finger state has one object pose per sliding chain (they differ by a few mm);
+    the goal is the slide-on-right chain's, as for a Cartesian goal in a problem file
+    (``mode = "slide_right"``, the default), or the slide-on-left chain's where only that
+    one is feasible. Raises :class:`InfeasibleStateError` when neither is.
+    """
+    model, goal = problem.model, problem.goal
+    for mode in SLIDING_MODES:
+        if model.is_feasible(goal, mode):
+            return model.configuration(goal, mode)
+    return model.configuration(goal, Mode.SLIDE_RIGHT)  # raises, naming the violated limits
+
+
+@runtime_checkable
+class Controller(Protocol[S]):
+    """A controller of the VF hand (feedforward, IBVS, hybrid)."""
+
+    @property
+    def name(self) -> str: ...
+
+    def start(self, feedback: Feedback) -> S:
+        """The state to begin with, given the first feedback after ``reset``."""
+        ...
+
+    def step(self, state: S, feedback: Feedback) -> ControlOutput[S]:
+        """The command for this period and the next state; pure."""
+        ...

@@ -1,0 +1,242 @@
+"""Motion primitives shared by the controllers: set the friction, then drive one finger.
+
+Every action of the VF hand is one :class:`Motion`: put the friction surfaces in the
+configuration of a mode (through {high, high} when the held finger changes, REFERENCE.md
+section 7), then drive the position finger to a target while the other one squeezes.
+Which finger drives follows REFERENCE.md section 3 (:func:`driver_of`): it is always the
+one that opens.
+
+:func:`advance` is the pure state machine that turns a motion's progress and an
+observation into a command: no finger moves while a surface is switching (the hand
+reports the friction in force), and a move is over when the driver stops, at its target
+or short of it (blocked: the end of a roll, or a chain that goes no further).
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from vfopt.backends import Command, Finger, FingerCommand, Observation
+from vfopt.model import Action, HandGeometry, Mode
+from vfopt.model.state import Friction
+
+_SLIDE_DRIVER = {
+    Action.RIGHT_SLIDE_UP: Finger.LEFT,  # d_R + : open the left finger
+    Action.RIGHT_SLIDE_DOWN: Finger.RIGHT,  # d_R - : open the right finger
+    Action.LEFT_SLIDE_UP: Finger.RIGHT,  # d_L + : open the right finger
+    Action.LEFT_SLIDE_DOWN: Finger.LEFT,  # d_L - : open the left finger
+    Action.ROTATE_CCW: Finger.RIGHT,  # +90 deg: open the right finger
+    Action.ROTATE_CW: Finger.LEFT,  # -90 deg: open the left finger
+}
+
+
+def driver_of(action: Action) -> Finger:
+    """The position finger of ``action`` (REFERENCE.md sections 3 and 4)."""
+    return _SLIDE_DRIVER[action]
+
+
+def slide_action(mode: Mode, delta_d_m: float) -> Action:
+    """The slide of ``mode`` that changes its sliding coordinate by ``delta_d_m``'s sign."""
+    if mode is Mode.SLIDE_RIGHT:
+        return Action.RIGHT_SLIDE_UP if delta_d_m > 0 else Action.RIGHT_SLIDE_DOWN
+    if mode is Mode.SLIDE_LEFT:
+        return Action.LEFT_SLIDE_UP if delta_d_m > 0 else Action.LEFT_SLIDE_DOWN
+    raise ValueError(f"expected a sliding mode, found {mode}")
+
+
+def roll_seat(ccw: bool) -> Mode:
+    """The chain a roll starts from: a CCW roll flush on the left pad (slide-on-right chain)."""
+    return Mode.SLIDE_RIGHT if ccw else Mode.SLIDE_LEFT
+
+
+def opening_sign(finger: Finger) -> float:
+    """+1 if opening ``finger`` increases its angle (the left one), -1 otherwise."""
+    return 1.0 if finger is Finger.LEFT else -1.0
+
+
+@dataclass(frozen=True, slots=True)
+class MotionSettings:
+    """How motions are executed.
+
+    Parameters
+    ----------
+    arrive_rad
+        A driver this close to its target has arrived.
+    still_s
+        A driver not moving for this long short of its target is blocked: the move is over.
+    joint_margin_rad
+        Targets are kept this far inside the (believed) joint limits.
+    speed_rad_s
+        Profile velocity of position moves; None: the hand's limit.
+    switch_dwell_s
+        After the hand reports a friction change, wait this long before moving (the
+        servos may lag the report; the object re-seats when they are done).
+    """
+
+    arrive_rad: float = math.radians(0.15)
+    still_s: float = 0.15
+    joint_margin_rad: float = math.radians(0.5)
+    speed_rad_s: float | None = None
+    switch_dwell_s: float = 0.1
+
+
+class Stage(enum.Enum):
+    SEAT = "seat"  # sitting the object on the roll's pad first
+    FRICTION = "friction"  # switching to the motion's friction
+    MOVE = "move"
+    DONE = "done"
+
+
+@dataclass(frozen=True, slots=True)
+class Motion:
+    """One primitive: friction of ``mode``, then ``driver`` to a target with the other finger squeezing.
+
+    The target is ``target_rad`` (absolute), or ``delta_rad`` from the driver's angle when
+    the move begins (after the friction switch, which may re-seat the object), or a timed
+    profile ``via`` of (seconds from the move's start, absolute angle). ``driver`` None
+    only switches the friction (a re-seat). ``seat`` (rolls) first switches to that
+    sliding mode so that the object sits flush on the pad the roll starts from.
+    """
+
+    mode: Mode
+    driver: Finger | None
+    target_rad: float = math.nan
+    delta_rad: float = math.nan
+    via: tuple[tuple[float, float], ...] = ()
+    seat: Mode | None = None
+    label: str = ""
+
+    @property
+    def friction(self) -> tuple[Friction, Friction]:
+        return self.mode.friction
+
+
+@dataclass(frozen=True, slots=True)
+class MotionProgress:
+    """Where a motion is: its stage, the friction last commanded, and the move's timing."""
+
+    motion: Motion
+    stage: Stage
+    commanded: tuple[Friction, Friction]
+    move_start_s: float = math.nan
+    switched_s: float | None = None  # when the wanted friction was first reported
+    target_rad: float = math.nan
+    still_since_s: float | None = None
+    blocked: bool = False
+    done_s: float = math.nan
+    initial: tuple[Friction, Friction] | None = None  # the friction commanded when the stage began
+
+    @property
+    def done(self) -> bool:
+        return self.stage is Stage.DONE
+
+
+def _first_commanded(progress: MotionProgress) -> tuple[Friction, Friction] | None:
+    return progress.initial
+
+
+def begin(motion: Motion, commanded: tuple[Friction, Friction]) -> MotionProgress:
+    """Start ``motion``; ``commanded`` is the friction last sent to the hand."""
+    first = Stage.SEAT if motion.seat is not None else Stage.FRICTION
+    return MotionProgress(motion, first, commanded, initial=commanded)
+
+
+def hold(friction: tuple[Friction, Friction], capture: bool = False) -> Command:
+    """Both fingers holding, the surfaces left as they are."""
+    return Command(friction[0], friction[1], capture=capture)
+
+
+def friction_step(observed: tuple[Friction, Friction], wanted: tuple[Friction, Friction]) -> tuple[Friction, Friction]:
+    """The friction to command next on the way from ``observed`` to ``wanted``."""
+    swap = {observed, wanted} == {Mode.SLIDE_RIGHT.friction, Mode.SLIDE_LEFT.friction}
+    return Mode.ROTATE.friction if swap else wanted
+
+
+def advance(
+    progress: MotionProgress,
+    obs: Observation,
+    hand: HandGeometry,
+    settings: MotionSettings,
+    capture: bool = False,
+) -> tuple[Command, MotionProgress]:
+    """The command for this period and the motion's next progress (pure)."""
+    motion = progress.motion
+    if progress.stage in (Stage.SEAT, Stage.FRICTION):
+        wanted = motion.seat.friction if progress.stage is Stage.SEAT and motion.seat else motion.friction
+        if obs.friction == wanted:
+            if progress.switched_s is None and progress.commanded != _first_commanded(progress):
+                progress = replace(progress, switched_s=obs.t_s)
+            if progress.switched_s is not None and obs.t_s - progress.switched_s < settings.switch_dwell_s - 1e-9:
+                return hold(progress.commanded, capture), progress
+            if progress.stage is Stage.SEAT:
+                progress = replace(progress, stage=Stage.FRICTION, switched_s=None, initial=progress.commanded)
+                return advance(progress, obs, hand, settings, capture)
+            if motion.driver is None:
+                done = replace(progress, stage=Stage.DONE, done_s=obs.t_s)
+                return hold(progress.commanded, capture), done
+            target = _initial_target(motion, obs, hand, settings)
+            progress = replace(progress, stage=Stage.MOVE, move_start_s=obs.t_s, target_rad=target)
+            return _drive(progress, target, capture, settings), progress  # the hand has not seen the target yet
+        else:
+            step = friction_step(obs.friction, wanted)
+            if step != progress.commanded and obs.friction != progress.commanded:
+                step = progress.commanded  # let the switch under way finish first
+            progress = replace(progress, commanded=step)
+            return hold(step, capture), progress
+    if progress.stage is Stage.DONE:
+        return hold(progress.commanded, capture), progress
+    driver = motion.driver
+    assert driver is not None
+    target = progress.target_rad
+    if motion.via:
+        target = _clamp(_profile_at(motion.via, obs.t_s - progress.move_start_s), driver, hand, settings)
+        progress = replace(progress, target_rad=target)
+    theta = obs.theta(driver)
+    profile_over = not motion.via or obs.t_s - progress.move_start_s >= motion.via[-1][0]
+    if not obs.moving(driver):
+        arrived = abs(theta - target) <= settings.arrive_rad
+        since = obs.t_s if progress.still_since_s is None else progress.still_since_s
+        if profile_over and (arrived or obs.t_s - since >= settings.still_s):
+            done = replace(progress, stage=Stage.DONE, done_s=obs.t_s, blocked=not arrived, still_since_s=since)
+            return hold(progress.commanded, capture), done
+        progress = replace(progress, still_since_s=since)
+    else:
+        progress = replace(progress, still_since_s=None)
+    return _drive(progress, target, capture, settings), progress
+
+
+def _drive(progress: MotionProgress, target: float, capture: bool, settings: MotionSettings) -> Command:
+    """The driver to ``target``, the other finger squeezing, the surfaces as commanded."""
+    driver = progress.motion.driver
+    position = FingerCommand.position(target, settings.speed_rad_s)
+    squeeze = FingerCommand.squeeze()
+    left, right = (position, squeeze) if driver is Finger.LEFT else (squeeze, position)
+    return Command(progress.commanded[0], progress.commanded[1], left, right, capture=capture)
+
+
+def _initial_target(motion: Motion, obs: Observation, hand: HandGeometry, settings: MotionSettings) -> float:
+    driver = motion.driver
+    assert driver is not None
+    if motion.via:
+        target = _profile_at(motion.via, 0.0)
+    elif math.isfinite(motion.delta_rad):
+        target = obs.theta(driver) + motion.delta_rad
+    else:
+        target = motion.target_rad
+    return _clamp(target, driver, hand, settings)
+
+
+def _clamp(target: float, driver: Finger, hand: HandGeometry, settings: MotionSettings) -> float:
+    limits = hand.left_range if driver is Finger.LEFT else hand.right_range
+    margin = settings.joint_margin_rad
+    return min(max(target, limits.min_rad + margin), limits.max_rad - margin)
+
+
+def _profile_at(via: tuple[tuple[float, float], ...], t: float) -> float:
+    times = np.array([p[0] for p in via])
+    angles = np.array([p[1] for p in via])
+    return float(np.interp(t, times, angles))

@@ -1,0 +1,398 @@
+"""The simulated plant: the closed chain of the TRUE hand and object, driven by motor commands.
+
+Quasi-static: at every step the object is where the closed chain puts it for the finger
+angles (no dynamics beyond the motors' speed and acceleration limits). What moves is
+decided by the friction in force and the motor drives (REFERENCE.md sections 3-4, 7):
+
+===============  ==========================================================================
+friction         what a position-driven finger does (the other one squeezing)
+===============  ==========================================================================
+{high, low}      the object, flush on the left pad at fixed d_L, slides along the right
+                 finger: :func:`vfopt.sim.chain.drive_slide` gives the follower's angle
+                 and d_R. Slip: d_L creeps in the slide's direction.
+{low, high}      the mirror image: flush on the right pad, sliding along the left finger.
+{high, high}     opening the right finger rolls the object CCW if it is flush on the left
+                 pad, opening the left rolls it CW if flush on the right pad
+                 (:func:`vfopt.sim.chain.roll_table`); at 90 deg the roll completes and the
+                 object is wedged: the driver is blocked until the friction changes.
+                 Any other drive is blocked.
+===============  ==========================================================================
+
+A finger is blocked (it stops where it is) when the drives do not make a motion: no
+squeezing partner, both fingers position-driven, a roll that does not apply. A blocked
+finger is not a fault; the controller sees it stop short of its target.
+
+When the sticking pad changes (a {high, low} <-> {low, high} change, through {high,
+high}), the object re-seats flush on the new sticking pad at the same finger state
+(d_L, d_R), as the model assumes; the fingers jump to that chain's angles. A roll left
+unfinished when the friction changes completes if it got past 45 deg and falls back
+otherwise.
+
+Faults end motion for good: a finger reaching its joint limit (the position finger
+commanded beyond it, or the follower needing to go beyond it), the object reaching the
+end of a finger's travel, or no closed chain (the object would drop).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from vfopt.backends import Command, Drive, Fault, Finger, check_friction_change, friction_mode
+from vfopt.model import KinematicModel
+from vfopt.model.limits import MotionLimits
+from vfopt.model.state import FingerState, Friction, Mode, ObjectPose
+from vfopt.sim.chain import Driven, RollTable, drive_slide, roll_pose, roll_table
+from vfopt.sim.faults import Faults
+
+ARRIVED_RAD = 1e-9
+"""A motor this close to its target has arrived."""
+TRAVEL_SLACK_M = 0.005
+"""How far the real pads reach beyond the model's finger travel (6.5 to 13 cm): the object
+reaches the end of a finger, a fault, only this far outside it."""
+
+
+@dataclass(frozen=True, slots=True)
+class Motor:
+    """One finger motor: its true angle and velocity, and the move it is making."""
+
+    theta_rad: float
+    velocity_rad_s: float = 0.0
+    drive: Drive = Drive.HOLD
+    command_rad: float = math.nan  # the last commanded position target
+    target_rad: float = math.nan  # where this move really goes (noise, short/overshoot, joint limit)
+    clamped: bool = False  # the commanded target was beyond the joint limit: stopped there
+    blocked: bool = False
+
+    @property
+    def moving(self) -> bool:
+        return self.velocity_rad_s != 0.0 and not self.blocked
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class PlantState:
+    """Everything the plant knows at time ``t_s``, in the true geometry.
+
+    ``seat`` is the chain the object sits in: SLIDE_RIGHT when flush on the left pad,
+    SLIDE_LEFT when flush on the right pad.
+    """
+
+    t_s: float
+    state: FingerState
+    seat: Mode
+    left: Motor
+    right: Motor
+    pose: ObjectPose
+    friction: tuple[Friction, Friction]
+    commanded: tuple[Friction, Friction]
+    reported: tuple[Friction, Friction]
+    report_at_s: float
+    physical_at_s: float
+    roll: RollTable | None = None
+    roll_phi: float = 0.0
+    rolled: bool = False
+    fault: Fault | None = None
+    message: str = ""
+
+    def motor(self, which: Finger) -> Motor:
+        return self.left if which is Finger.LEFT else self.right
+
+
+@dataclass(frozen=True, slots=True)
+class Plant:
+    """The true hand and object, how fast they move, and what goes wrong.
+
+    ``travel_slack_m``: see :data:`TRAVEL_SLACK_M`.
+    """
+
+    model: KinematicModel
+    limits: MotionLimits
+    faults: Faults
+    travel_slack_m: float = TRAVEL_SLACK_M
+
+    # -- start -----------------------------------------------------------------------
+    def initial(self, start: FingerState) -> PlantState:
+        """The object at ``start`` (a finger state of the true model), both surfaces high.
+
+        It sits flush on the left pad (slide-on-right chain) if that chain is feasible
+        there, else on the right pad. Raises :class:`InfeasibleStateError` if neither is.
+        """
+        seat = Mode.SLIDE_RIGHT if self.model.is_feasible(start, Mode.SLIDE_RIGHT) else Mode.SLIDE_LEFT
+        config = self.model.configuration(start, seat)
+        high = (Friction.HIGH, Friction.HIGH)
+        return PlantState(
+            t_s=0.0,
+            state=start,
+            seat=seat,
+            left=Motor(config.theta_left_rad),
+            right=Motor(config.theta_right_rad),
+            pose=config.object,
+            friction=high,
+            commanded=high,
+            reported=high,
+            report_at_s=0.0,
+            physical_at_s=0.0,
+        )
+
+    # -- one step --------------------------------------------------------------------
+    def step(self, ps: PlantState, command: Command, dt: float, rng: np.random.Generator) -> PlantState:
+        """Apply ``command`` for ``dt`` seconds (one integration step)."""
+        ps = self._command_friction(ps, command, rng)
+        if ps.friction != ps.commanded and ps.t_s >= ps.physical_at_s - 1e-12:
+            ps = self._friction_changes(ps, rng)
+        if ps.reported != ps.commanded and ps.t_s >= ps.report_at_s - 1e-12:
+            ps = replace(ps, reported=ps.commanded)
+        ps = replace(ps, left=self._motor_command(ps, Finger.LEFT, command, rng))
+        ps = replace(ps, right=self._motor_command(ps, Finger.RIGHT, command, rng))
+        if ps.fault is None:
+            ps = self._move(ps, dt, rng)
+        return replace(ps, t_s=ps.t_s + dt)
+
+    def _command_friction(self, ps: PlantState, command: Command, rng: np.random.Generator) -> PlantState:
+        if command.friction == ps.commanded:
+            return ps
+        check_friction_change(ps.commanded, command.friction)
+        nominal = self.limits.friction_switch_s
+        extra = self.faults.switch_delay_s
+        if self.faults.switch_jitter_s > 0:
+            extra += float(rng.uniform(0.0, self.faults.switch_jitter_s))
+        return replace(
+            ps, commanded=command.friction, report_at_s=ps.t_s + nominal, physical_at_s=ps.t_s + nominal + extra
+        )
+
+    def _friction_changes(self, ps: PlantState, rng: np.random.Generator) -> PlantState:
+        new = ps.commanded
+        mode = friction_mode(new)
+        if ps.roll is not None and mode is not Mode.ROTATE:
+            ps = self._finish_roll(ps, rng, complete=ps.roll_phi >= math.pi / 4)
+        ps = replace(ps, friction=new, rolled=False)
+        if mode in (Mode.SLIDE_RIGHT, Mode.SLIDE_LEFT) and ps.seat is not mode:
+            assert mode is not None
+            sol = self.model.chain(ps.state, mode)
+            if not bool(sol.closes):
+                return self._fault(ps, Fault.OBJECT_LOST,
+                                   "the object cannot sit flush on the other pad: the chain does not close")
+            seated = Driven(float(sol.theta_left), float(sol.theta_right), ps.state,
+                            ObjectPose(float(sol.x), float(sol.y), float(sol.yaw)))
+            problem = self._check(seated, Finger.LEFT, both=True)
+            if problem is not None:
+                return self._fault(ps, problem[0], f"the object cannot sit flush on the other pad: {problem[1]}")
+            ps = replace(
+                ps,
+                seat=mode,
+                left=_moved(ps.left, seated.theta_left_rad),
+                right=_moved(ps.right, seated.theta_right_rad),
+                pose=seated.pose,
+            )
+        return ps
+
+    def _motor_command(self, ps: PlantState, which: Finger, command: Command, rng: np.random.Generator) -> Motor:
+        motor = ps.motor(which)
+        fc = command.finger(which)
+        if fc.drive is not Drive.POSITION:
+            return replace(motor, drive=fc.drive, command_rad=math.nan, target_rad=math.nan, clamped=False,
+                           blocked=False, velocity_rad_s=0.0 if fc.drive is Drive.HOLD else motor.velocity_rad_s)
+        if motor.drive is Drive.POSITION and fc.target_rad == motor.command_rad:
+            return motor
+        faults = self.faults
+        goal = _quantize(fc.target_rad, faults.quantum_rad)
+        gain = 1.0 + faults.step_scale_std * float(rng.standard_normal()) if faults.step_scale_std > 0 else 1.0
+        target = motor.theta_rad + gain * (goal - motor.theta_rad)
+        if faults.position_noise_rad > 0:
+            target += faults.position_noise_rad * float(rng.standard_normal())
+        # A goal beyond the joint limit stops the finger there (a fault); a goal within it that
+        # the move overshoots is stopped at the limit by the motor (no fault).
+        limits = self.model.hand.left_range if which is Finger.LEFT else self.model.hand.right_range
+        clamped = not (limits.min_rad <= goal <= limits.max_rad)
+        target = min(max(target, limits.min_rad), limits.max_rad)
+        return replace(
+            motor, drive=Drive.POSITION, command_rad=fc.target_rad, target_rad=target, clamped=clamped,
+            blocked=False,
+        )
+
+    # -- motion ----------------------------------------------------------------------
+    def _move(self, ps: PlantState, dt: float, rng: np.random.Generator) -> PlantState:
+        drivers = [f for f in Finger if ps.motor(f).drive is Drive.POSITION]
+        if not drivers:
+            return ps
+        if len(drivers) == 2:
+            return replace(ps, left=_blocked(ps.left), right=_blocked(ps.right))
+        driver = drivers[0]
+        motor = ps.motor(driver)
+        if ps.motor(driver.other).drive is not Drive.SQUEEZE:
+            return _set(ps, driver, _blocked(motor))
+        theta, velocity, arrived = self._profile(motor, dt)
+        if theta == motor.theta_rad:
+            ps = _set(ps, driver, replace(motor, velocity_rad_s=0.0))
+            return self._limit_fault(ps, driver) if arrived else ps
+        mode = friction_mode(ps.friction)
+        if mode is Mode.ROTATE:
+            ps = self._roll(ps, driver, theta, velocity, rng)
+        else:
+            ps = self._slide(ps, driver, theta, velocity, rng)
+        if arrived and ps.fault is None and not ps.motor(driver).blocked:
+            ps = _set(ps, driver, replace(ps.motor(driver), velocity_rad_s=0.0))
+            ps = self._limit_fault(ps, driver)
+        return ps
+
+    def _profile(self, motor: Motor, dt: float) -> tuple[float, float, bool]:
+        """The motor's next angle and velocity toward its target (speed and acceleration limited)."""
+        remaining = motor.target_rad - motor.theta_rad
+        if abs(remaining) <= ARRIVED_RAD:
+            return motor.target_rad, 0.0, True
+        accel = self.limits.max_finger_accel_rad_s2
+        speed = self.limits.max_finger_speed_rad_s
+        wanted = math.copysign(min(speed, math.sqrt(2.0 * accel * abs(remaining))), remaining)
+        velocity = motor.velocity_rad_s + min(max(wanted - motor.velocity_rad_s, -accel * dt), accel * dt)
+        if velocity * remaining <= 0.0:  # starting from rest toward the target
+            velocity = math.copysign(min(accel * dt, abs(wanted)), remaining)
+        step = velocity * dt
+        if abs(step) >= abs(remaining):
+            return motor.target_rad, 0.0, True
+        return motor.theta_rad + step, velocity, False
+
+    def _limit_fault(self, ps: PlantState, driver: Finger) -> PlantState:
+        motor = ps.motor(driver)
+        if not motor.clamped:
+            return ps
+        return self._fault(
+            ps, Fault.JOINT_LIMIT,
+            f"the {driver.value} finger stopped at its joint limit {math.degrees(motor.target_rad):.1f} deg",
+        )
+
+    def _slide(self, ps: PlantState, driver: Finger, theta: float, velocity: float,
+               rng: np.random.Generator) -> PlantState:
+        hand, obj = self.model.hand, self.model.obj
+        mode = ps.seat
+        solved = drive_slide(hand, obj, mode, ps.state, driver, theta)
+        if solved is None:
+            return self._fault(_set(ps, driver, _blocked(ps.motor(driver))), Fault.OBJECT_LOST,
+                               "no closed chain: the object no longer touches the sliding finger")
+        faults = self.faults
+        sliding = (lambda s: s.d_right_m) if mode is Mode.SLIDE_RIGHT else (lambda s: s.d_left_m)
+        moved = sliding(solved.state) - sliding(ps.state)
+        if faults.slip_bias != 0.0 or faults.slip_std > 0.0:
+            creep = (faults.slip_bias + faults.slip_std * float(rng.standard_normal())) * moved
+            s = solved.state
+            crept = (replace(s, d_left_m=s.d_left_m + creep) if mode is Mode.SLIDE_RIGHT
+                     else replace(s, d_right_m=s.d_right_m + creep))
+            again = drive_slide(hand, obj, mode, crept, driver, theta)
+            if again is not None:
+                solved = again
+        problem = self._check(solved, driver)
+        if problem is not None:
+            fault, message = problem
+            return self._fault(_set(ps, driver, _blocked(ps.motor(driver))), fault, message)
+        return self._apply(ps, solved, driver, velocity)
+
+    def _roll(self, ps: PlantState, driver: Finger, theta: float, velocity: float,
+              rng: np.random.Generator) -> PlantState:
+        ccw = driver is Finger.RIGHT
+        seat_ok = ps.seat is (Mode.SLIDE_RIGHT if ccw else Mode.SLIDE_LEFT)
+        if ps.rolled or not seat_ok or (ps.roll is not None and ps.roll.ccw != ccw):
+            return _set(ps, driver, _blocked(ps.motor(driver)))
+        hand, obj = self.model.hand, self.model.obj
+        table = ps.roll
+        if table is None:
+            table = roll_table(hand, obj, ps.state, ccw)
+            if table.usable < 2:
+                fault = Fault.JOINT_LIMIT if table.blocked_by_limit else Fault.OBJECT_LOST
+                return self._fault(_set(ps, driver, _blocked(ps.motor(driver))), fault,
+                                   f"a {'ccw' if ccw else 'cw'} roll cannot start at {_state_text(ps.state)}")
+            ps = replace(ps, roll=table, roll_phi=0.0)
+        end, begin = table.end_driver_rad, float(table.driver_angles()[0])
+        if (theta > begin) if ccw else (theta < begin):  # closing back beyond the roll's start
+            return _set(ps, driver, _blocked(ps.motor(driver)))
+        past_end = (theta <= end) if ccw else (theta >= end)
+        phi = table.phi_for(theta)
+        config = roll_pose(hand, obj, table, phi)
+        ps = replace(ps, roll_phi=phi)
+        if not past_end:
+            return self._apply(ps, config, driver, velocity)
+        ps = self._apply(ps, config, driver, 0.0)
+        if not table.complete:
+            fault = Fault.JOINT_LIMIT if table.blocked_by_limit else Fault.OBJECT_LOST
+            what = "a joint limit" if table.blocked_by_limit else "no closed chain"
+            return self._fault(_set(ps, driver, _blocked(ps.motor(driver))), fault,
+                               f"the roll stopped at {math.degrees(phi):.0f} deg: {what}")
+        ps = self._finish_roll(ps, rng, complete=True)
+        return _set(replace(ps, rolled=True), driver, _blocked(ps.motor(driver)))
+
+    def _finish_roll(self, ps: PlantState, rng: np.random.Generator, complete: bool) -> PlantState:
+        table = ps.roll
+        assert table is not None
+        seat = Mode.SLIDE_RIGHT if table.ccw else Mode.SLIDE_LEFT
+        if complete:
+            end = self.model.roll_end(table.start, table.ccw)
+            std = self.faults.roll_slip_std_m
+            if std > 0:
+                slip = rng.normal(0.0, std, 2)
+                end = FingerState(end.d_left_m + float(slip[0]), end.d_right_m + float(slip[1]), end.quarter_turns)
+            reference = roll_pose(self.model.hand, self.model.obj, table, math.pi / 2)
+        else:
+            end = table.start
+            reference = roll_pose(self.model.hand, self.model.obj, table, 0.0)
+        ps = replace(ps, roll=None, roll_phi=0.0, state=end, seat=seat)
+        if self.model.is_feasible(end, seat):
+            config = self.model.configuration(end, seat)
+            return replace(ps, left=_moved(ps.left, config.theta_left_rad),
+                           right=_moved(ps.right, config.theta_right_rad), pose=config.object)
+        return replace(ps, left=_moved(ps.left, reference.theta_left_rad),
+                       right=_moved(ps.right, reference.theta_right_rad), pose=reference.pose)
+
+    def _check(self, solved: Driven, driver: Finger, both: bool = False) -> tuple[Fault, str] | None:
+        """A joint limit of the follower (of both fingers with ``both``), or the end of a finger's travel."""
+        hand = self.model.hand
+        for finger in (Finger.LEFT, Finger.RIGHT) if both else (driver.other,):
+            theta = solved.theta_left_rad if finger is Finger.LEFT else solved.theta_right_rad
+            limits = hand.left_range if finger is Finger.LEFT else hand.right_range
+            if not limits.min_rad <= theta <= limits.max_rad:
+                bound = limits.min_rad if theta < limits.min_rad else limits.max_rad
+                return Fault.JOINT_LIMIT, (
+                    f"the {finger.value} finger, following the object, would go to {math.degrees(theta):.1f} deg, "
+                    f"beyond its joint limit {math.degrees(bound):.1f} deg"
+                )
+        for name, d in (("left", solved.state.d_left_m), ("right", solved.state.d_right_m)):
+            if not hand.travel_min_m - self.travel_slack_m <= d <= hand.travel_max_m + self.travel_slack_m:
+                return Fault.TRAVEL_LIMIT, (
+                    f"the object reached the end of the {name} finger's travel (d = {d * 100:.2f} cm, "
+                    f"travel {hand.travel_min_m * 100:.1f} to {hand.travel_max_m * 100:.1f} cm)"
+                )
+        return None
+
+    def _apply(self, ps: PlantState, solved: Driven, driver: Finger, velocity: float) -> PlantState:
+        left = _moved(ps.left, solved.theta_left_rad)
+        right = _moved(ps.right, solved.theta_right_rad)
+        if driver is Finger.LEFT:
+            left = replace(left, velocity_rad_s=velocity, blocked=False)
+        else:
+            right = replace(right, velocity_rad_s=velocity, blocked=False)
+        return replace(ps, left=left, right=right, pose=solved.pose, state=solved.state)
+
+    def _fault(self, ps: PlantState, fault: Fault, message: str) -> PlantState:
+        return replace(
+            ps, fault=fault, message=message, left=replace(ps.left, velocity_rad_s=0.0),
+            right=replace(ps.right, velocity_rad_s=0.0),
+        )
+
+
+def _moved(motor: Motor, theta: float) -> Motor:
+    return replace(motor, theta_rad=theta)
+
+
+def _blocked(motor: Motor) -> Motor:
+    return replace(motor, velocity_rad_s=0.0, blocked=True)
+
+
+def _set(ps: PlantState, which: Finger, motor: Motor) -> PlantState:
+    return replace(ps, left=motor) if which is Finger.LEFT else replace(ps, right=motor)
+
+
+def _quantize(x: float, quantum: float) -> float:
+    return round(x / quantum) * quantum if quantum > 0 else x
+
+
+def _state_text(state: FingerState) -> str:
+    return f"({state.d_left_m * 100:.2f} cm, {state.d_right_m * 100:.2f} cm, {state.alpha_deg:g} deg)"
