@@ -56,3 +56,15 @@ def test_bad_input_is_one_line_and_exit_2(capsys: pytest.CaptureFixture[str]) ->
     assert exc.value.code == 2 and "invalid choice" in capsys.readouterr().err
     code, _, err = run(capsys, "run", str(ROOT / "problems" / "table2_task1.toml"))
     assert code == 2 and "--case" in err
+
+
+@pytest.mark.skipif(available() is not None, reason=str(available()))
+def test_hybrid_rolls_from_a_measured_state_just_beyond_finger_travel(capsys: pytest.CaptureFixture[str]) -> None:
+    # Table II task 3, pair 4: the plan rolls at d_R = 13.0 cm and the measured state reads
+    # 13.04 cm; the roll used to be planned from the raw estimate and end the run as a fault.
+    task3 = str(ROOT / "problems" / "table2_task3.toml")
+    code, out, err = run(capsys, "run", task3, "--case", "4", "--controller", "hybrid", "--seed", "0", "--json")
+    assert code == 0, err
+    data = json.loads(out)
+    assert data["status"] == "reached"
+    assert data["metrics"]["position_error_m"] <= 0.001

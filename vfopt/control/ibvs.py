@@ -771,8 +771,15 @@ class ServoCore:
     def roll_motion(self, m: Measurement, ccw: bool) -> Motion:
         """The roll: its driver opened past the believed end angle, relative to where it is now."""
         seat = roll_seat(ccw)
-        estimate = m.estimate
-        assert estimate is not None
+        assert m.estimate is not None
+        # roll_robust judged the estimate clipped into the finger travel (a measured state can
+        # lie a little beyond it); plan the roll from that same clipped state.
+        hand = self.model.hand
+        estimate = replace(
+            m.estimate,
+            d_left_m=min(max(m.estimate.d_left_m, hand.travel_min_m), hand.travel_max_m),
+            d_right_m=min(max(m.estimate.d_right_m, hand.travel_min_m), hand.travel_max_m),
+        )
         action = Action.ROTATE_CCW if ccw else Action.ROTATE_CW
         driver = driver_of(action)
         start = self.model.configuration(estimate, seat)
