@@ -70,6 +70,7 @@ class Job:
     method: str
     seed: int
     keep: bool = False  # return the whole RunResult (for Fig. 5)
+    solver: str = SOLVER  # planner (name or preset) of feedforward and hybrid
 
 
 def run_job(job: Job) -> dict[str, Any]:
@@ -85,7 +86,8 @@ def run_job(job: Job) -> dict[str, Any]:
     problem = load_problems(REPO / job.path)[job.case]
     plan = None
     if job.method != "ibvs":
-        solver, params, source = resolve_solver(str(REPO / SOLVER), [])
+        preset = REPO / job.solver
+        solver, params, source = resolve_solver(str(preset) if preset.is_file() else job.solver, [])
         plan = REGISTRY.create(solver, source=source, **params).solve(problem, Budget(time_s=30.0))
         if not plan.success:
             return {"job": job, "status": f"no plan ({plan.status.value})", "error_cm": math.nan, "time_s": math.nan,
@@ -115,14 +117,14 @@ def run_job(job: Job) -> dict[str, Any]:
     return out
 
 
-def jobs() -> list[Job]:
+def jobs(solver: str = SOLVER) -> list[Job]:
     out = []
     for t, (key, _, path) in enumerate(TASKS):
         for case in range(5):
             for method, _ in METHODS:
-                out.append(Job(key, path, case, method, seed=100 * (t + 1) + case))
+                out.append(Job(key, path, case, method, seed=100 * (t + 1) + case, solver=solver))
     for method, _ in METHODS:
-        out.append(Job("fig5", FIG5, 0, method, seed=5, keep=True))
+        out.append(Job("fig5", FIG5, 0, method, seed=5, keep=True, solver=solver))
     return out
 
 
@@ -175,9 +177,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", default="out", help="directory for fig5_runs.png (default out)")
     parser.add_argument("--json", help="also write every run's numbers to this JSON file")
     parser.add_argument("--no-plot", action="store_true", help="skip Fig. 5")
+    parser.add_argument(
+        "--solver", default=SOLVER,
+        help=f"planner of feedforward and hybrid, a name or preset (default {SOLVER}, the paper's settings)",
+    )
     args = parser.parse_args(argv)
     started = time.perf_counter()
-    todo = jobs()
+    todo = jobs(args.solver)
     rows: list[dict[str, Any]] = []
     bar = _progress(len(todo))
     with ProcessPoolExecutor(max_workers=max(1, args.workers)) as pool:
@@ -186,7 +192,8 @@ def main(argv: list[str] | None = None) -> int:
             bar(1)
     bar(None)
     table_rows = [r for r in rows if r["job"].task != "fig5"]
-    print("TABLE II  PERFORMANCE METRICS FOR DIFFERENT TASKS (simulator; mean ± sample std over 5 pairs)\n")
+    print("TABLE II  PERFORMANCE METRICS FOR DIFFERENT TASKS (simulator; mean ± sample std over 5 pairs)")
+    print(f"planner of feedforward and hybrid: {args.solver}\n")
     for key, title, _ in TASKS:
         print(table(table_rows, key, title))
         print()
