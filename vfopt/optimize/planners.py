@@ -29,21 +29,21 @@ from __future__ import annotations
 
 import math
 import time
-from collections import OrderedDict
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from vfopt.model import FingerState, KinematicModel, Mode
+from vfopt.model import FingerState, KinematicModel
 from vfopt.optimize.objective import Objective, ObjectiveKind
 
 # Bound before anything from vfopt.planning is imported: importing vfopt.planning runs the
 # registry, which asks this module for solver_specs (see vfopt/optimize/specs.py).
 from vfopt.optimize.specs import solver_specs
 from vfopt.planning.base import Budget, PlanResult, PlanStatus, SearchStats, Waypoint
-from vfopt.planning.lattice import Lattice
+from vfopt.planning.lattice import Lattice, LatticeCache
+from vfopt.planning.validate import endpoint_problem
 from vfopt.planning.waypoints import build_waypoints, start_configuration
 from vfopt.problem import Problem
 
@@ -56,7 +56,6 @@ if TYPE_CHECKING:
 # importing vfopt.optimize.<anything> first must not meet a half-initialised module.
 __all__ = ["solver_specs"]  # extended at the end
 
-_LATTICE_CACHE_SIZE = 8
 
 
 @dataclass(frozen=True, slots=True)
@@ -89,7 +88,7 @@ class _OptimizationPlanner:
         self._slide_knots = slide_knots
         self._nlp_solver = nlp_solver
         self._refiner: CasadiRefiner | None = None
-        self._lattices: OrderedDict[tuple[object, ...], Lattice] = OrderedDict()
+        self._lattices = LatticeCache(self.step_m)
 
     @property
     def params(self) -> Mapping[str, object]:
@@ -105,19 +104,7 @@ class _OptimizationPlanner:
         return self._refiner
 
     def lattice(self, model: KinematicModel, anchor: FingerState) -> Lattice:
-        def offset(d: float) -> int:
-            steps = (d - model.hand.travel_min_m) / self.step_m
-            return round((steps - round(steps)) * 1e6)
-
-        key = (model, offset(anchor.d_left_m), offset(anchor.d_right_m))
-        lattice = self._lattices.get(key)
-        nearest = lattice.nearest_key(anchor) if lattice is not None else None
-        if lattice is None or nearest is None or nearest[1] > 1e-9:
-            lattice = Lattice.build(model, self.step_m, anchor)
-            self._lattices[key] = lattice
-            while len(self._lattices) > _LATTICE_CACHE_SIZE:
-                self._lattices.popitem(last=False)
-        return lattice
+        return self._lattices.get(model, anchor)
 
     # -- results -------------------------------------------------------------------
     def _result(self, status: PlanStatus, message: str, stats: SearchStats | None = None,
@@ -126,21 +113,6 @@ class _OptimizationPlanner:
             status=status, message=message, solver=self.name, params=self.params, waypoints=waypoints,
             stats=stats or SearchStats(), expanded=np.zeros((0, 3)),
         )
-
-    def _check_endpoints(self, problem: Problem) -> OptimizationPlanResult | None:
-        """invalid_start / invalid_goal, with the same messages as the A* family."""
-        model = problem.model
-        for status, label, state in (
-            (PlanStatus.INVALID_START, "start", problem.start),
-            (PlanStatus.INVALID_GOAL, "goal", problem.goal),
-        ):
-            if model.feasible_modes(state):
-                continue
-            reasons = {mode: model.violations(state, mode) for mode in (Mode.SLIDE_RIGHT, Mode.SLIDE_LEFT)}
-            best = min(reasons, key=lambda m: len(reasons[m]))
-            detail = "; ".join(reasons[best])
-            return self._result(status, f"{label} is infeasible in every sliding mode ({best.value}: {detail})")
-        return None
 
     def _keys(self, problem: Problem) -> tuple[Lattice, int, int] | OptimizationPlanResult:
         lattice = self.lattice(problem.model, problem.start)
@@ -326,9 +298,9 @@ class SequenceNlpPlanner(_OptimizationPlanner):
 
         budget = budget or Budget()
         started = time.perf_counter()
-        invalid = self._check_endpoints(problem)
+        invalid = endpoint_problem(problem)
         if invalid is not None:
-            return invalid
+            return self._result(*invalid)
         found = self._keys(problem)
         if isinstance(found, OptimizationPlanResult):
             return found
@@ -432,9 +404,9 @@ class MinlpPlanner(_OptimizationPlanner):
 
         budget = budget or Budget()
         started = time.perf_counter()
-        invalid = self._check_endpoints(problem)
+        invalid = endpoint_problem(problem)
         if invalid is not None:
-            return invalid
+            return self._result(*invalid)
         found = self._keys(problem)
         if isinstance(found, OptimizationPlanResult):
             return found

@@ -25,15 +25,15 @@ import enum
 import heapq
 import math
 import time
-from collections import OrderedDict
 from collections.abc import Mapping
 
 import numpy as np
 
-from vfopt.model import Action, FingerState, KinematicModel, Mode
+from vfopt.model import Action, FingerState, KinematicModel
 from vfopt.planning.base import Budget, PlanResult, PlanStatus, SearchStats
 from vfopt.planning.heuristics import heuristic_table
-from vfopt.planning.lattice import ACTIONS, Lattice
+from vfopt.planning.lattice import ACTIONS, Lattice, LatticeCache
+from vfopt.planning.validate import endpoint_problem
 from vfopt.planning.waypoints import build_waypoints
 from vfopt.problem import Problem
 
@@ -45,7 +45,6 @@ class _Outcome(enum.Enum):
 
 
 _CHECK_EVERY = 512  # expansions between clock reads
-_LATTICE_CACHE_SIZE = 8
 
 
 class BestFirstSearch:
@@ -97,7 +96,7 @@ class BestFirstSearch:
         self.gamma_rotate_m = gamma_rotate_cm / 100.0
         self.heuristic = heuristic
         self.record_expanded = record_expanded
-        self._lattices: OrderedDict[tuple[object, ...], Lattice] = OrderedDict()
+        self._lattices = LatticeCache(self.step_m)
 
     @property
     def params(self) -> Mapping[str, object]:
@@ -106,19 +105,7 @@ class BestFirstSearch:
     # -- set-up (cached: a planner reused over problems builds each lattice once) ------
     def lattice(self, model: KinematicModel, anchor: FingerState) -> Lattice:
         """The lattice of ``model`` through ``anchor``, built once and cached."""
-        def offset(d: float) -> int:  # the anchor's position between grid lines, in 1e-6 steps
-            steps = (d - model.hand.travel_min_m) / self.step_m
-            return round((steps - round(steps)) * 1e6)
-
-        cache_key = (model, offset(anchor.d_left_m), offset(anchor.d_right_m))
-        lattice = self._lattices.get(cache_key)
-        nearest = lattice.nearest_key(anchor) if lattice is not None else None
-        if lattice is None or nearest is None or nearest[1] > 1e-9:
-            lattice = Lattice.build(model, self.step_m, anchor)
-            self._lattices[cache_key] = lattice
-            while len(self._lattices) > _LATTICE_CACHE_SIZE:
-                self._lattices.popitem(last=False)
-        return lattice
+        return self._lattices.get(model, anchor)
 
     # -- solve ----------------------------------------------------------------------
     def solve(self, problem: Problem, budget: Budget | None = None) -> PlanResult:
@@ -126,14 +113,14 @@ class BestFirstSearch:
         started = time.perf_counter()
         model = problem.model
 
-        invalid = self._check_endpoints(problem)
+        invalid = endpoint_problem(problem)
         if invalid is not None:
-            return invalid
+            return self._result(*invalid)
         lattice = self.lattice(model, problem.start)
         start_key = lattice.nearest_key(problem.start)
         assert start_key is not None
         start = start_key[0]
-        goal_key = _clamped_nearest(lattice, problem.goal)
+        goal_key = lattice.clamped_key(problem.goal)
         if not lattice.node_feasible(goal_key):
             return self._result(
                 PlanStatus.INVALID_GOAL,
@@ -176,20 +163,6 @@ class BestFirstSearch:
             expanded=expanded_states,
         )
 
-    def _check_endpoints(self, problem: Problem) -> PlanResult | None:
-        model = problem.model
-        for status, label, state in (
-            (PlanStatus.INVALID_START, "start", problem.start),
-            (PlanStatus.INVALID_GOAL, "goal", problem.goal),
-        ):
-            if model.feasible_modes(state):
-                continue
-            reasons = {mode: model.violations(state, mode) for mode in (Mode.SLIDE_RIGHT, Mode.SLIDE_LEFT)}
-            best = min(reasons, key=lambda m: len(reasons[m]))
-            detail = "; ".join(reasons[best])
-            return self._result(status, f"{label} is infeasible in every sliding mode ({best.value}: {detail})")
-        return None
-
     def _result(
         self,
         status: PlanStatus,
@@ -205,12 +178,6 @@ class BestFirstSearch:
             stats=stats or SearchStats(),
             expanded=expanded if expanded is not None else np.zeros((0, 3)),
         )
-
-
-def _clamped_nearest(lattice: Lattice, state: FingerState) -> int:
-    i_left = min(max(round((state.d_left_m - lattice.d0_left_m) / lattice.step_m), 0), lattice.n_left - 1)
-    i_right = min(max(round((state.d_right_m - lattice.d0_right_m) / lattice.step_m), 0), lattice.n_right - 1)
-    return lattice.key(i_left, i_right, state.quarter_turns)
 
 
 def _search(

@@ -14,6 +14,7 @@ i_right. All feasibility is computed once, vectorised, when the lattice is built
 from __future__ import annotations
 
 import math
+from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import partial
@@ -124,6 +125,12 @@ class Lattice:
         error = max(abs(node.d_left_m - state.d_left_m), abs(node.d_right_m - state.d_right_m))
         return self.key(i_left, i_right, state.quarter_turns), error
 
+    def clamped_key(self, state: FingerState) -> int:
+        """The key of the lattice node nearest ``state``, clamped onto the grid."""
+        i_left = min(max(round((state.d_left_m - self.d0_left_m) / self.step_m), 0), self.n_left - 1)
+        i_right = min(max(round((state.d_right_m - self.d0_right_m) / self.step_m), 0), self.n_right - 1)
+        return self.key(i_left, i_right, state.quarter_turns)
+
     def node_feasible(self, key: int) -> bool:
         i_left, i_right, k = self.unpack(key)
         return bool(
@@ -152,6 +159,36 @@ class Lattice:
                         nxt.append(succ)
             frontier = nxt
         return seen
+
+
+class LatticeCache:
+    """The lattices one planner has built, by (model, the anchor's offset from the grid).
+
+    A planner reused over many problems builds each lattice once; least recently built
+    lattices are dropped beyond ``size``.
+    """
+
+    def __init__(self, step_m: float, size: int = 8) -> None:
+        self.step_m = step_m
+        self.size = size
+        self._lattices: OrderedDict[tuple[object, ...], Lattice] = OrderedDict()
+
+    def get(self, model: KinematicModel, anchor: FingerState) -> Lattice:
+        """The lattice of ``model`` with ``anchor`` on a node, built on first use."""
+
+        def offset(d: float) -> int:  # the anchor's position between grid lines, in 1e-6 steps
+            steps = (d - model.hand.travel_min_m) / self.step_m
+            return round((steps - round(steps)) * 1e6)
+
+        cache_key = (model, offset(anchor.d_left_m), offset(anchor.d_right_m))
+        lattice = self._lattices.get(cache_key)
+        nearest = lattice.nearest_key(anchor) if lattice is not None else None
+        if lattice is None or nearest is None or nearest[1] > 1e-9:
+            lattice = Lattice.build(model, self.step_m, anchor)
+            self._lattices[cache_key] = lattice
+            while len(self._lattices) > self.size:
+                self._lattices.popitem(last=False)
+        return lattice
 
 
 def _slide_feasible(

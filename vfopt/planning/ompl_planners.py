@@ -75,7 +75,6 @@ import enum
 import logging
 import math
 import time
-from collections import OrderedDict
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from functools import partial
@@ -83,9 +82,10 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from vfopt.model import Action, FingerState, KinematicModel, Mode
+from vfopt.model import Action, FingerState, KinematicModel
 from vfopt.planning.base import Budget, PlanResult, PlanStatus, SearchStats
-from vfopt.planning.lattice import ACTIONS, Lattice
+from vfopt.planning.lattice import ACTIONS, Lattice, LatticeCache
+from vfopt.planning.validate import endpoint_problem
 from vfopt.planning.waypoints import build_waypoints
 
 if TYPE_CHECKING:
@@ -95,7 +95,6 @@ if TYPE_CHECKING:
 logger = logging.getLogger(__name__)
 
 OMPL_INSTALL = "pip install 'vfopt[ompl]' (the ompl wheel, >= 2.0)"
-_LATTICE_CACHE_SIZE = 8
 _SENTINEL = -1.0  # i_L of the state an infeasible action propagates to
 _GOAL_THRESHOLD = 0.5  # in lattice units: a goal state is satisfied by its own node only
 _GOAL_REGION_STEPS = 2  # the goal region reaches at most this many lattice steps from the goal's node
@@ -268,7 +267,7 @@ class OmplControlPlanner:
         self.goal_bias = goal_bias
         self.simplify = simplify
         self.record_expanded = record_expanded
-        self._lattices: OrderedDict[tuple[object, ...], Lattice] = OrderedDict()
+        self._lattices = LatticeCache(self.step_m)
 
     @property
     def params(self) -> Mapping[str, object]:
@@ -289,34 +288,21 @@ class OmplControlPlanner:
     # -- set-up ------------------------------------------------------------------------
     def lattice(self, model: KinematicModel, anchor: FingerState) -> Lattice:
         """The lattice of ``model`` through ``anchor``, built once per grid and cached."""
-
-        def offset(d: float) -> int:  # the anchor's position between grid lines, in 1e-6 steps
-            steps = (d - model.hand.travel_min_m) / self.step_m
-            return round((steps - round(steps)) * 1e6)
-
-        cache_key = (model, offset(anchor.d_left_m), offset(anchor.d_right_m))
-        lattice = self._lattices.get(cache_key)
-        nearest = lattice.nearest_key(anchor) if lattice is not None else None
-        if lattice is None or nearest is None or nearest[1] > 1e-9:
-            lattice = Lattice.build(model, self.step_m, anchor)
-            self._lattices[cache_key] = lattice
-            while len(self._lattices) > _LATTICE_CACHE_SIZE:
-                self._lattices.popitem(last=False)
-        return lattice
+        return self._lattices.get(model, anchor)
 
     # -- solve ---------------------------------------------------------------------------
     def solve(self, problem: Problem, budget: Budget | None = None) -> PlanResult:
         budget = budget or Budget()
         started = time.perf_counter()
         model = problem.model
-        invalid = self._check_endpoints(problem)
+        invalid = endpoint_problem(problem)
         if invalid is not None:
-            return invalid
+            return self._result(*invalid)
         lattice = self.lattice(model, problem.start)
         start_key = lattice.nearest_key(problem.start)
         assert start_key is not None  # the start is feasible, hence within travel
         start = start_key[0]
-        goal = _clamped_nearest(lattice, problem.goal)
+        goal = lattice.clamped_key(problem.goal)
         if not lattice.node_feasible(goal):
             return self._result(
                 PlanStatus.INVALID_GOAL,
@@ -381,21 +367,6 @@ class OmplControlPlanner:
             expanded=expanded,
         )
 
-    def _check_endpoints(self, problem: Problem) -> PlanResult | None:
-        model = problem.model
-        for status, label, state in (
-            (PlanStatus.INVALID_START, "start", problem.start),
-            (PlanStatus.INVALID_GOAL, "goal", problem.goal),
-        ):
-            if model.feasible_modes(state):
-                continue
-            reasons = {mode: model.violations(state, mode) for mode in (Mode.SLIDE_RIGHT, Mode.SLIDE_LEFT)}
-            best = min(reasons, key=lambda m: len(reasons[m]))
-            return self._result(
-                status, f"{label} is infeasible in every sliding mode ({best.value}: {'; '.join(reasons[best])})"
-            )
-        return None
-
     def _result(self, status: PlanStatus, message: str, stats: SearchStats | None = None) -> PlanResult:
         return PlanResult(status=status, message=message, solver=self.name, params=self.params,
                           stats=stats or SearchStats())
@@ -407,12 +378,6 @@ def _stats(outcome: _Outcome, started: float) -> SearchStats:
         generated=outcome.propagations,
         time_s=time.perf_counter() - started,
     )
-
-
-def _clamped_nearest(lattice: Lattice, state: FingerState) -> int:
-    i_left = min(max(round((state.d_left_m - lattice.d0_left_m) / lattice.step_m), 0), lattice.n_left - 1)
-    i_right = min(max(round((state.d_right_m - lattice.d0_right_m) / lattice.step_m), 0), lattice.n_right - 1)
-    return lattice.key(i_left, i_right, state.quarter_turns)
 
 
 def goal_region(lattice: Lattice, goal: int, tolerance_m: float) -> dict[int, list[tuple[int, int]]]:

@@ -12,7 +12,8 @@ import math
 from vfopt.model import Action, FingerState, KinematicModel, Mode
 from vfopt.model.contact import pad_gaps
 from vfopt.model.roll import roll_shift
-from vfopt.planning.base import PlanResult, count_switches
+from vfopt.planning.base import PlanResult, PlanStatus, count_switches
+from vfopt.problem import Problem
 
 CHAIN_TOL_M = 1e-9
 ANGLE_TOL_RAD = 1e-9
@@ -61,6 +62,22 @@ def plan_violations(result: PlanResult, model: KinematicModel, step_m: float | N
     if result.metrics.switches != count_switches(actions):
         problems.append(f"metrics.switches is {result.metrics.switches}, the actions give {count_switches(actions)}")
     return problems
+
+
+def endpoint_problem(problem: Problem) -> tuple[PlanStatus, str] | None:
+    """(invalid_start or invalid_goal, the violated limits) when an endpoint has no sliding
+    chain within limits; None when both are fine. Every planner reports it the same way."""
+    model = problem.model
+    for status, label, state in (
+        (PlanStatus.INVALID_START, "start", problem.start),
+        (PlanStatus.INVALID_GOAL, "goal", problem.goal),
+    ):
+        if model.feasible_modes(state):
+            continue
+        reasons = {mode: model.violations(state, mode) for mode in (Mode.SLIDE_RIGHT, Mode.SLIDE_LEFT)}
+        best = min(reasons, key=lambda m: len(reasons[m]))
+        return status, f"{label} is infeasible in every sliding mode ({best.value}: {'; '.join(reasons[best])})"
+    return None
 
 
 def _sticking_pad(action: Action | None, mode: Mode) -> str | None:
