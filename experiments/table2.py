@@ -224,7 +224,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def _plot_fig5(rows: list[dict[str, Any]], out: Path) -> Path | None:
     try:
-        from vfopt.plot_run import plot_runs
+        from vfopt.plots.run import plot_runs
         from vfopt.problem import load_problem
     except ImportError:
         return None

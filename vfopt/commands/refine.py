@@ -246,7 +246,7 @@ def _json(refined: RefineResult, problem: Problem, plan: dict[str, Any] | None) 
 def _trajectory_plots(
     refined: RefineResult, problem: Problem, before: Trajectory, path: Path, suffixes: tuple[str, str]
 ) -> list[Path]:
-    from vfopt.plot_trajectory import plot_angles, plot_refined_hand
+    from vfopt.plots.trajectory import plot_angles, plot_refined_hand
 
     suffix = path.suffix or ".png"
     angles = path.with_name(f"{path.stem}{suffixes[0]}{suffix}")

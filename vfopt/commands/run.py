@@ -88,11 +88,11 @@ def execute(args: argparse.Namespace) -> int:
     result = run(controller, hand, problem, seed=args.seed, options=options)
     written = []
     if args.plot:
-        from vfopt.plot_run import plot_runs
+        from vfopt.plots.run import plot_runs
 
         written.append(plot_runs([(controller.name, result)], problem, args.plot, plan=plan, trajectory=trajectory))
     if args.video:
-        from vfopt.plot_run import write_video
+        from vfopt.plots.run import write_video
 
         written.append(write_video(result, args.video))
     if args.json:

@@ -21,6 +21,7 @@ import numpy as np
 
 from vfopt.errors import VfoptError
 from vfopt.execution import RunResult
+from vfopt.plots.common import figure_class, save_figure
 
 if TYPE_CHECKING:
     from vfopt.planning.base import PlanResult
@@ -48,22 +49,15 @@ def plot_runs(
 
     ``plan`` (or a ``trajectory``) adds the planned object path, dashed, to every panel.
     """
-    try:
-        from matplotlib.figure import Figure
-    except ImportError:
-        raise VfoptError("plotting needs matplotlib: pip install 'vfopt[plot]'") from None
     if not runs:
         raise ValueError("expected at least one run to plot, found none")
     planned = _planned_path(plan, trajectory)
-    fig = Figure(figsize=(4.2 * len(runs), 4.6), layout="constrained")
+    fig = figure_class()(figsize=(4.2 * len(runs), 4.6), layout="constrained")
     axes = fig.subplots(1, len(runs), squeeze=False)[0]
     for i, (ax, (label, result)) in enumerate(zip(axes, runs)):
         _panel(ax, label, result, planned, PANEL_LETTERS[i % len(PANEL_LETTERS)])
     fig.suptitle(title or f"{problem.name}: object path in the gripper frame (cm)")
-    target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(target, dpi=110)
-    return target
+    return save_figure(fig, path, dpi=110)
 
 
 def _planned_path(plan: PlanResult | None, trajectory: Trajectory | None) -> np.ndarray | None:

@@ -7,7 +7,7 @@ the hand from above (gripper frame, cm) with the object's centre path before ref
 (the lattice plan) and after (coloured by mode), and the object and fingers at the start and
 at the end.
 
-Like :mod:`vfopt.plots`: :class:`matplotlib.figure.Figure` only (no pyplot, no window),
+Like :mod:`vfopt.plots.plan`: :class:`matplotlib.figure.Figure` only (no pyplot, no window),
 matplotlib imported inside the functions; without it a :class:`~vfopt.errors.VfoptError`
 names the ``pip install`` to run.
 """
@@ -20,15 +20,13 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from vfopt.errors import VfoptError
 from vfopt.model import KinematicModel, Mode
 from vfopt.model.contact import object_vertices
-from vfopt.plots import MODE_COLOURS, MODE_LABELS
+from vfopt.plots.common import MODE_COLOURS, MODE_LABELS, figure_class, save_figure
 from vfopt.trajectory import Trajectory, TrajectorySample
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
-    from matplotlib.figure import Figure
 
     from vfopt.optimize.refine import RefineResult
     from vfopt.problem import Problem
@@ -37,24 +35,6 @@ __all__ = ["plot_angles", "plot_refined_hand"]
 
 CM = 100.0
 BAND_ALPHA = 0.13
-
-
-def _figure_class() -> type[Figure]:
-    try:
-        from matplotlib.figure import Figure
-    except ImportError as exc:  # pragma: no cover - only without matplotlib
-        raise VfoptError("plots need matplotlib, which is not installed: pip install 'vfopt[plot]'") from exc
-    return Figure
-
-
-def _save(fig: Figure, path: str | Path) -> Path:
-    target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    try:
-        fig.savefig(target, dpi=130)
-    finally:
-        fig.clear()
-    return target
 
 
 def _title(result: RefineResult, problem: Problem) -> str:
@@ -87,7 +67,7 @@ def plot_angles(
 ) -> Path:
     """Write the finger angles (and d) over time of the refined trajectory to ``path``;
     ``before`` (the time-parametrised plan) is drawn dashed."""
-    figure_cls = _figure_class()
+    figure_cls = figure_class()
     fig = figure_cls(figsize=(8.6, 6.4), layout="constrained")
     top, bottom = fig.subplots(2, 1, sharex=True, height_ratios=(3, 2))
     refined = result.trajectory
@@ -117,14 +97,14 @@ def plot_angles(
     bottom.grid(True, linewidth=0.4, alpha=0.5)
     fig.suptitle(_title(result, problem), fontsize=9)
     fig.legend(loc="outside lower center", ncols=4, fontsize=7.5, frameon=False)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_refined_hand(
     result: RefineResult, problem: Problem, path: str | Path, before: Trajectory | None = None
 ) -> Path:
     """Write the object path before (``before``, the time-parametrised plan) and after refinement."""
-    figure_cls = _figure_class()
+    figure_cls = figure_class()
     model = problem.model
     fig = figure_cls(figsize=(7.4, 8.4), layout="constrained")
     ax = fig.add_subplot()
@@ -160,7 +140,7 @@ def plot_refined_hand(
     ax.grid(True, linewidth=0.4, alpha=0.5)
     fig.suptitle(_title(result, problem), fontsize=9)
     fig.legend(loc="outside lower center", ncols=3, fontsize=7.5, frameon=False)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def _fingers(ax: Axes, model: KinematicModel, s: TrajectorySample, colour: str, label: str) -> None:

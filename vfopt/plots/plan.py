@@ -19,35 +19,20 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from vfopt.errors import VfoptError
 from vfopt.model import Action, Configuration, FingerState, KinematicModel, Mode
 from vfopt.model.contact import object_vertices
 from vfopt.model.roll import roll_feasible
 from vfopt.model.state import alpha_deg
 from vfopt.planning.base import PlanResult, Waypoint
+from vfopt.plots.common import CM, MODE_COLOURS, MODE_LABELS, figure_class, save_figure
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
-    from matplotlib.figure import Figure
 
     from vfopt.problem import Problem
 
 __all__ = ["plot_finger_space", "plot_hand"]
 
-CM = 100.0
-"""Metres to centimetres, for the axes."""
-
-MODE_COLOURS = {
-    Mode.SLIDE_LEFT: "tab:blue",
-    Mode.SLIDE_RIGHT: "tab:red",
-    Mode.ROTATE: "tab:green",
-    Mode.NONE: "black",
-}
-MODE_LABELS = {
-    Mode.SLIDE_LEFT: "slide on left {low, high}",
-    Mode.SLIDE_RIGHT: "slide on right {high, low}",
-    Mode.ROTATE: "roll {high, high}",
-}
 ROLL_SHADES = {True: "#8fd18f", False: "#c9a0dc"}  # ccw, cw
 EXPANDED_GREYS = ("#707070", "#9a9a9a", "#b8b8b8", "#d0d0d0")  # by k = 0..3
 START_COLOUR, GOAL_COLOUR = "#ffd92f", "#fc8d62"
@@ -95,7 +80,7 @@ def plot_finger_space(result: PlanResult, problem: Problem, path: str | Path) ->
     Path
         The file written.
     """
-    figure_cls = _figure_class()
+    figure_cls = figure_class()
     model = problem.model
     hand = model.hand
     title = _title(result, problem)
@@ -167,7 +152,7 @@ def plot_finger_space(result: PlanResult, problem: Problem, path: str | Path) ->
     ax.grid(True, linewidth=0.4, alpha=0.5)
     fig.suptitle(title, fontsize=9.5)
     ax.legend(handles=handles, loc="upper left", fontsize=7.5, framealpha=0.85)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def _shade_workspace(ax: Axes, model: KinematicModel, quarter_turns: int) -> list[Any]:
@@ -369,7 +354,7 @@ def plot_hand(result: PlanResult, problem: Problem, path: str | Path, every: int
     """
     if every is not None and every <= 0:
         raise ValueError(f"expected every > 0 (or None), found {every!r}")
-    figure_cls = _figure_class()
+    figure_cls = figure_class()
     model = problem.model
     hand = model.hand
     fig = figure_cls(figsize=(7.4, 8.6), layout="constrained")
@@ -464,7 +449,7 @@ def plot_hand(result: PlanResult, problem: Problem, path: str | Path, every: int
     ax.grid(True, linewidth=0.4, alpha=0.5)
     fig.suptitle(_title(result, problem), fontsize=9.5)
     fig.legend(loc="outside lower center", ncols=3, fontsize=7.5, frameon=False)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def _draw_hand_path(ax: Axes, model: KinematicModel, waypoints: Sequence[Waypoint], every: int | None) -> None:
@@ -652,24 +637,6 @@ def _any_configuration(model: KinematicModel, state: FingerState) -> Configurati
 # ---------------------------------------------------------------------------------------
 # Shared
 # ---------------------------------------------------------------------------------------
-def _figure_class() -> type[Figure]:
-    try:
-        from matplotlib.figure import Figure
-    except ImportError as exc:  # pragma: no cover - exercised only without matplotlib
-        raise VfoptError("plots need matplotlib, which is not installed: pip install 'vfopt[plot]'") from exc
-    return Figure
-
-
-def _save(fig: Figure, path: str | Path) -> Path:
-    target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    try:
-        fig.savefig(target, dpi=130)
-    finally:
-        fig.clear()  # a pyplot-free Figure is freed with its last reference; clear it anyway
-    return target
-
-
 def _finite_min(values: Sequence[float]) -> float:
     return min(v for v in values if math.isfinite(v))
 

@@ -1,0 +1,51 @@
+"""What every vfopt figure shares: matplotlib loaded lazily, saving, the mode colours.
+
+Figures use :class:`matplotlib.figure.Figure` directly, never pyplot, so no window opens
+and nothing global is left behind; matplotlib is imported only when a figure is made.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from vfopt.errors import VfoptError
+from vfopt.model import Mode
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+CM = 100.0
+"""Metres to centimetres, for the axes."""
+
+MODE_COLOURS = {
+    Mode.SLIDE_LEFT: "tab:blue",
+    Mode.SLIDE_RIGHT: "tab:red",
+    Mode.ROTATE: "tab:green",
+    Mode.NONE: "black",
+}
+MODE_LABELS = {
+    Mode.SLIDE_LEFT: "slide on left {low, high}",
+    Mode.SLIDE_RIGHT: "slide on right {high, low}",
+    Mode.ROTATE: "roll {high, high}",
+}
+
+
+def figure_class() -> type[Figure]:
+    """matplotlib's Figure, or a VfoptError naming the extra to install."""
+    try:
+        from matplotlib.figure import Figure
+    except ImportError as exc:  # pragma: no cover - exercised only without matplotlib
+        raise VfoptError("plots need matplotlib, which is not installed: pip install 'vfopt[plot]'") from exc
+    return Figure
+
+
+def save_figure(fig: Figure, path: str | Path, dpi: int = 130) -> Path:
+    """Write ``fig`` to ``path`` (parent folders created) and release it; the path written."""
+    target = Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        fig.savefig(target, dpi=dpi)
+    finally:
+        fig.clear()
+    return target
