@@ -165,3 +165,25 @@ def test_rectangle_plans_with_a_roll_on_its_chains() -> None:
     before, after = result.waypoints[roll - 1].configuration.state, result.waypoints[roll].configuration.state
     shift = (round((after.d_left_m - before.d_left_m) * 100, 6), round((after.d_right_m - before.d_right_m) * 100, 6))
     assert shift in ((-2.0, 3.0), (3.0, -2.0))
+
+
+@pytest.mark.parametrize("heuristic", ["paper", "shift"])
+def test_state_action_nodes_keep_the_guarantees(heuristic: str) -> None:
+    astar = REGISTRY.create("astar", heuristic=heuristic)
+    by_action = REGISTRY.create("astar", heuristic=heuristic, node="state-action")
+    smooth = REGISTRY.create("astar-smooth", heuristic=heuristic, node="state-action")
+    weighted = REGISTRY.create("wastar-smooth", heuristic=heuristic, node="state-action", epsilon=2.0, beta=0.1)
+    for problem in [FIG4, *RANDOM[:6]]:
+        best = astar.solve(problem).cost
+        assert by_action.solve(problem).cost == pytest.approx(best, abs=1e-9)
+        assert smooth.solve(problem).cost == pytest.approx(best, abs=1e-9)
+        assert best - 1e-9 <= weighted.solve(problem).cost <= 2.0 * best + 1e-9
+
+
+def test_fig4_with_the_papers_nodes_smooth_astar_switches_less() -> None:
+    # With a node per (state, arriving action), as the paper defines it, beta chooses
+    # among the many equal-cost paths; with a node per state, both give 4 switches here.
+    plain = REGISTRY.create("astar", node="state-action").solve(FIG4)
+    smooth = REGISTRY.create("astar-smooth", node="state-action", beta=0.7).solve(FIG4)
+    assert smooth.cost == pytest.approx(plain.cost, abs=1e-12)
+    assert smooth.metrics.switches < plain.metrics.switches

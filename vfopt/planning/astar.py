@@ -26,6 +26,7 @@ import heapq
 import math
 import time
 from collections.abc import Mapping
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -37,6 +38,8 @@ from vfopt.planning.validate import endpoint_problem
 from vfopt.planning.waypoints import build_waypoints
 from vfopt.problem import Problem
 
+NODE_KINDS = ("state", "state-action")
+
 
 class _Outcome(enum.Enum):
     FOUND = "found"
@@ -44,6 +47,7 @@ class _Outcome(enum.Enum):
     BUDGET = "budget"
 
 
+_SLOTS = len(ACTIONS) + 1  # per lattice key with node="state-action": each action, and none (the start)
 _CHECK_EVERY = 512  # expansions between clock reads
 
 
@@ -68,6 +72,11 @@ class BestFirstSearch:
         ``"paper"`` (eq. 7) or ``"shift"`` (tighter; REFERENCE.md section 5).
     record_expanded
         Keep every expanded node, for plots.
+    node
+        What a search node is: ``"state"`` (a lattice state; duplicates merged whatever
+        action reached them) or ``"state-action"`` (the paper's node: state and the action
+        that reached it, so beta can prefer a continuing action among equal-cost paths;
+        up to 7 times the nodes). Both keep the same guarantee.
     """
 
     def __init__(
@@ -80,6 +89,7 @@ class BestFirstSearch:
         gamma_rotate_cm: float = 90.0,
         heuristic: str = "paper",
         record_expanded: bool = True,
+        node: str = "state",
     ) -> None:
         self.name = name
         self._params: dict[str, object] = {
@@ -89,6 +99,7 @@ class BestFirstSearch:
             "gamma_rotate_cm": gamma_rotate_cm,
             "heuristic": heuristic,
             "record_expanded": record_expanded,
+            "node": node,
         }
         self.epsilon = epsilon
         self.beta = beta
@@ -96,6 +107,9 @@ class BestFirstSearch:
         self.gamma_rotate_m = gamma_rotate_cm / 100.0
         self.heuristic = heuristic
         self.record_expanded = record_expanded
+        if node not in NODE_KINDS:
+            raise ValueError(f"expected node to be one of {NODE_KINDS}, found {node!r}")
+        self.node = node
         self._lattices = LatticeCache(self.step_m)
 
     @property
@@ -127,16 +141,16 @@ class BestFirstSearch:
                 "the lattice node nearest the goal is infeasible (the goal lies within half a step of a limit)",
             )
         h = heuristic_table(lattice, goal_key, self.heuristic, self.gamma_rotate_m)
-        outcome, stats, parents, expanded, closest = _search(
+        outcome, stats, tree, expanded, end = _search(
             lattice, h, start, goal_key, self.epsilon, self.beta, self.gamma_rotate_m, budget, started,
-            self.record_expanded,
+            self.record_expanded, by_action=self.node == "state-action",
         )
         expanded_states = _states_of(lattice, expanded)
         found = outcome is _Outcome.FOUND
         if found:
-            status, end, message = PlanStatus.EXACT, goal_key, "reached the goal's lattice node"
+            status, message = PlanStatus.EXACT, "reached the goal's lattice node"
         elif outcome is _Outcome.BUDGET:
-            status, end = PlanStatus.TIMEOUT, closest
+            status = PlanStatus.TIMEOUT
             message = f"budget exhausted after {stats.expansions} expansions; plan ends at the node nearest the goal"
         else:
             return self._result(
@@ -145,7 +159,7 @@ class BestFirstSearch:
                 stats=stats,
                 expanded=expanded_states,
             )
-        steps = _trace(lattice, parents, end)
+        steps = tree.steps_to(lattice, end)
         waypoints, metrics = build_waypoints(model, lattice.state(start), steps)
         cost = sum(
             lattice.roll_cost_m(self.gamma_rotate_m) if a.is_rotation else lattice.step_m for a, _ in steps
@@ -191,56 +205,67 @@ def _search(
     budget: Budget,
     started: float,
     record: bool,
-) -> tuple[_Outcome, SearchStats, tuple[list[int], list[int]], list[int], int]:
-    """The A* loop. Returns (outcome, stats, (parent, parent_action), expanded, closest)."""
+    by_action: bool = False,
+) -> tuple[_Outcome, SearchStats, _Tree, list[int], int]:
+    """The A* loop. Returns (outcome, stats, search tree, expanded keys, end node).
+
+    A search node is a lattice key, or with ``by_action`` a (key, arriving action) pair
+    ``key * SLOTS + action`` (the paper's node: state, action, cost, parent), so the same
+    state reached by different actions is kept apart. The end node is the goal's when
+    found, otherwise the expanded node nearest the goal.
+    """
+    slots = _SLOTS if by_action else 1
     successors = lattice.successors
     costs = [lattice.roll_cost_m(gamma_rotate_m) if a.is_rotation else lattice.step_m for a in ACTIONS]
-    edges = list(zip(range(len(ACTIONS)), successors, costs))
-    size = lattice.size
+    edges = [(a, table, cost, a if by_action else 0) for a, (table, cost) in enumerate(zip(successors, costs))]
+    size = lattice.size * slots
     g = [math.inf] * size
     parent = [-1] * size
     parent_action = [-1] * size
     closed = bytearray(size)
     expanded: list[int] = []
-    g[start] = 0.0
-    heap: list[tuple[float, float, int, int, float]] = [(epsilon * h[start], h[start], 0, start, 0.0)]
+    first = start * slots + (slots - 1)  # arrived by no action
+    g[first] = 0.0
+    heap: list[tuple[float, float, int, int, float]] = [(epsilon * h[start], h[start], 0, first, 0.0)]
     counter = 1
     expansions = generated = reopened = 0
-    closest, closest_h = start, h[start]
+    closest, closest_h = first, h[start]
     max_expansions = budget.max_expansions if budget.max_expansions is not None else -1
     deadline = started + budget.time_s if budget.time_s is not None else math.inf
     outcome = _Outcome.EXHAUSTED
     push, pop = heapq.heappush, heapq.heappop
     while heap:
-        _, _, _, key, g_key = pop(heap)
-        if g_key != g[key]:
-            continue  # stale entry: a cheaper path to key was found after this push
+        _, _, _, node, g_node = pop(heap)
+        if g_node != g[node]:
+            continue  # stale entry: a cheaper path to this node was found after this push
+        key = node // slots
         if key == goal:
-            outcome = _Outcome.FOUND
+            outcome, closest = _Outcome.FOUND, node
             break
-        if closed[key]:
+        if closed[node]:
             reopened += 1
-        closed[key] = 1
+        closed[node] = 1
         expansions += 1
         if record:
             expanded.append(key)
         if h[key] < closest_h:
-            closest, closest_h = key, h[key]
+            closest, closest_h = node, h[key]
         if expansions == max_expansions or (expansions % _CHECK_EVERY == 0 and time.perf_counter() >= deadline):
             outcome = _Outcome.BUDGET
             break
-        arrived_by = parent_action[key]
-        for action, table, cost in edges:
+        arrived_by = parent_action[node]
+        for action, table, cost, slot in edges:
             nxt = table[key]
             if nxt < 0:
                 continue
-            new_g = g_key + cost
-            if new_g < g[nxt]:
-                g[nxt] = new_g
-                parent[nxt] = key
-                parent_action[nxt] = action
+            child = nxt * slots + slot
+            new_g = g_node + cost
+            if new_g < g[child]:
+                g[child] = new_g
+                parent[child] = node
+                parent_action[child] = action
                 h_next = h[nxt] * beta if action == arrived_by else h[nxt]
-                push(heap, (new_g + epsilon * h_next, h_next, -counter, nxt, new_g))
+                push(heap, (new_g + epsilon * h_next, h_next, -counter, child, new_g))
                 counter += 1
                 generated += 1
     stats = SearchStats(
@@ -249,18 +274,26 @@ def _search(
         reopened=reopened,
         time_s=time.perf_counter() - started,
     )
-    return outcome, stats, (parent, parent_action), expanded, closest
+    return outcome, stats, _Tree(parent, parent_action, slots), expanded, closest
 
 
-def _trace(lattice: Lattice, parents: tuple[list[int], list[int]], end: int) -> list[tuple[Action, FingerState]]:
-    parent, parent_action = parents
-    steps: list[tuple[Action, FingerState]] = []
-    key = end
-    while parent[key] >= 0:
-        steps.append((ACTIONS[parent_action[key]], lattice.state(key)))
-        key = parent[key]
-    steps.reverse()
-    return steps
+@dataclass(frozen=True, slots=True)
+class _Tree:
+    """Parent pointers of a search, over nodes of ``slots`` per lattice key."""
+
+    parent: list[int]
+    parent_action: list[int]
+    slots: int
+
+    def steps_to(self, lattice: Lattice, end: int) -> list[tuple[Action, FingerState]]:
+        """The (action, state) steps from the start to node ``end``."""
+        steps: list[tuple[Action, FingerState]] = []
+        node = end
+        while self.parent[node] >= 0:
+            steps.append((ACTIONS[self.parent_action[node]], lattice.state(node // self.slots)))
+            node = self.parent[node]
+        steps.reverse()
+        return steps
 
 
 def _states_of(lattice: Lattice, keys: list[int]) -> np.ndarray:

@@ -161,7 +161,7 @@ class Registry:
 
 
 def _astar_family() -> list[SolverSpec]:
-    from vfopt.planning.astar import BestFirstSearch
+    from vfopt.planning.astar import NODE_KINDS, BestFirstSearch
     from vfopt.planning.heuristics import HEURISTICS
 
     common = (
@@ -176,6 +176,11 @@ def _astar_family() -> list[SolverSpec]:
             choices=HEURISTICS,
         ),
         ParamSpec("record_expanded", bool, True, "keep the expanded nodes for plots"),
+        ParamSpec(
+            "node", str, "state",
+            "search node: state, or state-action (the paper's: state and the action reaching it)",
+            choices=NODE_KINDS,
+        ),
     )
     epsilon = ParamSpec("epsilon", float, 2.0, "heuristic weight (eq. 12); cost <= epsilon x optimal", 1.0)
 
