@@ -79,7 +79,7 @@ def print_summary(result: PlanResult, problem: Problem, plots: list[Path]) -> No
             f"  cost           {result.cost:.4f}  (bound: {bound})",
             f"  path length    {metrics.path_length_m * 100:.2f} cm",
             f"  switches       {metrics.switches}",
-            f"  actions        {metrics.actions} ({metrics.rotations} rotations)",
+            f"  actions        {metrics.actions} ({metrics.rotations} rotation{'' if metrics.rotations == 1 else 's'})",
         ]
     lines.append(
         f"  search         {stats.expansions} expanded, {stats.generated} generated, "
