@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
-# Create .venv (if missing) and install vfopt into it with the given extras, e.g. "plot" or "dev".
+# Create .venv (if missing) and install vfopt into it with the given extras (default "all"; e.g. "plot", "dev").
 set -euo pipefail
 cd "$(dirname "$0")/.."
-extras="${1:-plot}"
+extras="${1:-all}"
 python="${PYTHON:-python3}"
 if [ ! -x .venv/bin/python ]; then
   "$python" -m venv .venv
