@@ -42,8 +42,7 @@ from vfopt.optimize.objective import Objective, ObjectiveKind
 # registry, which asks this module for solver_specs (see vfopt/optimize/specs.py).
 from vfopt.optimize.specs import solver_specs
 from vfopt.planning.base import Budget, PlanResult, PlanStatus, SearchStats, Waypoint
-from vfopt.planning.lattice import Lattice, LatticeCache
-from vfopt.planning.validate import endpoint_problem
+from vfopt.planning.lattice import Lattice, LatticeCache, LatticeEndpoints
 from vfopt.planning.waypoints import build_waypoints, start_configuration
 from vfopt.problem import Problem
 
@@ -113,21 +112,6 @@ class _OptimizationPlanner:
             status=status, message=message, solver=self.name, params=self.params, waypoints=waypoints,
             stats=stats or SearchStats(), expanded=np.zeros((0, 3)),
         )
-
-    def _keys(self, problem: Problem) -> tuple[Lattice, int, int] | OptimizationPlanResult:
-        lattice = self.lattice(problem.model, problem.start)
-        start = lattice.nearest_key(problem.start)
-        assert start is not None
-        goal = problem.goal
-        i_left = min(max(round((goal.d_left_m - lattice.d0_left_m) / lattice.step_m), 0), lattice.n_left - 1)
-        i_right = min(max(round((goal.d_right_m - lattice.d0_right_m) / lattice.step_m), 0), lattice.n_right - 1)
-        goal_key = lattice.key(i_left, i_right, goal.quarter_turns)
-        if not lattice.node_feasible(goal_key):
-            return self._result(
-                PlanStatus.INVALID_GOAL,
-                "the lattice node nearest the goal is infeasible (the goal lies within half a step of a limit)",
-            )
-        return lattice, start[0], goal_key
 
     def _at_the_goal(self, problem: Problem, started: float) -> OptimizationPlanResult:
         """The start is the goal's lattice node: the plan is the start, the trajectory one sample."""
@@ -298,13 +282,10 @@ class SequenceNlpPlanner(_OptimizationPlanner):
 
         budget = budget or Budget()
         started = time.perf_counter()
-        invalid = endpoint_problem(problem)
-        if invalid is not None:
-            return self._result(*invalid)
-        found = self._keys(problem)
-        if isinstance(found, OptimizationPlanResult):
-            return found
-        lattice, start_key, goal_key = found
+        found = self._lattices.endpoints(problem)
+        if not isinstance(found, LatticeEndpoints):
+            return self._result(*found)
+        lattice, start_key, goal_key = found.lattice, found.start, found.goal
         if start_key == goal_key:
             return self._at_the_goal(problem, started)
 
@@ -404,13 +385,10 @@ class MinlpPlanner(_OptimizationPlanner):
 
         budget = budget or Budget()
         started = time.perf_counter()
-        invalid = endpoint_problem(problem)
-        if invalid is not None:
-            return self._result(*invalid)
-        found = self._keys(problem)
-        if isinstance(found, OptimizationPlanResult):
-            return found
-        lattice, start_key, goal_key = found
+        found = self._lattices.endpoints(problem)
+        if not isinstance(found, LatticeEndpoints):
+            return self._result(*found)
+        lattice, start_key, goal_key = found.lattice, found.start, found.goal
         if start_key == goal_key:
             return self._at_the_goal(problem, started)
         left = _budget_left(budget, started)

@@ -33,8 +33,7 @@ import numpy as np
 from vfopt.model import Action, FingerState, KinematicModel
 from vfopt.planning.base import Budget, PlanResult, PlanStatus, SearchStats
 from vfopt.planning.heuristics import heuristic_table
-from vfopt.planning.lattice import ACTIONS, Lattice, LatticeCache
-from vfopt.planning.validate import endpoint_problem
+from vfopt.planning.lattice import ACTIONS, Lattice, LatticeCache, LatticeEndpoints
 from vfopt.planning.waypoints import build_waypoints
 from vfopt.problem import Problem
 
@@ -126,20 +125,10 @@ class BestFirstSearch:
         budget = budget or Budget()
         started = time.perf_counter()
         model = problem.model
-
-        invalid = endpoint_problem(problem)
-        if invalid is not None:
-            return self._result(*invalid)
-        lattice = self.lattice(model, problem.start)
-        start_key = lattice.nearest_key(problem.start)
-        assert start_key is not None
-        start = start_key[0]
-        goal_key = lattice.clamped_key(problem.goal)
-        if not lattice.node_feasible(goal_key):
-            return self._result(
-                PlanStatus.INVALID_GOAL,
-                "the lattice node nearest the goal is infeasible (the goal lies within half a step of a limit)",
-            )
+        ends = self._lattices.endpoints(problem)
+        if not isinstance(ends, LatticeEndpoints):
+            return self._result(*ends)
+        lattice, start, goal_key = ends.lattice, ends.start, ends.goal
         h = heuristic_table(lattice, goal_key, self.heuristic, self.gamma_rotate_m)
         outcome, stats, tree, expanded, end = _search(
             lattice, h, start, goal_key, self.epsilon, self.beta, self.gamma_rotate_m, budget, started,

@@ -23,6 +23,9 @@ import numpy as np
 
 from vfopt.model import Action, FingerState, KinematicModel, Mode, kinematics
 from vfopt.model.roll import roll_feasible, roll_shift
+from vfopt.planning.base import PlanStatus
+from vfopt.planning.validate import endpoint_problem
+from vfopt.problem import Problem
 
 ACTIONS = tuple(Action)
 
@@ -189,6 +192,36 @@ class LatticeCache:
             while len(self._lattices) > self.size:
                 self._lattices.popitem(last=False)
         return lattice
+
+    def endpoints(self, problem: Problem) -> LatticeEndpoints | tuple[PlanStatus, str]:
+        """Where ``problem`` starts and ends on its planning lattice, or the
+        (invalid_start / invalid_goal, message) that stops a lattice planner before it searches.
+
+        The lattice is anchored at the start; the goal is its nearest node, which must be
+        feasible too. Every lattice-based planner begins here, so all report alike.
+        """
+        invalid = endpoint_problem(problem)
+        if invalid is not None:
+            return invalid
+        lattice = self.get(problem.model, problem.start)
+        start = lattice.nearest_key(problem.start)
+        assert start is not None  # a feasible start lies within travel, on its own lattice
+        goal = lattice.clamped_key(problem.goal)
+        if not lattice.node_feasible(goal):
+            return (
+                PlanStatus.INVALID_GOAL,
+                "the lattice node nearest the goal is infeasible (the goal lies within half a step of a limit)",
+            )
+        return LatticeEndpoints(lattice, start[0], goal)
+
+
+@dataclass(frozen=True, slots=True)
+class LatticeEndpoints:
+    """A problem on its lattice: the lattice and the start's and goal's keys."""
+
+    lattice: Lattice
+    start: int
+    goal: int
 
 
 def _slide_feasible(

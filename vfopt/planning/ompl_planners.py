@@ -84,8 +84,7 @@ import numpy as np
 
 from vfopt.model import Action, FingerState, KinematicModel
 from vfopt.planning.base import Budget, PlanResult, PlanStatus, SearchStats
-from vfopt.planning.lattice import ACTIONS, Lattice, LatticeCache
-from vfopt.planning.validate import endpoint_problem
+from vfopt.planning.lattice import ACTIONS, Lattice, LatticeCache, LatticeEndpoints
 from vfopt.planning.waypoints import build_waypoints
 
 if TYPE_CHECKING:
@@ -295,19 +294,10 @@ class OmplControlPlanner:
         budget = budget or Budget()
         started = time.perf_counter()
         model = problem.model
-        invalid = endpoint_problem(problem)
-        if invalid is not None:
-            return self._result(*invalid)
-        lattice = self.lattice(model, problem.start)
-        start_key = lattice.nearest_key(problem.start)
-        assert start_key is not None  # the start is feasible, hence within travel
-        start = start_key[0]
-        goal = lattice.clamped_key(problem.goal)
-        if not lattice.node_feasible(goal):
-            return self._result(
-                PlanStatus.INVALID_GOAL,
-                "the lattice node nearest the goal is infeasible (the goal lies within half a step of a limit)",
-            )
+        found = self._lattices.endpoints(problem)
+        if not isinstance(found, LatticeEndpoints):
+            return self._result(*found)
+        lattice, start, goal = found.lattice, found.start, found.goal
         if not lattice.reachable(start)[goal]:
             return self._result(
                 PlanStatus.INFEASIBLE,
