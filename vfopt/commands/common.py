@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import sys
 from pathlib import Path
@@ -10,9 +11,34 @@ from typing import TYPE_CHECKING, Any
 from vfopt.errors import ConfigError
 
 if TYPE_CHECKING:
+    from vfopt.planning.base import Budget
     from vfopt.problem import Problem
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+
+
+def add_problem_and_planner_arguments(parser: argparse.ArgumentParser, purpose: str = "") -> None:
+    """PROBLEM, --case, --solver, --set and --time-limit, shared by the commands that plan."""
+    parser.add_argument("problem", help="problem file (TOML), see problems/README.md")
+    parser.add_argument("--case", type=int, help="which problem of a problem-set file (1-based)")
+    parser.add_argument(
+        "--solver", default="wastar-smooth",
+        help=f"planner: a name or a preset file (solvers/*.toml){purpose}; default wastar-smooth",
+    )
+    parser.add_argument(
+        "--set", dest="settings", action="append", default=[], metavar="KEY=VALUE",
+        help="set a planner parameter (repeatable), e.g. --set epsilon=2",
+    )
+    parser.add_argument("--time-limit", type=float, default=10.0, help="planning time budget in s (default 10)")
+
+
+def planning_budget(args: argparse.Namespace) -> Budget:
+    """The --time-limit as a Budget, or a ConfigError for a limit that is not > 0."""
+    from vfopt.planning.base import Budget
+
+    if not args.time_limit > 0:
+        raise ConfigError(f"expected a time limit > 0 s, found {args.time_limit}", source="--time-limit")
+    return Budget(time_s=args.time_limit)
 
 
 def parse_settings(settings: list[str]) -> dict[str, object]:

@@ -6,9 +6,16 @@ import argparse
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from vfopt.commands.common import EXIT_FAILED, EXIT_OK, resolve_solver, select_problem, write_json
+from vfopt.commands.common import (
+    EXIT_FAILED,
+    EXIT_OK,
+    add_problem_and_planner_arguments,
+    planning_budget,
+    resolve_solver,
+    select_problem,
+    write_json,
+)
 from vfopt.commands.refine import add_refine_arguments, prepare_plan_refinement
-from vfopt.errors import ConfigError
 
 if TYPE_CHECKING:
     from vfopt.planning.base import PlanResult
@@ -17,17 +24,7 @@ if TYPE_CHECKING:
 
 def register(commands: argparse._SubParsersAction) -> None:
     plan = commands.add_parser("plan", help="plan a problem file and print or save the plan")
-    plan.add_argument("problem", help="problem file (TOML), see problems/README.md")
-    plan.add_argument(
-        "--solver", default="wastar-smooth",
-        help="solver name or preset file (solvers/*.toml); default wastar-smooth",
-    )
-    plan.add_argument(
-        "--set", dest="settings", action="append", default=[], metavar="KEY=VALUE",
-        help="set a solver parameter (repeatable), e.g. --set epsilon=2",
-    )
-    plan.add_argument("--case", type=int, help="which problem of a problem-set file (1-based)")
-    plan.add_argument("--time-limit", type=float, default=10.0, help="planning time budget in s (default 10)")
+    add_problem_and_planner_arguments(plan)
     plan.add_argument("--json", action="store_true", help="print the plan as JSON (schema vfopt.plan/1)")
     plan.add_argument(
         "--plot", metavar="FILE.png",
@@ -38,17 +35,15 @@ def register(commands: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from vfopt.planning.base import Budget
     from vfopt.planning.registry import REGISTRY
     from vfopt.planning.serialize import plan_to_json
 
-    if not args.time_limit > 0:
-        raise ConfigError(f"expected a time limit > 0 s, found {args.time_limit}", source="--time-limit")
+    budget = planning_budget(args)
     solver, params, source = resolve_solver(args.solver, args.settings)
     planner = REGISTRY.create(solver, source=source, **params)
     problem = select_problem(args.problem, args.case)
     refine = prepare_plan_refinement(args)
-    result = planner.solve(problem, Budget(time_s=args.time_limit))
+    result = planner.solve(problem, budget)
     if refine is not None:
         return refine(result, problem)
     plots = write_plots(result, problem, args.plot) if args.plot else []

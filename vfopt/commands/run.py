@@ -11,7 +11,15 @@ import math
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from vfopt.commands.common import EXIT_FAILED, EXIT_OK, resolve_solver, select_problem, write_json
+from vfopt.commands.common import (
+    EXIT_FAILED,
+    EXIT_OK,
+    add_problem_and_planner_arguments,
+    planning_budget,
+    resolve_solver,
+    select_problem,
+    write_json,
+)
 from vfopt.commands.refine import add_refine_arguments
 from vfopt.errors import ConfigError
 
@@ -28,19 +36,9 @@ VIDEO_EVERY_S = 0.2
 
 def register(commands: argparse._SubParsersAction) -> None:
     run = commands.add_parser("run", help="plan and execute a problem on a hand backend (the simulator)")
-    run.add_argument("problem", help="problem file (TOML), see problems/README.md")
+    add_problem_and_planner_arguments(run, " for feedforward and hybrid")
     run.add_argument("--controller", choices=CONTROLLERS, default="hybrid", help="default hybrid")
     run.add_argument("--backend", choices=BACKENDS, default="sim", help="the hand: sim (the simulator; default)")
-    run.add_argument(
-        "--solver", default="wastar-smooth",
-        help="planner (name or preset file) for feedforward and hybrid; default wastar-smooth",
-    )
-    run.add_argument(
-        "--set", dest="settings", action="append", default=[], metavar="KEY=VALUE",
-        help="set a planner parameter (repeatable), e.g. --set epsilon=2",
-    )
-    run.add_argument("--case", type=int, help="which problem of a problem-set file (1-based)")
-    run.add_argument("--time-limit", type=float, default=10.0, help="planning time budget in s (default 10)")
     run.add_argument("--seed", type=int, default=0, help="seed of the simulator's faults and camera (default 0)")
     run.add_argument(
         "--faults", choices=FAULT_SETS, default="default",
@@ -58,8 +56,7 @@ def execute(args: argparse.Namespace) -> int:
     from vfopt.execution import RunOptions, run
     from vfopt.sim import CameraSettings, Faults, SimHand
 
-    if not args.time_limit > 0:
-        raise ConfigError(f"expected a time limit > 0 s, found {args.time_limit}", source="--time-limit")
+    planning_budget(args)  # a bad --time-limit fails before anything runs
     if args.seed < 0:
         raise ConfigError(f"expected a seed >= 0, found {args.seed}", source="--seed")
     if args.video and not args.video.lower().endswith(".gif"):
@@ -118,12 +115,11 @@ def _refiner(args: argparse.Namespace) -> Any:
 
 
 def _plan(args: argparse.Namespace, problem: Problem) -> PlanResult:
-    from vfopt.planning.base import Budget
     from vfopt.planning.registry import REGISTRY
 
     solver, params, source = resolve_solver(args.solver, args.settings)
     planner = REGISTRY.create(solver, source=source, **params)
-    return planner.solve(problem, Budget(time_s=args.time_limit))
+    return planner.solve(problem, planning_budget(args))
 
 
 def _plan_summary(plan: PlanResult) -> dict[str, Any]:
