@@ -8,9 +8,11 @@ Run from the repository root::
 Tasks (problems/table2_task{1,2,3}.toml, five seeded random feasible start/goal pairs
 each): 1 position correction, 2 position and orientation, 3 as 2 with the planner and the
 controllers believing a 2.0 cm cube while the true one (the simulator's) is 2.5 cm.
-Methods: visual servoing (pure IBVS), offline motion planning (the plan executed
-feedforward, through its time-parametrisation) and hybrid (the plan's intermediate goals
-fed to IBVS). The planner has the paper's settings (solvers/paper.toml: weighted A* with
+Methods: visual servoing (pure IBVS, with the paper's orientation rule: go to the extreme
+position, then roll), offline motion planning (the plan executed feedforward, through its
+time-parametrisation) and hybrid (the plan's intermediate goals fed to IBVS). A fourth row,
+not in the paper, is IBVS rolling as soon as a roll fits on the way (``roll_at =
+"first-fit"``), the strongest pure-servo baseline vfopt has. The planner has the paper's settings (solvers/paper.toml: weighted A* with
 the modified heuristic, epsilon = 2, beta = 0.1). Every run uses the simulator's default
 faults (slip, short or overshooting moves, actuator noise and quantization, friction
 switch delays) and its rendered camera (640x480, noise, blur, latency, dropped frames)
@@ -19,7 +21,7 @@ numbers. Each cell is mean +- sample standard deviation over the five pairs, nex
 paper's value. Fig. 5: start (7, 7, 0), goal (12, 12, 0), the three methods.
 
 The script measures and prints; it asserts nothing. The last lines say whether the
-orderings the issue asks for hold on these numbers.
+orderings the issue asks for hold on these numbers, and the same against the fourth row.
 """
 
 from __future__ import annotations
@@ -45,6 +47,9 @@ TASKS = (
     ("c", "POSITION AND ORIENTATION CORRECTION WITH MODELLING INACCURACIES", "problems/table2_task3.toml"),
 )
 METHODS = (("ibvs", "Visual servoing"), ("feedforward", "Offline Motion planning"), ("hybrid", "Hybrid"))
+VARIANTS = (("ibvs-first-fit", "VS, roll at first fit"),)
+"""Rows beyond the paper's: IBVS rolling as soon as a roll fits, not at the extreme position."""
+ROLL_RULE = {"ibvs": "extreme", "ibvs-first-fit": "first-fit"}
 METRICS = (("error_cm", "Accuracy (cm)"), ("time_s", "Time taken (s)"), ("path_cm", "Path length (cm)"),
            ("switches", "Switching actions"))
 PAPER: dict[str, dict[str, tuple[str, str, str, str]]] = {
@@ -77,6 +82,7 @@ def run_job(job: Job) -> dict[str, Any]:
     """Plan (if needed) and run one method on one problem; the metrics (and the result for Fig. 5)."""
     from vfopt.commands.common import resolve_solver
     from vfopt.control import make_controller
+    from vfopt.control.ibvs import IbvsParams
     from vfopt.execution import run
     from vfopt.planning.base import Budget
     from vfopt.planning.registry import REGISTRY
@@ -85,14 +91,17 @@ def run_job(job: Job) -> dict[str, Any]:
 
     problem = load_problems(REPO / job.path)[job.case]
     plan = None
-    if job.method != "ibvs":
+    if job.method not in ROLL_RULE:
         preset = REPO / job.solver
         solver, params, source = resolve_solver(str(preset) if preset.is_file() else job.solver, [])
         plan = REGISTRY.create(solver, source=source, **params).solve(problem, Budget(time_s=30.0))
         if not plan.success:
             return {"job": job, "status": f"no plan ({plan.status.value})", "error_cm": math.nan, "time_s": math.nan,
                     "path_cm": math.nan, "switches": math.nan, "plan_switches": None}
-    controller = make_controller(job.method, problem, plan=plan)
+    if job.method in ROLL_RULE:
+        controller = make_controller("ibvs", problem, ibvs=IbvsParams(roll_at=ROLL_RULE[job.method]))
+    else:
+        controller = make_controller(job.method, problem, plan=plan)
     started = time.perf_counter()
     result = run(controller, SimHand(problem, Faults(), CameraSettings()), problem, seed=job.seed)
     m = result.metrics
@@ -121,7 +130,7 @@ def jobs(solver: str = SOLVER) -> list[Job]:
     out = []
     for t, (key, _, path) in enumerate(TASKS):
         for case in range(5):
-            for method, _ in METHODS:
+            for method, _ in METHODS + VARIANTS:
                 out.append(Job(key, path, case, method, seed=100 * (t + 1) + case, solver=solver))
     for method, _ in METHODS:
         out.append(Job("fig5", FIG5, 0, method, seed=5, keep=True, solver=solver))
@@ -142,15 +151,15 @@ def mean_std(values: list[float]) -> str:
 def table(rows: list[dict[str, Any]], key: str, title: str) -> str:
     width = 24
     lines = [f"{key}. {title}", "", f"{'':26}" + "".join(f"{label:>{width + 16}}" for _, label in METRICS)]
-    for method, label in METHODS:
+    for method, label in METHODS + VARIANTS:
         mine = [r for r in rows if r["job"].task == key and r["job"].method == method]
         cells = []
-        for (metric, _), paper in zip(METRICS, PAPER[key][method]):
+        for (metric, _), paper in zip(METRICS, PAPER[key].get(method, ("-",) * len(METRICS))):
             cells.append(f"{mean_std([float(r[metric]) for r in mine]):>{width}} (paper {paper:>{9}})")
         lines.append(f"{label:26}" + "".join(f"{c:>{width + 16}}" for c in cells))
     reached = {m: sum(1 for r in rows if r["job"].task == key and r["job"].method == m and r["status"] == "reached")
-               for m, _ in METHODS}
-    lines.append("reached the goal (of 5): " + ", ".join(f"{label} {reached[m]}" for m, label in METHODS))
+               for m, _ in METHODS + VARIANTS}
+    lines.append("reached the goal (of 5): " + ", ".join(f"{label} {reached[m]}" for m, label in METHODS + VARIANTS))
     return "\n".join(lines)
 
 
@@ -167,6 +176,10 @@ def orderings(rows: list[dict[str, Any]]) -> list[str]:
          mean("feedforward", "error_cm") > 3 * max(mean("hybrid", "error_cm"), mean("ibvs", "error_cm"))),
         ("task 3: hybrid fewer switches than IBVS", mean("hybrid", "switches") < mean("ibvs", "switches")),
         ("task 3: hybrid shorter path than IBVS", mean("hybrid", "path_cm") < mean("ibvs", "path_cm")),
+        ("beyond the paper, task 3: hybrid fewer switches than IBVS rolling at first fit",
+         mean("hybrid", "switches") < mean("ibvs-first-fit", "switches")),
+        ("beyond the paper, task 3: hybrid shorter path than IBVS rolling at first fit",
+         mean("hybrid", "path_cm") < mean("ibvs-first-fit", "path_cm")),
     ]
     return [f"  {'holds' if ok else 'DOES NOT HOLD':>13}  {what}" for what, ok in checks]
 

@@ -13,12 +13,16 @@ from vfopt.control.base import Feedback, Verdict
 from vfopt.control.ibvs import (
     Ibvs,
     IbvsParams,
+    Measurement,
     Phase,
+    ServoCore,
     quarter_turns_from,
     select_slide,
     staging_states,
     velocity_reference,
 )
+from vfopt.control.motion import Motion
+from vfopt.errors import ConfigError
 from vfopt.execution import RunStatus, run
 from vfopt.model import Action, FingerState, KinematicModel, Mode, ObjectPose, kinematics
 from vfopt.model.roll import roll_feasible
@@ -194,3 +198,48 @@ def test_no_progress_ends_the_run_as_stalled(monkeypatch: pytest.MonkeyPatch) ->
 def test_verdicts_say_whether_they_end_the_run() -> None:
     assert not Verdict.CONTINUE.final and Verdict.REACHED.final and Verdict.LOST_MARKER.final
     assert math.isfinite(IbvsParams().gain)
+
+
+def _roll_starts(monkeypatch: pytest.MonkeyPatch) -> list[tuple[float, float]]:
+    """Record, for every roll the servo commands, its distance to the extreme staging pose and the time."""
+    starts: list[tuple[float, float]] = []
+    original = ServoCore.roll_motion
+
+    def recording(self: ServoCore, m: Measurement, ccw: bool) -> Motion:
+        extreme = self.staging(m, ccw)
+        assert extreme is not None
+        here = self.pose_on(extreme, m.seat)
+        starts.append((math.inf if here is None else m.pose.distance_to(here), m.t_s))
+        return original(self, m, ccw)
+
+    monkeypatch.setattr(ServoCore, "roll_motion", recording)
+    return starts
+
+
+@pytest.mark.parametrize("case", [1, 3])
+def test_the_papers_rule_rolls_at_the_extreme_and_first_fit_rolls_sooner(
+        case: int, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Table II task 3 (2.0 cm believed, 2.5 cm true): pairs that ended at a joint limit with the
+    paper's rule before re-seats allowed for 2.5 x the believed angle change."""
+    no_render(monkeypatch)
+    problem = load_problems("problems/table2_task3.toml")[case]
+    results = {}
+    for rule in ("extreme", "first-fit"):
+        starts = _roll_starts(monkeypatch)
+        hand = SimHand(problem, Faults(), CameraSettings())
+        result = run(Ibvs.for_problem(problem, IbvsParams(roll_at=rule)), hand, problem, seed=7, perceive=truth(hand))
+        assert result.status is RunStatus.REACHED, (rule, result.message)
+        assert starts, rule
+        results[rule] = (result, starts)
+    extreme_starts = results["extreme"][1]
+    assert min(d for d, _ in extreme_starts) <= IbvsParams().extreme_tolerance_m
+    first_fit_starts = results["first-fit"][1]
+    assert first_fit_starts[0][1] < extreme_starts[0][1]  # it rolled sooner
+    assert results["first-fit"][0].metrics.path_length_m < results["extreme"][0].metrics.path_length_m
+
+
+def test_an_unknown_roll_rule_is_refused() -> None:
+    with pytest.raises(ConfigError, match="roll_at"):
+        IbvsParams(roll_at="soonest")
+    with pytest.raises(ConfigError, match="extreme_tolerance_m"):
+        IbvsParams(extreme_tolerance_m=0.0)

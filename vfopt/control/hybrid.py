@@ -74,9 +74,10 @@ class HybridParams:
     roll_approach_iterations: int = 8
 
 
-HYBRID_SERVO = IbvsParams(step_rule="decompose")
+HYBRID_SERVO = IbvsParams(step_rule="decompose", roll_at="first-fit")
 """The servo hybrid uses by default: the classic IBVS joint velocities for its corrections
-(the paper's full-speed rule zigzags, which the plan is there to avoid)."""
+(the paper's full-speed rule zigzags, which the plan is there to avoid); a label error left
+after the plan's rolls is fixed as soon as a roll fits (the plan chose where to roll)."""
 
 
 @dataclass(frozen=True, slots=True)

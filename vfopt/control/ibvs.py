@@ -26,7 +26,8 @@ the object only in 90 deg rolls), so position and orientation are corrected sepa
   (d theta / d d) and a relative target of the position finger.
 - Orientation step: with a quarter-turn error, first move toward the extreme position
   where the roll fits (the leftmost for CCW, the rightmost for CW, in the gripper
-  frame: :meth:`ServoCore.staging`), then roll (by default as soon as it fits on the way).
+  frame: :meth:`ServoCore.staging`), then roll (``IbvsParams.roll_at``: there, the
+  paper's rule and the default, or as soon as the roll fits on the way).
 - What the wrong model (Table II task 3) needs: re-seats only where the encoders plus
   the believed angle change (with a margin growing with it) keep the fingers inside their
   joint limits (:func:`chains_at`); a learnt correction of the re-seat jump
@@ -89,6 +90,10 @@ FD_STEP_M = 1e-5
 """Finite-difference step of d theta / d d along a sliding chain."""
 
 
+ROLL_RULES = ("extreme", "first-fit", "nearest")
+"""Where IBVS rolls to fix a label error (:attr:`IbvsParams.roll_at`)."""
+
+
 @dataclass(frozen=True, slots=True)
 class IbvsParams:
     """The servo's parameters.
@@ -134,16 +139,15 @@ class IbvsParams:
         How far a slide goes: ``"paper"`` (the default: as far as v_ref asks, along the
         chosen slide, section V-A) or ``"decompose"`` (the chosen slide's share of the
         two slides that together give v_ref: fewer iterations and switches).
-    staging
-        Where an orientation step heads before rolling: ``"extreme"`` (the paper's
-        extreme position, the default) or ``"nearest"`` (the nearest state where the roll
-        fits; shorter paths).
-    staging_tolerance_m
-        With ``"extreme"`` staging, the roll starts within this distance of the extreme
-        position (or wherever it fits once the approach stalls). The default, infinity,
-        rolls as soon as the roll fits on the way: going all the way to the extreme puts
-        the object at the edge of the workspace, where a wrong model (Table II task 3)
-        ends runs at a joint limit.
+    roll_at
+        Where an orientation step rolls. ``"extreme"`` (the default, the paper's rule,
+        section V-A): move to the extreme position where the roll fits (the leftmost for
+        CCW, the rightmost for CW), then roll. ``"first-fit"``: head the same way, but roll
+        as soon as the roll fits on the way (shorter paths, fewer switches).
+        ``"nearest"``: head for the nearest state where the roll fits.
+    extreme_tolerance_m
+        With ``"extreme"``, the roll starts within this distance of the extreme position
+        (or wherever it fits once the approach stalls).
     """
 
     gain: float = 0.7
@@ -163,17 +167,19 @@ class IbvsParams:
     roll_margin_rad: float = math.radians(12.0)
     roll_clearance_m: float = 0.0015
     max_roll_attempts: int = 3
-    staging: str = "extreme"
-    staging_tolerance_m: float = math.inf
+    roll_at: str = "extreme"
+    extreme_tolerance_m: float = 0.002
     step_rule: str = "paper"
 
     def __post_init__(self) -> None:
         if self.step_rule not in ("paper", "decompose"):
             raise ConfigError(f"expected step_rule 'paper' or 'decompose', found {self.step_rule!r}",
                               key="ibvs.step_rule")
-        if self.staging not in ("extreme", "nearest"):
-            raise ConfigError(f"expected staging 'extreme' or 'nearest', found {self.staging!r}", key="ibvs.staging")
-        positive = ("gain", "max_time_s", "stall_progress_m", "max_step_m", "min_step_m", "frame_timeout_s")
+        if self.roll_at not in ROLL_RULES:
+            raise ConfigError(f"expected roll_at among {', '.join(ROLL_RULES)}, found {self.roll_at!r}",
+                              key="ibvs.roll_at")
+        positive = ("gain", "max_time_s", "stall_progress_m", "max_step_m", "min_step_m", "frame_timeout_s",
+                    "extreme_tolerance_m")
         for name in positive:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
@@ -255,9 +261,11 @@ class _Chain:
 
 RESEAT_MARGIN_RAD = math.radians(1.5)
 """Re-seat onto another chain only where the fingers then stay this far inside their joint limits ..."""
-RESEAT_UNCERTAINTY = 1.5
-"""... plus this many times the believed change of each finger's angle (a wrong object size can
-make the true change several times the believed one near the ends of the workspace)."""
+RESEAT_UNCERTAINTY = 2.5
+"""... plus this many times the believed change of each finger's angle. A wrong object size can
+make the true change several times the believed one near the ends of the workspace: in Table II
+task 3 (2.0 cm believed, 2.5 cm true) a re-seat at the extreme position turned the left finger
+7.6 deg where the believed model said under 3.7 deg, so 1.5 x ended runs at a joint limit."""
 JOINT_MARGIN_RAD = math.radians(1.0)
 """A slide's end must leave both fingers this far inside their joint limits."""
 TRAVEL_MARGIN_M = 0.001
@@ -796,14 +804,13 @@ class ServoCore:
         anti-clockwise rotation, the rightmost for a clockwise one), then rotate": the
         leftmost (for CCW, in the gripper frame) or rightmost (CW) object position among
         the states deep inside the believed roll-feasible region (see
-        :func:`staging_states`). The servo rolls as soon as the roll fits on the way
-        there (:meth:`roll_ready`). With ``IbvsParams.staging`` = ``"nearest"`` it heads
-        for the nearest such state instead.
+        :func:`staging_states`). With ``IbvsParams.roll_at`` = ``"nearest"`` it is the
+        nearest such state instead.
         """
         if m.estimate is None:
             return None
         state = replace(m.estimate, quarter_turns=m.quarter_turns)
-        if self.params.staging == "nearest":
+        if self.params.roll_at == "nearest":
             return self.staging_near(state, ccw)
         key = ("extreme", ccw, state.quarter_turns % 4)
         if key not in self._memo:
@@ -1084,8 +1091,8 @@ def orientation_step(core: ServoCore, state: ServoState, m: Measurement, k_error
     here = core.target_pose(target, m.seat)
     error = math.inf if here is None else m.pose.distance_to(here)
     state = track_progress(state, ("staging", ccw, m.quarter_turns), error, p)
-    # the paper rolls at the extreme position; by default the roll starts as soon as it fits
-    arrived = p.staging == "nearest" or error <= p.staging_tolerance_m
+    # the paper rolls at the extreme position; "first-fit" and "nearest" as soon as the roll fits
+    arrived = p.roll_at != "extreme" or error <= p.extreme_tolerance_m
     if ready and (arrived or stalled(state, p)):
         return None, core.roll_motion(m, ccw), replace(state, rolls=state.rolls + 1), ""
     if stalled(state, p):
