@@ -12,8 +12,9 @@ Methods: visual servoing (pure IBVS, with the paper's orientation rule: go to th
 position, then roll), offline motion planning (the plan executed feedforward, through its
 time-parametrisation) and hybrid (the plan's intermediate goals fed to IBVS). A fourth row,
 not in the paper, is IBVS rolling as soon as a roll fits on the way (``roll_at =
-"first-fit"``), the strongest pure-servo baseline vfopt has. The planner has the paper's settings (solvers/paper.toml: weighted A* with
-the modified heuristic, epsilon = 2, beta = 0.1). Every run uses the simulator's default
+"first-fit"``), the strongest pure-servo baseline vfopt has. The planner has the paper's
+settings (solvers/paper.toml: weighted A* with the modified heuristic, epsilon = 2, beta =
+0.1). Every run uses the simulator's default
 faults (slip, short or overshooting moves, actuator noise and quantization, friction
 switch delays) and its rendered camera (640x480, noise, blur, latency, dropped frames)
 with ArUco detection; the run's seed is fixed by (task, pair), so a rerun prints the same

@@ -191,7 +191,7 @@ class Hybrid:
         if core.roll_ready(m, segment.ccw):
             return None, core.roll_motion(m, segment.ccw), replace(state, rolls=state.rolls + 1), ""
         # the plan may roll at the edge of the feasible region: aim inside it
-        staging = start if core.roll_robust(start, segment.ccw) else core.staging_near(start, segment.ccw)
+        staging = core.robust_roll_start(start, segment.ccw)
         if staging is None:
             return Verdict.NOT_REACHED, None, state, f"no state near the plan's roll {state.goal_index + 1} fits it"
         target = Target(staging, None, core.params.roll_clearance_m, f"roll {state.goal_index + 1} start",

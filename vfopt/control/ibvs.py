@@ -836,6 +836,18 @@ class ServoCore:
         best = grid[int(np.argmin(cost))]
         return FingerState(float(best[0]), float(best[1]), state.quarter_turns)
 
+    def robust_roll_start(self, state: FingerState, ccw: bool) -> FingerState | None:
+        """``state`` if a roll starts robustly there (:meth:`roll_robust`), else the nearest staging state.
+
+        Memoised: hybrid asks it for the plan's roll start at every step of the approach.
+        """
+        key = ("robust start", state, ccw)
+        if key not in self._memo:
+            self._remember(key, state if self.roll_robust(state, ccw) else self.staging_near(state, ccw))
+        found = self._memo[key]
+        assert found is None or isinstance(found, FingerState)
+        return found
+
     def roll_robust(self, state: FingerState, ccw: bool) -> bool:
         """Whether the believed model lets a roll start at ``state`` and within the clearance around it.
 
@@ -1080,9 +1092,8 @@ def orientation_step(core: ServoCore, state: ServoState, m: Measurement, k_error
             return Verdict.NOT_REACHED, None, state, f"{state.roll_attempts} rolls did not change the label"
     state = replace(state, last_k=m.quarter_turns)
     staging = core.staging(m, ccw)
-    ready = core.roll_ready(m, ccw)
     if staging is None:
-        if ready:
+        if core.roll_ready(m, ccw):
             return None, core.roll_motion(m, ccw), replace(state, rolls=state.rolls + 1), ""
         return Verdict.NOT_REACHED, None, state, (
             f"no state where a {'ccw' if ccw else 'cw'} roll fits at label {m.quarter_turns}"
@@ -1093,7 +1104,7 @@ def orientation_step(core: ServoCore, state: ServoState, m: Measurement, k_error
     state = track_progress(state, ("staging", ccw, m.quarter_turns), error, p)
     # the paper rolls at the extreme position; "first-fit" and "nearest" as soon as the roll fits
     arrived = p.roll_at != "extreme" or error <= p.extreme_tolerance_m
-    if ready and (arrived or stalled(state, p)):
+    if (arrived or stalled(state, p)) and core.roll_ready(m, ccw):
         return None, core.roll_motion(m, ccw), replace(state, rolls=state.rolls + 1), ""
     if stalled(state, p):
         return stall_decision(state, error, target.label)

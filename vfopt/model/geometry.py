@@ -7,6 +7,7 @@ Finger angles are measured from +x; about pi/2 when a finger stands upright.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -76,14 +77,7 @@ class HandGeometry:
 
     def mirrored(self) -> HandGeometry:
         """The same hand seen in the mirror x -> w_p - x: left and right swap roles."""
-        return HandGeometry(
-            palm_width_m=self.palm_width_m,
-            finger_width_m=self.finger_width_m,
-            travel_min_m=self.travel_min_m,
-            travel_max_m=self.travel_max_m,
-            left_range=self.right_range.mirrored(),
-            right_range=self.left_range.mirrored(),
-        )
+        return _mirrored_hand(self)
 
 
 @dataclass(frozen=True, slots=True)
@@ -139,3 +133,16 @@ class Rectangle:
 
 REFERENCE_HAND = HandGeometry()
 REFERENCE_OBJECT = Rectangle.square(0.025)
+
+
+@functools.lru_cache(maxsize=16)
+def _mirrored_hand(hand: HandGeometry) -> HandGeometry:
+    """Built once per hand: every slide-left chain evaluation mirrors the hand (hundreds a second in the servo)."""
+    return HandGeometry(
+        palm_width_m=hand.palm_width_m,
+        finger_width_m=hand.finger_width_m,
+        travel_min_m=hand.travel_min_m,
+        travel_max_m=hand.travel_max_m,
+        left_range=hand.right_range.mirrored(),
+        right_range=hand.left_range.mirrored(),
+    )
