@@ -68,3 +68,25 @@ def test_hybrid_rolls_from_a_measured_state_just_beyond_finger_travel(capsys: py
     data = json.loads(out)
     assert data["status"] == "reached"
     assert data["metrics"]["position_error_m"] <= 0.001
+
+
+def test_roll_at_choices_are_the_servos() -> None:
+    from vfopt.commands.run import ROLL_RULES
+    from vfopt.control.ibvs import ROLL_RULES as SERVO_RULES
+
+    assert ROLL_RULES == SERVO_RULES
+
+
+@pytest.mark.skipif(available() is not None, reason=str(available()))
+def test_roll_at_first_fit_takes_a_shorter_path_than_the_papers_extreme_rule(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    task3 = str(ROOT / "problems" / "table2_task3.toml")
+    paths = {}
+    for rule in ("extreme", "first-fit"):
+        code, out, err = run(capsys, "run", task3, "--case", "4", "--controller", "ibvs", "--roll-at", rule,
+                             "--seed", "104", "--json")
+        assert code == 0, err
+        data = json.loads(out)
+        assert data["status"] == "reached"
+        paths[rule] = data["metrics"]["path_length_m"]
+    assert paths["first-fit"] < paths["extreme"]

@@ -24,6 +24,7 @@ from vfopt.commands.refine import add_refine_arguments
 from vfopt.errors import ConfigError
 
 if TYPE_CHECKING:
+    from vfopt.control.ibvs import IbvsParams
     from vfopt.execution import RunResult
     from vfopt.planning.base import PlanResult
     from vfopt.problem import Problem
@@ -31,6 +32,7 @@ if TYPE_CHECKING:
 CONTROLLERS = ("feedforward", "ibvs", "hybrid")
 BACKENDS = ("sim",)
 FAULT_SETS = ("default", "none")
+ROLL_RULES = ("extreme", "first-fit", "nearest")  # vfopt.control.ibvs.ROLL_RULES, without importing it
 VIDEO_EVERY_S = 0.2
 
 
@@ -43,6 +45,12 @@ def register(commands: argparse._SubParsersAction) -> None:
     run.add_argument(
         "--faults", choices=FAULT_SETS, default="default",
         help="the simulator's faults: default (slip, move errors, noise, delays) or none",
+    )
+    run.add_argument(
+        "--roll-at", choices=ROLL_RULES,
+        help="where the servo rolls to fix a label error: extreme (the paper's rule, the ibvs default), "
+             "first-fit (as soon as a roll fits; the default for hybrid's label errors left after the plan), "
+             "nearest",
     )
     run.add_argument("--json", action="store_true", help="print the run as JSON (schema vfopt.run/1)")
     run.add_argument("--plot", metavar="FILE.png", help="write the Fig. 5-style object path to FILE.png")
@@ -78,7 +86,7 @@ def execute(args: argparse.Namespace) -> int:
             trajectory = refined.trajectory
             extra["refine"] = {"status": refined.status.value, "message": refined.message,
                                "duration_s": trajectory.duration_s}
-    controller = make_controller(kind, problem, plan=plan, trajectory=trajectory)
+    controller = make_controller(kind, problem, plan=plan, trajectory=trajectory, ibvs=_servo_params(args))
     faults = Faults() if args.faults == "default" else Faults.none()
     hand = SimHand(problem, faults, CameraSettings())
     options = RunOptions(video_every_s=VIDEO_EVERY_S if args.video else None)
@@ -99,6 +107,18 @@ def execute(args: argparse.Namespace) -> int:
     else:
         print_summary(result, problem, extra, written)
     return EXIT_OK if result.success else EXIT_FAILED
+
+
+def _servo_params(args: argparse.Namespace) -> IbvsParams | None:
+    """The servo's parameters with ``--roll-at`` applied (None: the controller's defaults)."""
+    if args.roll_at is None or args.controller == "feedforward":
+        return None
+    from dataclasses import replace
+
+    from vfopt.control.hybrid import HYBRID_SERVO
+    from vfopt.control.ibvs import IbvsParams
+
+    return replace(HYBRID_SERVO if args.controller == "hybrid" else IbvsParams(), roll_at=args.roll_at)
 
 
 def _refiner(args: argparse.Namespace) -> Any:
