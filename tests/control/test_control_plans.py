@@ -88,3 +88,17 @@ def test_make_controller_needs_a_plan_for_feedforward_and_hybrid() -> None:
         make_controller("pid", FIG5)
     assert make_controller("ibvs", FIG5).name == "ibvs"
     assert Mode.SLIDE_RIGHT.friction != Mode.SLIDE_LEFT.friction
+
+
+@pytest.mark.parametrize("seed", [5, 6])
+def test_hybrid_keeps_a_planned_slide_whose_pad_is_out_of_reach_for_now(
+        seed: int, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Fig. 5's plan re-seats onto the left pad with the left finger near its limit: hybrid must
+    move along the right pad until that is safe, not drop the slide (and zigzag after)."""
+    no_render(monkeypatch)
+    plan = vfopt.plan(FIG5, epsilon=2.0, beta=0.1)
+    hand = SimHand(FIG5, Faults(), CameraSettings())
+    result = run(Hybrid.from_plan(plan, FIG5), hand, FIG5, seed=seed, perceive=truth(hand))
+    assert result.status is RunStatus.REACHED, result.message
+    assert result.metrics.path_length_m <= 1.15 * plan.metrics.path_length_m
+    assert result.metrics.switches <= plan.metrics.switches + 2

@@ -11,7 +11,9 @@ feeds them to the visual servo one by one:
   step would cut short). The goal is passed when the measured
   object is within ``intermediate_tolerance_m`` of it, when what is left along the
   segment's slide is below the servo's smallest step (the rest is the next segments'
-  job), or after ``segment_iterations`` iterations;
+  job), or after ``segment_iterations`` iterations. Where the segment's pad is out of
+  reach (re-seating onto it would risk a joint limit), the object first moves along its
+  current pad to where it is safe (:func:`~vfopt.control.ibvs.escape_motion`);
 - a roll is made where the plan puts it: the servo first brings the object to the roll's
   start (any slide) until the believed model lets the roll start there, then rolls, and
   checks the label afterwards (retrying a roll that did not turn the object);
@@ -36,11 +38,13 @@ from vfopt.control.ibvs import (
     ServoState,
     Target,
     count_iteration,
+    escape_motion,
     initial_state,
     make_core,
     orientation_step,
     position_step,
     servo_tick,
+    sliding_d,
     track_progress,
 )
 from vfopt.control.motion import MotionSettings
@@ -73,6 +77,12 @@ class HybridParams:
     segment_iterations: int = 4
     roll_approach_iterations: int = 8
 
+
+ESCAPE_FOR_M = 0.005
+"""A slide segment whose pad is out of reach (re-seating there would risk a joint limit) is
+escaped for, along the current pad, only with more than this left along its slide; a
+shorter rest is left to the next segments and the final servo (escaping for a few mm near
+the limits makes the servo swing back and forth)."""
 
 HYBRID_SERVO = IbvsParams(step_rule="decompose", roll_at="first-fit")
 """The servo hybrid uses by default: the classic IBVS joint velocities for its corrections
@@ -169,6 +179,13 @@ class Hybrid:
         if last and state.goal_iterations > hp.segment_iterations:
             return None
         step = core.slide_to(m, end, segment.mode)
+        remaining = abs(sliding_d(end, segment.mode) - sliding_d(m.estimate, segment.mode))
+        if step is None and segment.mode is not m.seat and remaining > ESCAPE_FOR_M:
+            # the segment's pad is out of reach here (re-seating would risk a joint limit):
+            # move along the current pad to where it is safe rather than drop the segment
+            escape = escape_motion(core, m)
+            if escape is not None:
+                return None, escape, replace(state, prediction=None), ""
         if step is None or abs(step[1]) < core.params.min_step_m:
             return None
         if last:
