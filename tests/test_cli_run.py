@@ -31,6 +31,7 @@ def test_fig5_hybrid_on_the_simulator_reaches_the_goal_within_a_millimetre(capsy
     assert metrics["position_error_m"] <= 0.001
     assert metrics["time_s"] > 0 and metrics["path_length_m"] > 0.1 and metrics["switches"] >= 2
     assert data["plan"]["status"] == "exact"
+    assert data["servo"] == {"roll_at": "first-fit", "step_rule": "decompose"}
     samples = data["samples"]
     assert len(samples) > 100
     assert all(s["object_true"] is not None for s in samples)
@@ -87,6 +88,6 @@ def test_roll_at_first_fit_takes_a_shorter_path_than_the_papers_extreme_rule(
                              "--seed", "104", "--json")
         assert code == 0, err
         data = json.loads(out)
-        assert data["status"] == "reached"
+        assert data["status"] == "reached" and data["servo"]["roll_at"] == rule
         paths[rule] = data["metrics"]["path_length_m"]
     assert paths["first-fit"] < paths["extreme"]

@@ -86,7 +86,10 @@ def execute(args: argparse.Namespace) -> int:
             trajectory = refined.trajectory
             extra["refine"] = {"status": refined.status.value, "message": refined.message,
                                "duration_s": trajectory.duration_s}
-    controller = make_controller(kind, problem, plan=plan, trajectory=trajectory, ibvs=_servo_params(args))
+    servo = _servo_params(args)
+    if servo is not None:
+        extra["servo"] = {"roll_at": servo.roll_at, "step_rule": servo.step_rule}
+    controller = make_controller(kind, problem, plan=plan, trajectory=trajectory, ibvs=servo)
     faults = Faults() if args.faults == "default" else Faults.none()
     hand = SimHand(problem, faults, CameraSettings())
     options = RunOptions(video_every_s=VIDEO_EVERY_S if args.video else None)
@@ -110,15 +113,16 @@ def execute(args: argparse.Namespace) -> int:
 
 
 def _servo_params(args: argparse.Namespace) -> IbvsParams | None:
-    """The servo's parameters with ``--roll-at`` applied (None: the controller's defaults)."""
-    if args.roll_at is None or args.controller == "feedforward":
+    """The servo's parameters of ibvs and hybrid, with ``--roll-at`` applied (None for feedforward)."""
+    if args.controller == "feedforward":
         return None
     from dataclasses import replace
 
     from vfopt.control.hybrid import HYBRID_SERVO
     from vfopt.control.ibvs import IbvsParams
 
-    return replace(HYBRID_SERVO if args.controller == "hybrid" else IbvsParams(), roll_at=args.roll_at)
+    params = HYBRID_SERVO if args.controller == "hybrid" else IbvsParams()
+    return params if args.roll_at is None else replace(params, roll_at=args.roll_at)
 
 
 def _refiner(args: argparse.Namespace) -> Any:
