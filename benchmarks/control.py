@@ -40,6 +40,7 @@ import numpy as np  # noqa: E402
 from vfopt.backends import SAFE, Command  # noqa: E402
 from vfopt.control import make_controller  # noqa: E402
 from vfopt.control.base import Feedback  # noqa: E402
+from vfopt.control.ibvs import clear_measurement_caches  # noqa: E402
 from vfopt.execution import run  # noqa: E402
 from vfopt.planning.registry import REGISTRY  # noqa: E402
 from vfopt.problem import Problem, load_problem, load_problems  # noqa: E402
@@ -72,6 +73,7 @@ def time_steps(recorder: Recorder, repeats: int) -> tuple[list[float], list[floa
         for state, feedback, decided in recorder.calls:
             samples = []
             for _ in range(repeats):
+                clear_measurement_caches()  # each repeat as cold as the step was in the run
                 started = time.perf_counter()
                 recorder.controller.step(state, feedback)
                 samples.append(time.perf_counter() - started)

@@ -44,9 +44,11 @@ or no frame came for too long (lost_marker).
 from __future__ import annotations
 
 import enum
+import functools
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
+from types import MappingProxyType
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -277,14 +279,23 @@ def _within(hand: HandGeometry, theta_left: float, theta_right: float, margin: f
             and hand.right_range.min_rad + margin <= theta_right <= hand.right_range.max_rad - margin)
 
 
+def clear_measurement_caches() -> None:
+    """Forget what is memoised per measurement (:func:`chains_at`): for timing cold steps."""
+    chains_at.cache_clear()
+
+
+@functools.lru_cache(maxsize=32)
 def chains_at(
     model: KinematicModel,
     estimate: FingerState,
     seat: Mode,
     encoder: tuple[float, float] | None = None,
     jump_bias: tuple[float, float] = (0.0, 0.0),
-) -> dict[Mode, _Chain]:
+) -> Mapping[Mode, _Chain]:
     """Each sliding chain that closes at ``estimate`` (the object sitting on ``seat``'s chain).
+
+    Memoised (a decision asks for the same measurement's chains up to four times), so the
+    mapping is read-only.
 
     The other chain is ``reachable`` where re-seating leaves the fingers inside their joint
     limits: the angles after it are predicted as the ``encoder`` angles (when given)
@@ -327,7 +338,7 @@ def chains_at(
             chains[mode] = _Chain(mode, np.asarray(jac), dtheta_dd, jump, tl, tr, reachable)
             continue
         chains[mode] = _Chain(mode, np.asarray(jac), dtheta_dd, jump, tl, tr)
-    return chains
+    return MappingProxyType(chains)
 
 
 def select_slide(
@@ -340,7 +351,7 @@ def select_slide(
     switch_penalty: float = 0.0,
     max_step_m: float = 0.02,
     min_step_m: float = 0.0002,
-    chains: dict[Mode, _Chain] | None = None,
+    chains: Mapping[Mode, _Chain] | None = None,
     encoder: tuple[float, float] | None = None,
     rule: str = "decompose",
 ) -> SlideChoice | None:
