@@ -4,6 +4,7 @@ Run from the repository root::
 
     .venv/bin/python experiments/table2.py                 # prints the three sub-tables, writes out/fig5_runs.png
     .venv/bin/python experiments/table2.py --workers 2 --out out --json out/table2.json
+    .venv/bin/python experiments/table2.py --refine         # hybrid tracks the CasADi-refined plan
 
 Tasks (problems/table2_task{1,2,3}.toml, five seeded random feasible start/goal pairs
 each): 1 position correction, 2 position and orientation, 3 as 2 with the planner and the
@@ -77,6 +78,7 @@ class Job:
     seed: int
     keep: bool = False  # return the whole RunResult (for Fig. 5)
     solver: str = SOLVER  # planner (name or preset) of feedforward and hybrid
+    refine: bool = False  # feedforward and hybrid execute the CasADi-refined trajectory
 
 
 def run_job(job: Job) -> dict[str, Any]:
@@ -99,10 +101,15 @@ def run_job(job: Job) -> dict[str, Any]:
         if not plan.success:
             return {"job": job, "status": f"no plan ({plan.status.value})", "error_cm": math.nan, "time_s": math.nan,
                     "path_cm": math.nan, "switches": math.nan, "plan_switches": None}
+    trajectory = None
+    if plan is not None and job.refine:
+        from vfopt.optimize.refine import CasadiRefiner
+
+        trajectory = CasadiRefiner().refine(problem, plan).trajectory  # the fallback is the timed plan
     if job.method in ROLL_RULE:
         controller = make_controller("ibvs", problem, ibvs=IbvsParams(roll_at=ROLL_RULE[job.method]))
     else:
-        controller = make_controller(job.method, problem, plan=plan)
+        controller = make_controller(job.method, problem, plan=plan, trajectory=trajectory)
     started = time.perf_counter()
     result = run(controller, SimHand(problem, Faults(), CameraSettings()), problem, seed=job.seed)
     m = result.metrics
@@ -127,14 +134,14 @@ def run_job(job: Job) -> dict[str, Any]:
     return out
 
 
-def jobs(solver: str = SOLVER) -> list[Job]:
+def jobs(solver: str = SOLVER, refine: bool = False) -> list[Job]:
     out = []
     for t, (key, _, path) in enumerate(TASKS):
         for case in range(5):
             for method, _ in METHODS + VARIANTS:
-                out.append(Job(key, path, case, method, seed=100 * (t + 1) + case, solver=solver))
+                out.append(Job(key, path, case, method, seed=100 * (t + 1) + case, solver=solver, refine=refine))
     for method, _ in METHODS:
-        out.append(Job("fig5", FIG5, 0, method, seed=5, keep=True, solver=solver))
+        out.append(Job("fig5", FIG5, 0, method, seed=5, keep=True, solver=solver, refine=refine))
     return out
 
 
@@ -195,9 +202,11 @@ def main(argv: list[str] | None = None) -> int:
         "--solver", default=SOLVER,
         help=f"planner of feedforward and hybrid, a name or preset (default {SOLVER}, the paper's settings)",
     )
+    parser.add_argument("--refine", action="store_true",
+                        help="feedforward and hybrid execute the plan refined by CasADi (the optimize extra)")
     args = parser.parse_args(argv)
     started = time.perf_counter()
-    todo = jobs(args.solver)
+    todo = jobs(args.solver, args.refine)
     rows: list[dict[str, Any]] = []
     bar = _progress(len(todo))
     with ProcessPoolExecutor(max_workers=max(1, args.workers)) as pool:
@@ -207,7 +216,8 @@ def main(argv: list[str] | None = None) -> int:
     bar(None)
     table_rows = [r for r in rows if r["job"].task != "fig5"]
     print("TABLE II  PERFORMANCE METRICS FOR DIFFERENT TASKS (simulator; mean ± sample std over 5 pairs)")
-    print(f"planner of feedforward and hybrid: {args.solver}\n")
+    refined = ", refined (CasADi)" if args.refine else ""
+    print(f"planner of feedforward and hybrid: {args.solver}{refined}\n")
     for key, title, _ in TASKS:
         print(table(table_rows, key, title))
         print()
