@@ -15,12 +15,11 @@ time-parametrisation) and hybrid (the plan's intermediate goals fed to IBVS). A 
 not in the paper, is IBVS rolling as soon as a roll fits on the way (``roll_at =
 "first-fit"``), the strongest pure-servo baseline vfopt has. The planner has the paper's
 settings (solvers/paper.toml: weighted A* with the modified heuristic, epsilon = 2, beta =
-0.1). Every run uses the simulator's default
-faults (slip, short or overshooting moves, actuator noise and quantization, friction
-switch delays) and its rendered camera (640x480, noise, blur, latency, dropped frames)
-with ArUco detection; the run's seed is fixed by (task, pair), so a rerun prints the same
-numbers. Each cell is mean +- sample standard deviation over the five pairs, next to the
-paper's value. Fig. 5: start (7, 7, 0), goal (12, 12, 0), the three methods.
+0.1). Every run uses the simulator's default faults (slip, short or overshooting moves,
+actuator noise and quantization, friction switch delays) and its rendered camera (640x480,
+noise, blur, latency, dropped frames) with ArUco detection; the run's seed is fixed by
+(task, pair), so a rerun prints the same numbers. Each cell is mean +- sample standard
+deviation over the five pairs, next to the paper's value. Fig. 5: start (7, 7, 0), goal (12, 12, 0), the three methods.
 
 The script measures and prints; it asserts nothing. The last lines say whether the
 orderings the issue asks for hold on these numbers, and the same against the fourth row.
