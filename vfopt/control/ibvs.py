@@ -266,8 +266,9 @@ RESEAT_MARGIN_RAD = math.radians(1.5)
 RESEAT_UNCERTAINTY = 2.5
 """... plus this many times the believed change of each finger's angle. A wrong object size can
 make the true change several times the believed one near the ends of the workspace: in Table II
-task 3 (2.0 cm believed, 2.5 cm true) a re-seat at the extreme position turned the left finger
-7.6 deg where the believed model said under 3.7 deg, so 1.5 x ended runs at a joint limit."""
+task 3 (2.0 cm believed, 2.5 cm true, pair 2) a re-seat near the extreme position turned the
+left finger 7.6 deg where the believed model said 1.9 deg, so 1.5 x (a 4.3 deg margin) let it
+run into the joint limit; 2.5 x (6.2 deg) refuses it."""
 JOINT_MARGIN_RAD = math.radians(1.0)
 """A slide's end must leave both fingers this far inside their joint limits."""
 TRAVEL_MARGIN_M = 0.001
