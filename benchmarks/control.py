@@ -6,7 +6,7 @@ Run from the repository root::
 
 1. Controller step: the issue's budget is 1 ms per step, so that the loop runs at the
    camera's 30 frames/s with room to spare. Each method (IBVS, hybrid, feedforward) runs
-   Fig. 5 and the five Table II task 3 problems on the simulator (rendered camera, ArUco
+   Fig. 5 and the 15 Table II problems on the simulator (rendered camera, ArUco
    detection); every (state, feedback) the controller saw is kept, and each step is then
    timed again ``--repeats`` times with the garbage collector off (median of the repeats).
    "decision" steps are those that take a fresh measurement and choose the next move (the
@@ -159,7 +159,7 @@ def main(argv: list[str] | None = None) -> int:
     load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
     print(f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}; python {sys.version.split()[0]}")
     fig5 = load_problem(REPO / "problems" / "fig5.toml")
-    problems = [fig5, *load_problems(REPO / "problems" / "table2_task3.toml")]
+    problems = [fig5, *(p for task in (1, 2, 3) for p in load_problems(REPO / "problems" / f"table2_task{task}.toml"))]
     controller_section(problems, args.repeats)
     vision_section(fig5, args.frames)
     plant_section(fig5)

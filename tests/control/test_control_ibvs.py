@@ -9,14 +9,17 @@ import pytest
 from standin_perception import no_render, truth
 
 from vfopt.backends import Command, Finger, Observation
-from vfopt.control.base import Feedback, Verdict
+from vfopt.control.base import ControlOutput, Feedback, Verdict
 from vfopt.control.ibvs import (
     Ibvs,
     IbvsParams,
     Measurement,
     Phase,
     ServoCore,
+    ServoState,
+    Target,
     quarter_turns_from,
+    route_motion,
     select_slide,
     staging_states,
     velocity_reference,
@@ -243,3 +246,38 @@ def test_an_unknown_roll_rule_is_refused() -> None:
         IbvsParams(roll_at="soonest")
     with pytest.raises(ConfigError, match="extreme_tolerance_m"):
         IbvsParams(extreme_tolerance_m=0.0)
+
+
+@pytest.mark.parametrize(("path", "case"), [("problems/table2_task1.toml", 4), ("problems/table2_task2.toml", 4)])
+def test_a_goal_near_the_joint_limits_is_reached_by_a_route(path: str, case: int,
+                                                            monkeypatch: pytest.MonkeyPatch) -> None:
+    """Goals where the greedy law swung between escapes until it stalled (Table II tasks 1 and 2, pair 5):
+    past the dead end the servo follows the safe order of slides (route_motion) to the goal."""
+    no_render(monkeypatch)
+    problem = load_problems(path)[case]
+    labels: list[str] = []
+    original = Ibvs.step
+
+    def recording(self: Ibvs, state: ServoState, feedback: Feedback) -> ControlOutput[ServoState]:
+        out = original(self, state, feedback)
+        if out.state.progress is not None and out.state.progress is not state.progress:
+            labels.append(out.state.progress.motion.label)
+        return out
+
+    monkeypatch.setattr(Ibvs, "step", recording)
+    hand = SimHand(problem, Faults(), CameraSettings())
+    result = run(Ibvs.for_problem(problem), hand, problem, seed=101 + case, perceive=truth(hand))
+    assert result.status is RunStatus.REACHED, result.message
+    assert any(label.endswith("-route") for label in labels)
+
+
+def test_no_route_to_a_state_with_another_label() -> None:
+    core = Ibvs.for_problem(FIG5).core
+    pose = MODEL.configuration(STATE, Mode.SLIDE_RIGHT)
+    m = Measurement(0.0, pose.object, np.zeros(3), 0, Mode.SLIDE_RIGHT, STATE, pose.theta_left_rad,
+                    pose.theta_right_rad)
+    other_label = Target(FingerState(0.10, 0.10, 1), None, 0.001)
+    assert route_motion(core, m, other_label) is None
+    same_label = Target(FingerState(0.10, 0.11, 0), None, 0.001)
+    move = route_motion(core, m, same_label)
+    assert move is not None and move.label.endswith("-route")

@@ -31,8 +31,10 @@ the object only in 90 deg rolls), so position and orientation are corrected sepa
 - What the wrong model (Table II task 3) needs: re-seats only where the encoders plus
   the believed angle change (with a margin growing with it) keep the fingers inside their
   joint limits (:func:`chains_at`); a learnt correction of the re-seat jump
-  (:func:`learn_jump`); and an escape along the current chain out of a dead end, where
-  the other chain is out of reach (:func:`escape_motion`).
+  (:func:`learn_jump`); and, out of a dead end where the other chain is out of reach,
+  the order of slides that keeps every re-seat safe (:func:`route_motion`, followed to
+  the target from then on), or else an escape along the current chain
+  (:func:`escape_motion`).
 
 ``lambda`` is per iteration (each move aims to remove that fraction of the error). The
 loop stops when the measured position is within the tolerance with the right label
@@ -78,6 +80,7 @@ from vfopt.model import (
     Mode,
     kinematics,
 )
+from vfopt.model.kinematics import ChainArrays
 from vfopt.model.roll import roll_feasible
 from vfopt.model.state import Friction, ObjectPose
 
@@ -429,10 +432,7 @@ def select_slide(
             hand = model.hand
             after_l = encoder[0] + ends.theta_left - seat_chain.theta_left_rad
             after_r = encoder[1] + ends.theta_right - seat_chain.theta_right_rad
-            ok &= ((after_l >= hand.left_range.min_rad + JOINT_MARGIN_RAD)
-                   & (after_l <= hand.left_range.max_rad - JOINT_MARGIN_RAD)
-                   & (after_r >= hand.right_range.min_rad + JOINT_MARGIN_RAD)
-                   & (after_r <= hand.right_range.max_rad - JOINT_MARGIN_RAD))
+            ok &= _safe(hand, after_l, after_r, JOINT_MARGIN_RAD, JOINT_MARGIN_RAD)
         hits = np.flatnonzero(ok)
         if len(hits) == 0:
             continue
@@ -541,6 +541,7 @@ class ServoState:
     jump_bias: tuple[float, float] = (0.0, 0.0)
     prediction: tuple[float, float, float] | None = None  # (x, y, +1 R->L / -1 L->R) after a re-seating move
     next_mode: Mode | None = None  # after an escape: the chain the next slide uses
+    routed: tuple[object, ...] | None = None  # the target whose dead end made the servo follow routes to it
 
 
 JUMP_LEARNING_RATE = 0.6
@@ -769,10 +770,8 @@ class ServoCore:
         ends = kinematics.chain(hand, self.model.obj, mode, dl, dr, estimate.quarter_turns)
         after_l = m.theta_left_rad + ends.theta_left - seat_chain.theta_left_rad
         after_r = m.theta_right_rad + ends.theta_right - seat_chain.theta_right_rad
-        margin = JOINT_MARGIN_RAD
-        ok = (kinematics.feasible(hand, ends, dl, dr)
-              & (after_l >= hand.left_range.min_rad + margin) & (after_l <= hand.left_range.max_rad - margin)
-              & (after_r >= hand.right_range.min_rad + margin) & (after_r <= hand.right_range.max_rad - margin))
+        ok = kinematics.feasible(hand, ends, dl, dr) & _safe(hand, after_l, after_r, JOINT_MARGIN_RAD,
+                                                             JOINT_MARGIN_RAD)
         hits = np.flatnonzero(ok)
         if len(hits) == 0:
             return None
@@ -1023,8 +1022,7 @@ def escape_motion(core: ServoCore, m: Measurement) -> Motion | None:
     margin_l = RESEAT_MARGIN_RAD + RESEAT_UNCERTAINTY * np.abs(change_l)
     margin_r = RESEAT_MARGIN_RAD + RESEAT_UNCERTAINTY * np.abs(change_r)
     ok = (kinematics.feasible(hand, on_seat, dl, dr) & kinematics.feasible(hand, on_other, dl, dr)
-          & (after_l >= hand.left_range.min_rad + margin_l) & (after_l <= hand.left_range.max_rad - margin_l)
-          & (after_r >= hand.right_range.min_rad + margin_r) & (after_r <= hand.right_range.max_rad - margin_r))
+          & _safe(hand, after_l, after_r, margin_l, margin_r))
     hits = np.flatnonzero(ok)
     if len(hits) == 0:
         return None
@@ -1034,6 +1032,95 @@ def escape_motion(core: ServoCore, m: Measurement) -> Motion | None:
     begin_rad = float(here.theta_left if driver is Finger.LEFT else here.theta_right)
     end_rad = float(on_seat.theta_left[i] if driver is Finger.LEFT else on_seat.theta_right[i])
     return Motion(seat, driver, delta_rad=end_rad - begin_rad, label=f"{action.value}-escape")
+
+
+ROUTE_RANGE_M = 0.04
+"""How far along the first chain a route may go before its middle slide (see :func:`route_motion`)."""
+
+
+def route_motion(core: ServoCore, m: Measurement, target: Target) -> Motion | None:
+    """The first move of the shortest safe route to ``target``'s finger state, in at most three slides.
+
+    Where the greedy law is at a dead end near the joint limits, the order of the slides
+    decides whether the target can be reached at all: every re-seat on the way must pass
+    the rule of :func:`chains_at`. A route ends on chain c (the target's, or either): along
+    c to some r, along the other chain o to the target's o-coordinate, then along c to the
+    target's c-coordinate. Over both c and every r within :data:`ROUTE_RANGE_M` (1 mm
+    apart; only r = here when the object sits on o), this keeps the routes whose states
+    are feasible, whose fingers stay inside their joint limits and whose two re-seats are
+    safe (the fingers predicted as the encoders plus the believed change since here),
+    and takes the one with the least finger travel. Planned again at every decision
+    (receding horizon), so its later moves start from where the object really went.
+    None when no route passes, or the target's state has another label.
+    """
+    estimate, goal = m.estimate, target.state
+    if estimate is None or goal.quarter_turns % 4 != estimate.quarter_turns % 4:
+        return None
+    model, hand, seat = core.model, core.model.hand, m.seat
+    k = estimate.quarter_turns
+    here = model.chain(estimate, seat)
+    offset = (m.theta_left_rad - float(here.theta_left), m.theta_right_rad - float(here.theta_right))
+    low, high = hand.travel_min_m + TRAVEL_MARGIN_M, hand.travel_max_m - TRAVEL_MARGIN_M
+
+    def solve(mode: Mode, dl: np.ndarray, dr: np.ndarray) -> tuple[ChainArrays, np.ndarray]:
+        """The believed chain, and where it is feasible with the fingers (predicted) inside their limits."""
+        sol = kinematics.chain(hand, model.obj, mode, dl, dr, k)
+        ok = kinematics.feasible(hand, sol, dl, dr) & _safe(
+            hand, sol.theta_left + offset[0], sol.theta_right + offset[1], JOINT_MARGIN_RAD, JOINT_MARGIN_RAD)
+        return sol, ok
+
+    def reseat_safe(frm: ChainArrays, to: ChainArrays) -> np.ndarray:
+        margin_l = RESEAT_MARGIN_RAD + RESEAT_UNCERTAINTY * np.abs(to.theta_left - frm.theta_left)
+        margin_r = RESEAT_MARGIN_RAD + RESEAT_UNCERTAINTY * np.abs(to.theta_right - frm.theta_right)
+        return _safe(hand, to.theta_left + offset[0], to.theta_right + offset[1], margin_l, margin_r)
+
+    best: tuple[float, Motion] | None = None
+    for last in (target.chain,) if target.chain in SLIDING_MODES else SLIDING_MODES:
+        other = Mode.SLIDE_LEFT if last is Mode.SLIDE_RIGHT else Mode.SLIDE_RIGHT
+        e_c, e_o = sliding_d(estimate, last), sliding_d(estimate, other)
+        g_c, g_o = sliding_d(goal, last), sliding_d(goal, other)
+        if seat is last:
+            steps = np.arange(-ROUTE_RANGE_M, ROUTE_RANGE_M + 1e-12, 0.001)
+            r = np.clip(np.concatenate([[0.0], steps]) + e_c, low, high)
+        else:
+            r = np.array([e_c])
+        start_o, goal_o = np.full_like(r, e_o), np.full_like(r, g_o)
+        # states (d_L, d_R) where the route turns: (e_o, r) -> (g_o, r) -> (g_o, g_c)
+        turn1 = (start_o, r) if other is Mode.SLIDE_LEFT else (r, start_o)
+        turn2 = (goal_o, r) if other is Mode.SLIDE_LEFT else (r, goal_o)
+        end_c = np.full_like(r, g_c)
+        end = (goal_o, end_c) if other is Mode.SLIDE_LEFT else (end_c, goal_o)
+        on_other, ok = solve(other, *turn2)
+        back_on_last, ok_back = solve(last, *turn2)
+        ok &= ok_back & solve(last, *end)[1] & reseat_safe(on_other, back_on_last)
+        if seat is last:  # first along the seat to r, then onto the other chain there
+            leaving, ok_leaving = solve(last, *turn1)
+            arriving, ok_arriving = solve(other, *turn1)
+            ok &= ok_leaving & ok_arriving & reseat_safe(leaving, arriving)
+        hits = np.flatnonzero(ok)
+        if len(hits) == 0:
+            continue
+        travel = np.abs(r - e_c) + abs(g_o - e_o) + np.abs(g_c - r)
+        i = int(hits[np.argmin(travel[hits])])
+        min_step = core.params.min_step_m
+        if seat is last and abs(float(r[i]) - e_c) >= min_step:
+            move = core.slide_to(m, with_sliding_d(estimate, last, float(r[i])), last)
+        elif abs(g_o - e_o) >= min_step:
+            move = core.slide_to(m, goal, other)
+        else:
+            move = core.slide_to(m, goal, last)
+        if move is not None and (best is None or float(travel[i]) < best[0]):
+            best = (float(travel[i]), replace(move[0], label=f"{move[0].label}-route"))
+    return None if best is None else best[1]
+
+
+def _safe(hand: HandGeometry, theta_left: np.ndarray, theta_right: np.ndarray,
+          margin_left: float | np.ndarray, margin_right: float | np.ndarray) -> np.ndarray:
+    """Where the angles stay their margins inside the joint limits."""
+    return ((theta_left >= hand.left_range.min_rad + margin_left)
+            & (theta_left <= hand.left_range.max_rad - margin_left)
+            & (theta_right >= hand.right_range.min_rad + margin_right)
+            & (theta_right <= hand.right_range.max_rad - margin_right))
 
 
 def _dead_end(core: ServoCore, m: Measurement, choice: SlideChoice | None, jump_bias: tuple[float, float]) -> bool:
@@ -1068,6 +1155,11 @@ def position_step(core: ServoCore, state: ServoState, m: Measurement, target: Ta
     near = error <= p.near_m
     penalty = p.near_switch_penalty if near else p.switch_penalty
     rule = "decompose" if near else p.step_rule
+    key = (target.label, state.goal_index)
+    if state.routed == key:  # once at a dead end, the route's order of slides, to the end
+        route = route_motion(core, m, target)
+        if route is not None:
+            return None, route, replace(state, prediction=None), ""
     choice = None
     if state.next_mode is not None and state.next_mode in target.modes:
         choice = core.slide_toward(m, replace(target, modes=(state.next_mode,)), gain, penalty, bias, rule)
@@ -1075,6 +1167,9 @@ def position_step(core: ServoCore, state: ServoState, m: Measurement, target: Ta
     if choice is None:
         choice = core.slide_toward(m, target, gain, penalty, bias, rule)
     if _dead_end(core, m, choice, bias):
+        route = route_motion(core, m, target)
+        if route is not None:
+            return None, route, replace(state, prediction=None, routed=key), ""
         escape = escape_motion(core, m)
         if escape is not None:
             other = Mode.SLIDE_LEFT if m.seat is Mode.SLIDE_RIGHT else Mode.SLIDE_RIGHT
