@@ -228,9 +228,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  {r['job'].method:12} {r['status']:12} accuracy {r['error_cm']:.3f} cm, {r['time_s']:.1f} s, "
               f"path {r['path_cm']:.1f} cm, {r['switches']} switches")
     if not args.no_plot:
-        written = _plot_fig5(fig5, Path(args.out))
-        if written is not None:
-            print(f"  wrote {written}")
+        for written in (_plot_fig5(fig5, Path(args.out)), _plot_table(table_rows, Path(args.out) / "table2.png")):
+            if written is not None:
+                print(f"  wrote {written}")
     control_max = max(r.get("control_max_ms", 0.0) for r in rows)
     control_mean = statistics.fmean(r.get("control_mean_ms", 0.0) for r in rows)
     detect = statistics.fmean(r.get("detect_mean_ms", 0.0) for r in rows if r.get("detect_mean_ms"))
@@ -259,6 +259,41 @@ def _plot_fig5(rows: list[dict[str, Any]], out: Path) -> Path | None:
     runs = [(labels[r["job"].method], r["result"]) for r in rows if "result" in r]
     return plot_runs(runs, problem, out / "fig5_runs.png", plan=plan,
                      title="Fig. 5: object path from (7, 7, 0) to (12, 12, 0), cm (simulator)")
+
+
+def _plot_table(rows: list[dict[str, Any]], path: Path) -> Path | None:
+    """Table II as bars: one panel per metric, tasks along x, mean +- std per method, the paper's means as marks."""
+    try:
+        from vfopt.plots.common import figure_class, save_figure
+    except ImportError:
+        return None
+    fig = figure_class()(figsize=(13, 3.6), layout="constrained")
+    axes = fig.subplots(1, len(METRICS))
+    methods = METHODS + VARIANTS
+    width = 0.8 / len(methods)
+    colours = ("tab:orange", "tab:gray", "tab:blue", "tab:olive")
+    for ax, (metric, label) in zip(axes, METRICS):
+        for i, ((method, name), colour) in enumerate(zip(methods, colours)):
+            means, stds, papers = [], [], []
+            for key, _, _ in TASKS:
+                values = [float(r[metric]) for r in rows if r["job"].task == key and r["job"].method == method]
+                finite = [v for v in values if math.isfinite(v)]
+                means.append(statistics.fmean(finite) if finite else math.nan)
+                stds.append(statistics.stdev(finite) if len(finite) > 1 else 0.0)
+                paper = PAPER[key].get(method)
+                papers.append(float(paper[METRICS.index((metric, label))].split("±")[0]) if paper else math.nan)
+            x = [t + (i - (len(methods) - 1) / 2) * width for t in range(len(TASKS))]
+            ax.bar(x, means, width, yerr=stds, color=colour, label=name, capsize=2)
+            ax.plot(x, papers, "kD", markersize=4, label="paper (mean)" if i == 0 else None)
+        ax.set_xticks(range(len(TASKS)), [f"task {t + 1}" for t in range(len(TASKS))])
+        ax.set_title(label)
+        if metric == "error_cm":
+            ax.set_yscale("log")
+        ax.grid(axis="y", alpha=0.3)
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncol=len(labels), fontsize=8)
+    fig.suptitle("Table II on the simulator: mean ± std over 5 pairs; diamonds: the paper's means (its hardware)")
+    return save_figure(fig, path)
 
 
 def _progress(total: int) -> Any:
