@@ -281,3 +281,25 @@ def test_no_route_to_a_state_with_another_label() -> None:
     same_label = Target(FingerState(0.10, 0.11, 0), None, 0.001)
     move = route_motion(core, m, same_label)
     assert move is not None and move.label.endswith("-route")
+
+
+def test_when_the_extreme_position_is_out_of_reach_the_servo_rolls_where_it_fits(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Fig. 4 with the paper's rule: the approach to the extreme stalls 2 cm short, where the roll
+    does not fit; the servo then rolls at the nearest place where it does, not end the run."""
+    no_render(monkeypatch)
+    problem = load_problem("problems/fig4.toml")
+    abandoned: list[tuple[bool, int]] = []
+    original = Ibvs.step
+
+    def recording(self: Ibvs, state: ServoState, feedback: Feedback) -> ControlOutput[ServoState]:
+        out = original(self, state, feedback)
+        if out.state.extreme_abandoned is not None:
+            abandoned.append(out.state.extreme_abandoned)
+        return out
+
+    monkeypatch.setattr(Ibvs, "step", recording)
+    hand = SimHand(problem, Faults(), CameraSettings())
+    result = run(Ibvs.for_problem(problem), hand, problem, seed=0, perceive=truth(hand))
+    assert result.status is RunStatus.REACHED, result.message
+    assert abandoned

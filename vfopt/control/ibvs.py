@@ -151,8 +151,10 @@ class IbvsParams:
         as soon as the roll fits on the way (shorter paths, fewer switches).
         ``"nearest"``: head for the nearest state where the roll fits.
     extreme_tolerance_m
-        With ``"extreme"``, the roll starts within this distance of the extreme position
-        (or wherever it fits once the approach stalls).
+        With ``"extreme"``, the roll starts within this distance of the extreme position.
+        Where the approach stalls short of it, the servo rolls if the roll fits there,
+        else heads for the nearest state where it fits and rolls there (the extreme is
+        out of reach from here: Fig. 4 stalls 2.2 cm short of it).
     """
 
     gain: float = 0.7
@@ -542,6 +544,7 @@ class ServoState:
     prediction: tuple[float, float, float] | None = None  # (x, y, +1 R->L / -1 L->R) after a re-seating move
     next_mode: Mode | None = None  # after an escape: the chain the next slide uses
     routed: tuple[object, ...] | None = None  # the target whose dead end made the servo follow routes to it
+    extreme_abandoned: tuple[bool, int] | None = None  # (ccw, label) whose extreme position proved out of reach
 
 
 JUMP_LEARNING_RATE = 0.6
@@ -1197,8 +1200,16 @@ def orientation_step(core: ServoCore, state: ServoState, m: Measurement, k_error
         state = replace(state, roll_attempts=state.roll_attempts + 1)
         if state.roll_attempts >= p.max_roll_attempts:
             return Verdict.NOT_REACHED, None, state, f"{state.roll_attempts} rolls did not change the label"
-    state = replace(state, last_k=m.quarter_turns)
+    return _toward_roll(core, replace(state, last_k=m.quarter_turns), m, ccw)
+
+
+def _toward_roll(core: ServoCore, state: ServoState, m: Measurement, ccw: bool) -> Decision:
+    """Roll if it may start here (by ``roll_at``), else one move toward where it should."""
+    p = core.params
+    abandoned = state.extreme_abandoned == (ccw, m.quarter_turns)
     staging = core.staging(m, ccw)
+    if abandoned and m.estimate is not None:
+        staging = core.staging_near(replace(m.estimate, quarter_turns=m.quarter_turns), ccw)
     if staging is None:
         if core.roll_ready(m, ccw):
             return None, core.roll_motion(m, ccw), replace(state, rolls=state.rolls + 1), ""
@@ -1208,12 +1219,16 @@ def orientation_step(core: ServoCore, state: ServoState, m: Measurement, k_error
     target = Target(staging, None, core.params.roll_clearance_m, f"{'ccw' if ccw else 'cw'} roll's staging position")
     here = core.target_pose(target, m.seat)
     error = math.inf if here is None else m.pose.distance_to(here)
-    state = track_progress(state, ("staging", ccw, m.quarter_turns), error, p)
+    state = track_progress(state, ("staging", ccw, m.quarter_turns, abandoned), error, p)
     # the paper rolls at the extreme position; "first-fit" and "nearest" as soon as the roll fits
-    arrived = p.roll_at != "extreme" or error <= p.extreme_tolerance_m
+    arrived = p.roll_at != "extreme" or abandoned or error <= p.extreme_tolerance_m
     if (arrived or stalled(state, p)) and core.roll_ready(m, ccw):
         return None, core.roll_motion(m, ccw), replace(state, rolls=state.rolls + 1), ""
     if stalled(state, p):
+        if p.roll_at == "extreme" and not abandoned:
+            # the extreme position is out of reach from here (the approach stalled where the
+            # roll does not fit): roll at the nearest place where it fits instead
+            return _toward_roll(core, replace(state, extreme_abandoned=(ccw, m.quarter_turns)), m, ccw)
         return stall_decision(state, error, target.label)
     choice = None
     if state.next_mode is not None:
