@@ -303,3 +303,18 @@ def test_when_the_extreme_position_is_out_of_reach_the_servo_rolls_where_it_fits
     result = run(Ibvs.for_problem(problem), hand, problem, seed=0, perceive=truth(hand))
     assert result.status is RunStatus.REACHED, result.message
     assert abandoned
+
+
+@pytest.mark.parametrize(("case", "where"), [(20, "at the end of the left finger's travel"),
+                                             (14, "0.87 deg from the right finger's joint limit")])
+def test_a_goal_inside_the_servos_margins_is_still_reached(case: int, where: str,
+                                                           monkeypatch: pytest.MonkeyPatch) -> None:
+    """random100-21 and -15 put the goal closer to the travel's end or a joint limit than the
+    margins slides keep; the greedy law stalled 1 mm short, a route ends on the goal."""
+    no_render(monkeypatch)
+    problem = load_problems("problems/random100.toml")[case]
+    for seed in range(4):
+        hand = SimHand(problem, Faults(), CameraSettings())
+        result = run(Ibvs.for_problem(problem, IbvsParams(roll_at="first-fit")), hand, problem, seed=seed,
+                     perceive=truth(hand, seed=seed))
+        assert result.status is RunStatus.REACHED, (where, seed, result.message)

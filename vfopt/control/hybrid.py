@@ -178,7 +178,7 @@ class Hybrid:
             return None
         if last and state.goal_iterations > hp.segment_iterations:
             return None
-        step = core.slide_to(m, end, segment.mode)
+        step = core.slide_to(m, end, segment.mode, goal=last)
         remaining = abs(sliding_d(end, segment.mode) - sliding_d(m.estimate, segment.mode))
         if step is None and segment.mode is not m.seat and remaining > ESCAPE_FOR_M:
             # the segment's pad is out of reach here (re-seating would risk a joint limit):

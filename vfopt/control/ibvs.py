@@ -31,10 +31,10 @@ the object only in 90 deg rolls), so position and orientation are corrected sepa
 - What the wrong model (Table II task 3) needs: re-seats only where the encoders plus
   the believed angle change (with a margin growing with it) keep the fingers inside their
   joint limits (:func:`chains_at`); a learnt correction of the re-seat jump
-  (:func:`learn_jump`); and, out of a dead end where the other chain is out of reach,
-  the order of slides that keeps every re-seat safe (:func:`route_motion`, followed to
-  the target from then on), or else an escape along the current chain
-  (:func:`escape_motion`).
+  (:func:`learn_jump`); and, out of a dead end where the other chain is out of reach
+  (or a stall), the order of slides that keeps every re-seat safe
+  (:func:`route_motion`, followed to the target from then on), or else an escape along
+  the current chain (:func:`escape_motion`).
 
 ``lambda`` is per iteration (each move aims to remove that fraction of the error). The
 loop stops when the measured position is within the tolerance with the right label
@@ -275,9 +275,14 @@ task 3 (2.0 cm believed, 2.5 cm true, pair 2) a re-seat near the extreme positio
 left finger 7.6 deg where the believed model said 1.9 deg, so 1.5 x (a 4.3 deg margin) let it
 run into the joint limit; 2.5 x (6.2 deg) refuses it."""
 JOINT_MARGIN_RAD = math.radians(1.0)
-"""A slide's end must leave both fingers this far inside their joint limits."""
+"""A slide's end must leave both fingers this far inside their joint limits ..."""
+JOINT_EDGE_RAD = math.radians(0.25)
+"""... or this far, for a slide that ends on its goal (a goal may lie closer to a limit than
+:data:`JOINT_MARGIN_RAD`: random100-15 puts the right finger 0.87 deg from it)."""
 TRAVEL_MARGIN_M = 0.001
-"""A slide's end stays this far inside the finger travel."""
+"""A slide's end stays this far inside the finger travel ..."""
+TRAVEL_EDGE_M = 0.0002
+"""... or this far, for a slide that ends on its goal (a goal may sit at the end: random100-21)."""
 
 
 def _within(hand: HandGeometry, theta_left: float, theta_right: float, margin: float) -> bool:
@@ -743,14 +748,18 @@ class ServoCore:
     def slide_motion(self, choice: SlideChoice) -> Motion:
         return Motion(choice.mode, choice.driver, delta_rad=choice.delta_driver_rad, label=choice.action.value)
 
-    def slide_to(self, m: Measurement, state: FingerState, mode: Mode) -> tuple[Motion, float] | None:
+    def slide_to(self, m: Measurement, state: FingerState, mode: Mode,
+                 goal: bool = False) -> tuple[Motion, float] | None:
         """The slide of ``mode`` that takes the estimated finger state to ``state``'s sliding coordinate.
 
         The whole way in one move, through the believed model's chain (no linearisation:
         a planned slide can sweep a long arc), or as far toward it as the believed model
         and the encoders allow (1 deg inside the joint limits, 1 mm inside the travel).
-        Returns (motion, the slide's length along the finger), or None where no part of it
-        is possible (or the re-seat is out of reach, see :func:`chains_at`).
+        With ``goal``, ``state`` is where the object must end, and the slide may end there
+        even inside those margins (down to :data:`JOINT_EDGE_RAD` and
+        :data:`TRAVEL_EDGE_M`). Returns (motion, the slide's length along the finger), or
+        None where no part of it is possible (or the re-seat is out of reach, see
+        :func:`chains_at`).
         """
         estimate = m.estimate
         if estimate is None:
@@ -760,9 +769,13 @@ class ServoCore:
         if chain is None or not chain.reachable or seat_chain is None:
             return None
         hand = self.model.hand
+        wanted = sliding_d(state, mode)
         low, high = hand.travel_min_m + TRAVEL_MARGIN_M, hand.travel_max_m - TRAVEL_MARGIN_M
+        if goal:
+            low = min(low, max(wanted, hand.travel_min_m + TRAVEL_EDGE_M))
+            high = max(high, min(wanted, hand.travel_max_m - TRAVEL_EDGE_M))
         d0 = sliding_d(estimate, mode)
-        whole = min(max(sliding_d(state, mode), low), high) - d0
+        whole = min(max(wanted, low), high) - d0
         if whole == 0.0:
             return None
         # the whole way if the believed model allows it, else as far as it does
@@ -773,8 +786,10 @@ class ServoCore:
         ends = kinematics.chain(hand, self.model.obj, mode, dl, dr, estimate.quarter_turns)
         after_l = m.theta_left_rad + ends.theta_left - seat_chain.theta_left_rad
         after_r = m.theta_right_rad + ends.theta_right - seat_chain.theta_right_rad
-        ok = kinematics.feasible(hand, ends, dl, dr) & _safe(hand, after_l, after_r, JOINT_MARGIN_RAD,
-                                                             JOINT_MARGIN_RAD)
+        margin = np.full_like(d, JOINT_MARGIN_RAD)
+        if goal and d0 + whole == wanted:  # the whole way ends on the goal itself
+            margin[0] = JOINT_EDGE_RAD
+        ok = kinematics.feasible(hand, ends, dl, dr) & _safe(hand, after_l, after_r, margin, margin)
         hits = np.flatnonzero(ok)
         if len(hits) == 0:
             return None
@@ -1065,11 +1080,12 @@ def route_motion(core: ServoCore, m: Measurement, target: Target) -> Motion | No
     offset = (m.theta_left_rad - float(here.theta_left), m.theta_right_rad - float(here.theta_right))
     low, high = hand.travel_min_m + TRAVEL_MARGIN_M, hand.travel_max_m - TRAVEL_MARGIN_M
 
-    def solve(mode: Mode, dl: np.ndarray, dr: np.ndarray) -> tuple[ChainArrays, np.ndarray]:
+    def solve(mode: Mode, dl: np.ndarray, dr: np.ndarray, margin: float = JOINT_MARGIN_RAD,
+              ) -> tuple[ChainArrays, np.ndarray]:
         """The believed chain, and where it is feasible with the fingers (predicted) inside their limits."""
         sol = kinematics.chain(hand, model.obj, mode, dl, dr, k)
         ok = kinematics.feasible(hand, sol, dl, dr) & _safe(
-            hand, sol.theta_left + offset[0], sol.theta_right + offset[1], JOINT_MARGIN_RAD, JOINT_MARGIN_RAD)
+            hand, sol.theta_left + offset[0], sol.theta_right + offset[1], margin, margin)
         return sol, ok
 
     def reseat_safe(frm: ChainArrays, to: ChainArrays) -> np.ndarray:
@@ -1095,7 +1111,7 @@ def route_motion(core: ServoCore, m: Measurement, target: Target) -> Motion | No
         end = (goal_o, end_c) if other is Mode.SLIDE_LEFT else (end_c, goal_o)
         on_other, ok = solve(other, *turn2)
         back_on_last, ok_back = solve(last, *turn2)
-        ok &= ok_back & solve(last, *end)[1] & reseat_safe(on_other, back_on_last)
+        ok &= ok_back & solve(last, *end, margin=JOINT_EDGE_RAD)[1] & reseat_safe(on_other, back_on_last)
         if seat is last:  # first along the seat to r, then onto the other chain there
             leaving, ok_leaving = solve(last, *turn1)
             arriving, ok_arriving = solve(other, *turn1)
@@ -1109,9 +1125,9 @@ def route_motion(core: ServoCore, m: Measurement, target: Target) -> Motion | No
         if seat is last and abs(float(r[i]) - e_c) >= min_step:
             move = core.slide_to(m, with_sliding_d(estimate, last, float(r[i])), last)
         elif abs(g_o - e_o) >= min_step:
-            move = core.slide_to(m, goal, other)
+            move = core.slide_to(m, goal, other, goal=True)  # the goal's coordinate, final from here
         else:
-            move = core.slide_to(m, goal, last)
+            move = core.slide_to(m, goal, last, goal=True)
         if move is not None and (best is None or float(travel[i]) < best[0]):
             best = (float(travel[i]), replace(move[0], label=f"{move[0].label}-route"))
     return None if best is None else best[1]
@@ -1152,13 +1168,18 @@ def position_step(core: ServoCore, state: ServoState, m: Measurement, target: Ta
         if target.chain in chains and chains[target.chain].reachable:
             state = expect(state, m, reseat=(target.chain, chains[target.chain].jump))
             return None, Motion(target.chain, None, label="reseat"), state, ""
-    state = track_progress(state, (target.label, state.goal_index), error, p)
+    key = (target.label, state.goal_index)
+    state = track_progress(state, (*key, state.routed == key), error, p)
     if stalled(state, p):
-        return stall_decision(state, error, f"the {target.label}")
+        route = None if state.routed == key else route_motion(core, m, target)
+        if route is None:
+            return stall_decision(state, error, f"the {target.label}")
+        # the greedy law made no progress: the route's order of slides, with a fresh stall window
+        state = track_progress(replace(state, routed=key), (*key, True), error, p)
+        return None, route, replace(state, prediction=None), ""
     near = error <= p.near_m
     penalty = p.near_switch_penalty if near else p.switch_penalty
     rule = "decompose" if near else p.step_rule
-    key = (target.label, state.goal_index)
     if state.routed == key:  # once at a dead end, the route's order of slides, to the end
         route = route_motion(core, m, target)
         if route is not None:
