@@ -318,3 +318,24 @@ def test_a_goal_inside_the_servos_margins_is_still_reached(case: int, where: str
         result = run(Ibvs.for_problem(problem, IbvsParams(roll_at="first-fit")), hand, problem, seed=seed,
                      perceive=truth(hand, seed=seed))
         assert result.status is RunStatus.REACHED, (where, seed, result.message)
+
+
+@pytest.mark.parametrize(("path", "case", "seat"), [("problems/random100.toml", 82, Mode.SLIDE_LEFT),
+                                                    ("problems/fig5.toml", 0, Mode.SLIDE_RIGHT),
+                                                    ("problems/table2_task3.toml", 3, Mode.SLIDE_RIGHT)])
+def test_the_servo_finds_the_pad_the_object_starts_flush_on(path: str, case: int, seat: Mode,
+                                                            monkeypatch: pytest.MonkeyPatch) -> None:
+    """random100-83 starts flush on the right pad (slide-on-left chain); guessing the left pad made the
+    first friction command re-seat the object into a joint limit. Task 3 has the wrong object size."""
+    no_render(monkeypatch)
+    problem = load_problems(path)[case]
+    with SimHand(problem, Faults(), CameraSettings(drop_rate=0.0)) as hand:
+        hand.reset(0)
+        obs = hand.step(Command(capture=True), 0.2)
+        marker = truth(hand, 0.0)(obs)
+    assert marker is not None
+    assert Ibvs.for_problem(problem).core.infer_seat(marker, obs) is seat
+    hand = SimHand(problem, Faults(), CameraSettings())
+    servo = Ibvs.for_problem(problem, IbvsParams(roll_at="first-fit"))
+    result = run(servo, hand, problem, seed=1, perceive=truth(hand))
+    assert result.status is RunStatus.REACHED, result.message

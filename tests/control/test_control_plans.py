@@ -102,3 +102,16 @@ def test_hybrid_keeps_a_planned_slide_whose_pad_is_out_of_reach_for_now(
     assert result.status is RunStatus.REACHED, result.message
     assert result.metrics.path_length_m <= 1.15 * plan.metrics.path_length_m
     assert result.metrics.switches <= plan.metrics.switches + 2
+
+
+def test_hybrid_stages_a_roll_the_plan_puts_at_the_end_of_the_travel_where_slides_reach(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """random100-10's plan rolls from d_R = 6.5 cm, the travel's end; slides stop 1 mm before it, so
+    the approach stalled 1.8 mm short. The roll is staged at the nearest robust state slides reach."""
+    no_render(monkeypatch)
+    problem = load_problems("problems/random100.toml")[9]
+    plan = vfopt.plan(problem, epsilon=2.0, beta=0.1)
+    assert min(w.configuration.state.d_right_m for w in plan.waypoints) <= problem.model.hand.travel_min_m + 1e-9
+    hand = SimHand(problem, Faults(), CameraSettings())
+    result = run(Hybrid.from_plan(plan, problem), hand, problem, seed=1009, perceive=truth(hand))
+    assert result.status is RunStatus.REACHED, result.message

@@ -285,6 +285,16 @@ TRAVEL_EDGE_M = 0.0002
 """... or this far, for a slide that ends on its goal (a goal may sit at the end: random100-21)."""
 
 
+SEAT_EVIDENCE_RAD = math.radians(0.5)
+"""The object is judged flush on the right pad at the start only if that chain fits the encoders this
+much better than the left pad's (:meth:`ServoCore.infer_seat`)."""
+
+
+def _slides_reach(hand: HandGeometry, d: np.ndarray) -> np.ndarray:
+    """Where slides can take a contact: :data:`TRAVEL_MARGIN_M` inside the finger travel."""
+    return (d >= hand.travel_min_m + TRAVEL_MARGIN_M - 1e-9) & (d <= hand.travel_max_m - TRAVEL_MARGIN_M + 1e-9)
+
+
 def _within(hand: HandGeometry, theta_left: float, theta_right: float, margin: float) -> bool:
     return (hand.left_range.min_rad + margin <= theta_left <= hand.left_range.max_rad - margin
             and hand.right_range.min_rad + margin <= theta_right <= hand.right_range.max_rad - margin)
@@ -608,7 +618,8 @@ class ServoCore:
     """The believed model, the camera, the goal and the parameters; pure helpers.
 
     ``staging_grids`` holds, per (ccw, label parity), the states deep inside the
-    believed roll-feasible region (:func:`staging_states`), computed once here.
+    believed roll-feasible region (:func:`staging_states`) that slides can reach (1 mm
+    inside the travel), computed once here.
     """
 
     model: KinematicModel
@@ -630,11 +641,12 @@ class ServoCore:
         object.__setattr__(self, "interaction", interaction)
         object.__setattr__(self, "interaction_pinv", np.linalg.pinv(interaction))
         clearance = 2.0 * self.params.roll_clearance_m
-        grids = {
-            (ccw, parity): staging_states(self.model, ccw, parity, clearance, STAGING_STEP_M)
-            for ccw in (True, False)
-            for parity in (0, 1)
-        }
+        hand = self.model.hand
+        grids = {}
+        for ccw in (True, False):
+            for parity in (0, 1):
+                grid = staging_states(self.model, ccw, parity, clearance, STAGING_STEP_M)
+                grids[(ccw, parity)] = grid[np.all(_slides_reach(hand, grid), axis=1)]
         object.__setattr__(self, "staging_grids", grids)
         object.__setattr__(self, "_memo", {})
 
@@ -672,6 +684,26 @@ class ServoCore:
             estimate = None
         return Measurement(obs.t_s, pose, np.asarray(marker.features, dtype=float), k, seat, estimate,
                            obs.theta_left_rad, obs.theta_right_rad)
+
+    def infer_seat(self, marker: MarkerObservation, obs: Observation) -> Mode:
+        """The chain the object sits on, judged from one frame: the one whose finger angles, at the
+        state the measured pose gives on it (believed model), are nearest the encoders'.
+
+        The two chains put the same pose at angles a re-seat apart (a few degrees); the
+        servo cannot know where a hand was left, and guessing wrong re-seats the object at
+        the first friction command (random100-83 ran into a joint limit that way).
+        """
+        gaps = {}
+        for chain in SLIDING_MODES:
+            estimate = self.measure(marker, obs, chain).estimate
+            if estimate is None:  # (a measured state may lie a little beyond the travel: still a candidate)
+                continue
+            believed = self.model.chain(estimate, chain)
+            gaps[chain] = max(abs(obs.theta_left_rad - float(believed.theta_left)),
+                              abs(obs.theta_right_rad - float(believed.theta_right)))
+        right, left = gaps.get(Mode.SLIDE_RIGHT, math.inf), gaps.get(Mode.SLIDE_LEFT, math.inf)
+        # where the chains nearly agree either guess is harmless: keep the usual one (flush on the left pad)
+        return Mode.SLIDE_LEFT if left < right - SEAT_EVIDENCE_RAD else Mode.SLIDE_RIGHT
 
     def pose_on(self, state: FingerState, chain: Mode) -> ObjectPose | None:
         """The object's pose at ``state`` on ``chain`` (None where that chain is infeasible; memoised)."""
@@ -866,13 +898,16 @@ class ServoCore:
         return FingerState(float(best[0]), float(best[1]), state.quarter_turns)
 
     def robust_roll_start(self, state: FingerState, ccw: bool) -> FingerState | None:
-        """``state`` if a roll starts robustly there (:meth:`roll_robust`), else the nearest staging state.
+        """``state`` if a roll starts robustly there (:meth:`roll_robust`) and slides can take the
+        object there, else the nearest staging state.
 
         Memoised: hybrid asks it for the plan's roll start at every step of the approach.
         """
         key = ("robust start", state, ccw)
         if key not in self._memo:
-            self._remember(key, state if self.roll_robust(state, ccw) else self.staging_near(state, ccw))
+            d = np.array([state.d_left_m, state.d_right_m])
+            robust = bool(np.all(_slides_reach(self.model.hand, d))) and self.roll_robust(state, ccw)
+            self._remember(key, state if robust else self.staging_near(state, ccw))
         found = self._memo[key]
         assert found is None or isinstance(found, FingerState)
         return found
@@ -957,6 +992,8 @@ def servo_tick(core: ServoCore, state: ServoState, feedback: Feedback, decide: D
                                  f"no marker in {state.missed} consecutive frames (last: {why})")
         return ControlOutput(waiting, state)
     state = replace(state, missed=0)
+    if state.iteration == 0 and not state.last_action:  # nothing moved yet: which pad is the object flush on?
+        state = replace(state, seat=core.infer_seat(feedback.marker, obs))
     measurement = core.measure(feedback.marker, obs, state.seat)
     state = learn_jump(state, measurement)
     verdict, chosen, state, message = decide(state, measurement)
