@@ -204,10 +204,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--refine", action="store_true",
                         help="feedforward and hybrid execute the plan refined by CasADi (the optimize extra)")
     args = parser.parse_args(argv)
+    from vfopt.bench.runner import progress_bar
+
     started = time.perf_counter()
     todo = jobs(args.solver, args.refine)
     rows: list[dict[str, Any]] = []
-    bar = _progress(len(todo))
+    bar = progress_bar(len(todo))
     with ProcessPoolExecutor(max_workers=max(1, args.workers)) as pool:
         for row in pool.map(run_job, todo):
             rows.append(row)
@@ -294,32 +296,6 @@ def _plot_table(rows: list[dict[str, Any]], path: Path) -> Path | None:
     fig.legend(handles, labels, loc="outside lower center", ncol=len(labels), fontsize=8)
     fig.suptitle("Table II on the simulator: mean ± std over 5 pairs; diamonds: the paper's means (its hardware)")
     return save_figure(fig, path)
-
-
-def _progress(total: int) -> Any:
-    """update(n) advances; update(None) closes. tqdm on stderr when available."""
-    try:
-        from tqdm import tqdm
-    except ImportError:
-        done = [0]
-
-        def plain(n: int | None) -> None:
-            if n is None:
-                print(file=sys.stderr)
-                return
-            done[0] += n
-            print(f"\r{done[0]}/{total} runs", end="", file=sys.stderr, flush=True)
-
-        return plain
-    bar = tqdm(total=total, unit="run", file=sys.stderr, dynamic_ncols=True)
-
-    def update(n: int | None) -> None:
-        if n is None:
-            bar.close()
-        else:
-            bar.update(n)
-
-    return update
 
 
 if __name__ == "__main__":

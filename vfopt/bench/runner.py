@@ -133,7 +133,7 @@ def run_benchmark(
     _write_meta(out, cases, solvers, config)
     started_utc = datetime.now(timezone.utc).isoformat(timespec="seconds")
     started = time.perf_counter()
-    bar = _progress_bar(len(tasks), len(tasks) - len(todo), progress)
+    bar = progress_bar(len(tasks), len(tasks) - len(todo), progress)
     reports: list[ChunkReport] = []
     crashed = 0
     try:
@@ -278,8 +278,9 @@ class _LineCounter:
         return data.count(b"\n")
 
 
-def _progress_bar(total: int, initial: int, enabled: bool | None) -> Callable[[int | None], None]:
-    """update(n) advances by n runs; update(None) closes. A no-op without tqdm or a terminal."""
+def progress_bar(total: int, initial: int = 0, enabled: bool | None = None) -> Callable[[int | None], None]:
+    """update(n) advances by n runs; update(None) closes. A no-op without tqdm or a terminal
+    (``enabled`` None: when stderr is a terminal). Shared with the experiment scripts."""
     if enabled is None:
         enabled = sys.stderr.isatty()
     if not enabled:

@@ -1,0 +1,142 @@
+"""How often each controller reaches the goal, over many problems: a robustness sweep.
+
+Run from the repository root::
+
+    .venv/bin/python experiments/controller_sweep.py                      # random100 cases 1-30
+    .venv/bin/python experiments/controller_sweep.py --cases 100 --workers 2 --json out/sweep.json
+    .venv/bin/python experiments/controller_sweep.py --problems problems/table2_task3.toml --cases 5
+
+Each case of the problem file runs with IBVS (the paper's roll rule, ``extreme``), IBVS
+rolling at first fit and hybrid (the plan from ``--solver``, default the paper's settings),
+on the simulator with its default faults and its rendered camera with ArUco detection,
+seeded by the case (a rerun prints the same numbers). Printed: per controller, how many
+runs ended in each status, and the mean accuracy, path length and switches over the runs
+that reached the goal; then every run that did not, with its message. Table II (five pairs
+per task) is too small to show rare failures; this is where they show.
+
+The script measures and prints; it asserts nothing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import statistics
+import sys
+import time
+from collections import Counter
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+REPO = Path(__file__).resolve().parent.parent
+if str(REPO) not in sys.path:  # run as a script from anywhere, without installing
+    sys.path.insert(0, str(REPO))
+
+CONTROLLERS = ("ibvs", "ibvs-first-fit", "hybrid")
+SOLVER = "solvers/paper.toml"
+
+
+@dataclass(frozen=True)
+class Job:
+    problems: str
+    case: int  # 0-based
+    controller: str
+    solver: str = SOLVER
+
+    @property
+    def seed(self) -> int:
+        return 1000 + self.case
+
+
+def run_job(job: Job) -> dict[str, Any]:
+    """One controller on one problem: its status and metrics."""
+    from vfopt.commands.common import resolve_solver
+    from vfopt.control import make_controller
+    from vfopt.control.ibvs import IbvsParams
+    from vfopt.execution import run
+    from vfopt.planning.base import Budget
+    from vfopt.planning.registry import REGISTRY
+    from vfopt.problem import load_problems
+    from vfopt.sim import CameraSettings, Faults, SimHand
+
+    problem = load_problems(REPO / job.problems)[job.case]
+    out: dict[str, Any] = {"job": asdict(job), "problem": problem.name}
+    if job.controller == "hybrid":
+        preset = REPO / job.solver
+        solver, params, source = resolve_solver(str(preset) if preset.is_file() else job.solver, [])
+        plan = REGISTRY.create(solver, source=source, **params).solve(problem, Budget(time_s=30.0))
+        if not plan.success:
+            return {**out, "status": f"no plan ({plan.status.value})", "message": plan.message}
+        controller = make_controller("hybrid", problem, plan=plan)
+    else:
+        rule = "first-fit" if job.controller == "ibvs-first-fit" else "extreme"
+        controller = make_controller("ibvs", problem, ibvs=IbvsParams(roll_at=rule))
+    result = run(controller, SimHand(problem, Faults(), CameraSettings()), problem, seed=job.seed)
+    m = result.metrics
+    return {**out, "status": result.status.value, "message": result.message, "error_cm": m.position_error_m * 100,
+            "path_cm": m.path_length_m * 100, "switches": m.switches, "time_s": m.time_s}
+
+
+def summary(rows: list[dict[str, Any]]) -> str:
+    lines = [f"{'controller':16} {'runs':>4}  {'statuses':40} {'error cm':>9} {'path cm':>8} {'switches':>8}"]
+    for name in CONTROLLERS:
+        mine = [r for r in rows if r["job"]["controller"] == name]
+        if not mine:
+            continue
+        counts = Counter(r["status"] for r in mine)
+        reached = [r for r in mine if r["status"] == "reached"]
+
+        def mean(key: str, runs: list[dict[str, Any]] = reached) -> str:
+            return f"{statistics.fmean(r[key] for r in runs):.2f}" if runs else "n/a"
+
+        statuses = ", ".join(f"{status} {n}" for status, n in counts.most_common())
+        lines.append(f"{name:16} {len(mine):4d}  {statuses:40} {mean('error_cm'):>9} {mean('path_cm'):>8} "
+                     f"{mean('switches'):>8}")
+    failures = [r for r in rows if r["status"] != "reached"]
+    if failures:
+        lines.append("\nnot reached:")
+        for r in sorted(failures, key=lambda r: (r["job"]["case"], r["job"]["controller"])):
+            error = r.get("error_cm", math.nan)
+            lines.append(f"  {r['problem']:16} {r['job']['controller']:16} {r['status']:12} {error:6.2f} cm  "
+                         f"{r['message'][:90]}")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--problems", default="problems/random100.toml", help="problem file (default random100)")
+    parser.add_argument("--cases", type=int, default=30, help="the first N cases of the file (default 30)")
+    parser.add_argument("--solver", default=SOLVER, help=f"hybrid's planner, a name or preset (default {SOLVER})")
+    parser.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
+    parser.add_argument("--json", help="also write every run to this JSON file")
+    args = parser.parse_args(argv)
+    from vfopt.bench.runner import progress_bar
+    from vfopt.problem import load_problems
+
+    available = len(load_problems(REPO / args.problems))
+    if args.cases < 1:
+        parser.error(f"expected --cases >= 1, found {args.cases}")
+    cases = min(args.cases, available)
+    todo = [Job(args.problems, case, name, args.solver) for case in range(cases) for name in CONTROLLERS]
+    started = time.perf_counter()
+    bar = progress_bar(len(todo))
+    rows = []
+    with ProcessPoolExecutor(max_workers=max(1, args.workers)) as pool:
+        for row in pool.map(run_job, todo):
+            rows.append(row)
+            bar(1)
+    bar(None)
+    print(f"{args.problems}, cases 1-{cases}, simulator with default faults and the rendered camera\n")
+    print(summary(rows))
+    print(f"\n{len(rows)} runs in {time.perf_counter() - started:.1f} s with {args.workers} workers")
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(rows, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
