@@ -1117,18 +1117,19 @@ def route_motion(core: ServoCore, m: Measurement, target: Target) -> Motion | No
     offset = (m.theta_left_rad - float(here.theta_left), m.theta_right_rad - float(here.theta_right))
     low, high = hand.travel_min_m + TRAVEL_MARGIN_M, hand.travel_max_m - TRAVEL_MARGIN_M
 
-    def solve(mode: Mode, dl: np.ndarray, dr: np.ndarray, margin: float = JOINT_MARGIN_RAD,
-              ) -> tuple[ChainArrays, np.ndarray]:
+    def solve(mode: Mode, dl: np.ndarray, dr: np.ndarray, margin: np.ndarray) -> tuple[ChainArrays, np.ndarray]:
         """The believed chain, and where it is feasible with the fingers (predicted) inside their limits."""
         sol = kinematics.chain(hand, model.obj, mode, dl, dr, k)
         ok = kinematics.feasible(hand, sol, dl, dr) & _safe(
             hand, sol.theta_left + offset[0], sol.theta_right + offset[1], margin, margin)
         return sol, ok
 
-    def reseat_safe(frm: ChainArrays, to: ChainArrays) -> np.ndarray:
-        margin_l = RESEAT_MARGIN_RAD + RESEAT_UNCERTAINTY * np.abs(to.theta_left - frm.theta_left)
-        margin_r = RESEAT_MARGIN_RAD + RESEAT_UNCERTAINTY * np.abs(to.theta_right - frm.theta_right)
-        return _safe(hand, to.theta_left + offset[0], to.theta_right + offset[1], margin_l, margin_r)
+    def reseat_safe(frm: ChainArrays, to: ChainArrays, at: slice) -> np.ndarray:
+        """Where re-seating from chain ``frm`` onto ``to`` is safe, at the states ``at`` of both."""
+        to_l, to_r = to.theta_left[at], to.theta_right[at]
+        margin_l = RESEAT_MARGIN_RAD + RESEAT_UNCERTAINTY * np.abs(to_l - frm.theta_left[at])
+        margin_r = RESEAT_MARGIN_RAD + RESEAT_UNCERTAINTY * np.abs(to_r - frm.theta_right[at])
+        return _safe(hand, to_l + offset[0], to_r + offset[1], margin_l, margin_r)
 
     best: tuple[float, Motion] | None = None
     for last in (target.chain,) if target.chain in SLIDING_MODES else SLIDING_MODES:
@@ -1140,19 +1141,20 @@ def route_motion(core: ServoCore, m: Measurement, target: Target) -> Motion | No
             r = np.clip(np.concatenate([[0.0], steps]) + e_c, low, high)
         else:
             r = np.array([e_c])
-        start_o, goal_o = np.full_like(r, e_o), np.full_like(r, g_o)
-        # states (d_L, d_R) where the route turns: (e_o, r) -> (g_o, r) -> (g_o, g_c)
-        turn1 = (start_o, r) if other is Mode.SLIDE_LEFT else (r, start_o)
-        turn2 = (goal_o, r) if other is Mode.SLIDE_LEFT else (r, goal_o)
-        end_c = np.full_like(r, g_c)
-        end = (goal_o, end_c) if other is Mode.SLIDE_LEFT else (end_c, goal_o)
-        on_other, ok = solve(other, *turn2)
-        back_on_last, ok_back = solve(last, *turn2)
-        ok &= ok_back & solve(last, *end, margin=JOINT_EDGE_RAD)[1] & reseat_safe(on_other, back_on_last)
+        n = len(r)
+        # the states where the route turns, (e_o, r) -> (g_o, r) -> (g_o, g_c), each chain in one call:
+        # [0, n) at (g_o, r), [n, 2n) at (e_o, r), and (on the last chain) the goal itself at 2n
+        o_coord = np.concatenate([np.full(n, g_o), np.full(n, e_o), [g_o]])
+        c_coord = np.concatenate([r, r, [g_c]])
+        dl, dr = (o_coord, c_coord) if other is Mode.SLIDE_LEFT else (c_coord, o_coord)
+        margin = np.full(2 * n + 1, JOINT_MARGIN_RAD)
+        margin[-1] = JOINT_EDGE_RAD  # the last slide ends on the goal (see slide_to)
+        on_last, ok_last = solve(last, dl, dr, margin)
+        on_other, ok_other = solve(other, dl[:-1], dr[:-1], margin[:-1])
+        turn2, turn1 = slice(0, n), slice(n, 2 * n)
+        ok = ok_other[turn2] & ok_last[turn2] & ok_last[-1] & reseat_safe(on_other, on_last, turn2)
         if seat is last:  # first along the seat to r, then onto the other chain there
-            leaving, ok_leaving = solve(last, *turn1)
-            arriving, ok_arriving = solve(other, *turn1)
-            ok &= ok_leaving & ok_arriving & reseat_safe(leaving, arriving)
+            ok &= ok_last[turn1] & ok_other[turn1] & reseat_safe(on_last, on_other, turn1)
         hits = np.flatnonzero(ok)
         if len(hits) == 0:
             continue
