@@ -8,7 +8,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from vfopt.backends import SAFE, Command, Fault, FingerCommand, Observation
+from vfopt.backends import SAFE, SQUEEZE_CURRENT_A, Command, Drive, Fault, FingerCommand, Observation
 from vfopt.errors import ConfigError, VfoptError
 from vfopt.model import FingerState, KinematicModel, Mode, Rectangle
 from vfopt.model.contact import pad_gaps
@@ -114,6 +114,38 @@ def test_slip_creeps_the_sticking_contact_by_the_configured_fraction() -> None:
         plant = hand.true_state()
     slid = plant.state.d_right_m - 0.10
     assert plant.state.d_left_m - 0.09 == pytest.approx(0.05 * slid, rel=0.05)
+
+
+def test_a_weaker_squeeze_slips_more_and_too_weak_drops_the_object() -> None:
+    faults = replace(IDEAL, slip_bias=0.05, grip_min=0.3)
+    creep = {}
+    for share in (1.0, 0.5):
+        with SimHand(problem(), faults) as hand:
+            hand.reset(0)
+            obs = switch(hand, HL)
+            drive(hand, HL, FingerCommand.position(obs.theta_left_rad + math.radians(8)),
+                  FingerCommand.squeeze(share * SQUEEZE_CURRENT_A))
+            plant = hand.true_state()
+        creep[share] = (plant.state.d_left_m - 0.09) / (plant.state.d_right_m - 0.10)
+    assert creep[1.0] == pytest.approx(0.05, rel=0.05)
+    assert 1.6 < creep[0.5] / creep[1.0] < 2.2  # half the normal force: about twice the creep per step
+    with SimHand(problem(), faults) as hand:
+        hand.reset(0)
+        obs = switch(hand, HL)
+        obs = drive(hand, HL, FingerCommand.position(obs.theta_left_rad + math.radians(8)),
+                    FingerCommand.squeeze(0.2 * SQUEEZE_CURRENT_A))
+    assert obs.fault is Fault.OBJECT_LOST and "too weak to hold" in obs.message
+
+
+def test_a_position_finger_weaker_than_the_squeeze_does_not_move() -> None:
+    with SimHand(problem(), IDEAL) as hand:
+        hand.reset(0)
+        obs = switch(hand, HL)
+        start = obs.theta_left_rad
+        weak = FingerCommand(Drive.POSITION, start + math.radians(8), 0.5 * SQUEEZE_CURRENT_A)
+        obs = drive(hand, HL, weak, FingerCommand.squeeze())
+        assert obs.fault is None and obs.theta_left_rad == pytest.approx(start, abs=1e-6)
+        assert hand.true_state().state == START
 
 
 def test_moves_fall_short_or_overshoot_by_seed() -> None:

@@ -32,6 +32,10 @@ class Faults:
         Noise of each encoder reading, N(0, std).
     quantum_rad
         Motor resolution: targets and readings are rounded to it (0: none).
+    grip_min
+        The weakest squeeze, as a fraction of the nominal ``SQUEEZE_CURRENT_A``, that holds
+        the object while the other finger moves; weaker drops it (slip also grows as
+        nominal / commanded squeeze).
     switch_delay_s, switch_jitter_s
         A friction surface finishes switching switch_delay_s + U(0, switch_jitter_s) after
         the nominal switching time (``MotionLimits.friction_switch_s``), which is when the
@@ -48,6 +52,7 @@ class Faults:
     quantum_rad: float = MOTOR_TICK_RAD
     switch_delay_s: float = 0.0
     switch_jitter_s: float = 0.05
+    grip_min: float = 0.3
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -62,4 +67,4 @@ class Faults:
     @classmethod
     def none(cls) -> Faults:
         """An ideal hand: no slip, exact moves, exact encoders, friction switches on time."""
-        return cls(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        return cls(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, grip_min=0.0)

@@ -19,8 +19,13 @@ friction         what a position-driven finger does (the other one squeezing)
 ===============  ==========================================================================
 
 A finger is blocked (it stops where it is) when the drives do not make a motion: no
-squeezing partner, both fingers position-driven, a roll that does not apply. A blocked
+squeezing partner, both fingers position-driven, a roll that does not apply, or a
+position finger whose current limit does not exceed the partner's squeeze. A blocked
 finger is not a fault; the controller sees it stop short of its target.
+
+The squeeze current is the grip: slip scales with the nominal squeeze
+(``backends.SQUEEZE_CURRENT_A``) over the commanded one, and a squeeze below
+``Faults.grip_min`` of nominal drops the object (a fault) when the other finger moves.
 
 When the sticking pad changes (a {high, low} <-> {low, high} change, through {high,
 high}), the object re-seats flush on the new sticking pad at the same finger state
@@ -40,7 +45,16 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from vfopt.backends import Command, Drive, Fault, Finger, check_friction_change, friction_mode
+from vfopt.backends import (
+    HOLD_CURRENT_A,
+    SQUEEZE_CURRENT_A,
+    Command,
+    Drive,
+    Fault,
+    Finger,
+    check_friction_change,
+    friction_mode,
+)
 from vfopt.model import KinematicModel
 from vfopt.model.limits import MotionLimits
 from vfopt.model.state import FingerState, Friction, Mode, ObjectPose
@@ -65,6 +79,7 @@ class Motor:
     target_rad: float = math.nan  # where this move really goes (noise, short/overshoot, joint limit)
     clamped: bool = False  # the commanded target was beyond the joint limit: stopped there
     blocked: bool = False
+    current_a: float = HOLD_CURRENT_A  # the squeeze current, or the current limit of a position move
 
     @property
     def moving(self) -> bool:
@@ -193,9 +208,10 @@ class Plant:
         fc = command.finger(which)
         if fc.drive is not Drive.POSITION:
             return replace(motor, drive=fc.drive, command_rad=math.nan, target_rad=math.nan, clamped=False,
-                           blocked=False, velocity_rad_s=0.0 if fc.drive is Drive.HOLD else motor.velocity_rad_s)
+                           blocked=False, velocity_rad_s=0.0 if fc.drive is Drive.HOLD else motor.velocity_rad_s,
+                           current_a=fc.current_a)
         if motor.drive is Drive.POSITION and fc.target_rad == motor.command_rad:
-            return motor
+            return replace(motor, current_a=fc.current_a)
         faults = self.faults
         goal = _quantize(fc.target_rad, faults.quantum_rad)
         gain = 1.0 + faults.step_scale_std * float(rng.standard_normal()) if faults.step_scale_std > 0 else 1.0
@@ -209,7 +225,7 @@ class Plant:
         target = min(max(target, limits.min_rad), limits.max_rad)
         return replace(
             motor, drive=Drive.POSITION, command_rad=fc.target_rad, target_rad=target, clamped=clamped,
-            blocked=False,
+            blocked=False, current_a=fc.current_a,
         )
 
     # -- motion ----------------------------------------------------------------------
@@ -221,8 +237,13 @@ class Plant:
             return replace(ps, left=_blocked(ps.left), right=_blocked(ps.right))
         driver = drivers[0]
         motor = ps.motor(driver)
-        if ps.motor(driver.other).drive is not Drive.SQUEEZE:
-            return _set(ps, driver, _blocked(motor))
+        squeezer = ps.motor(driver.other)
+        if squeezer.drive is not Drive.SQUEEZE or motor.current_a <= squeezer.current_a:
+            return _set(ps, driver, _blocked(motor))  # nothing to move against, or the squeeze wins
+        if squeezer.current_a < self.faults.grip_min * SQUEEZE_CURRENT_A:
+            return self._fault(_set(ps, driver, _blocked(motor)), Fault.OBJECT_LOST, (
+                f"the {driver.other.value} finger squeezes with {squeezer.current_a:.3f} A, too weak to hold "
+                f"the object (at least {self.faults.grip_min * SQUEEZE_CURRENT_A:.3f} A)"))
         theta, velocity, arrived = self._profile(motor, dt)
         if theta == motor.theta_rad:
             ps = _set(ps, driver, replace(motor, velocity_rad_s=0.0))
@@ -274,7 +295,9 @@ class Plant:
         sliding = (lambda s: s.d_right_m) if mode is Mode.SLIDE_RIGHT else (lambda s: s.d_left_m)
         moved = sliding(solved.state) - sliding(ps.state)
         if faults.slip_bias != 0.0 or faults.slip_std > 0.0:
-            creep = (faults.slip_bias + faults.slip_std * float(rng.standard_normal())) * moved
+            # the sticking contact holds by friction, proportional to the squeeze (the normal force)
+            weakness = SQUEEZE_CURRENT_A / max(ps.motor(driver.other).current_a, 1e-9)
+            creep = (faults.slip_bias + faults.slip_std * float(rng.standard_normal())) * moved * weakness
             s = solved.state
             crept = (replace(s, d_left_m=s.d_left_m + creep) if mode is Mode.SLIDE_RIGHT
                      else replace(s, d_right_m=s.d_right_m + creep))
