@@ -40,7 +40,7 @@ import numpy as np  # noqa: E402
 from vfopt.backends import SAFE, Command  # noqa: E402
 from vfopt.control import make_controller  # noqa: E402
 from vfopt.control.base import Feedback  # noqa: E402
-from vfopt.control.ibvs import clear_measurement_caches  # noqa: E402
+from vfopt.control.slides import clear_measurement_caches  # noqa: E402
 from vfopt.execution import run  # noqa: E402
 from vfopt.planning.registry import REGISTRY  # noqa: E402
 from vfopt.problem import Problem, load_problem, load_problems  # noqa: E402

@@ -18,13 +18,11 @@ from vfopt.control.ibvs import (
     ServoCore,
     ServoState,
     Target,
-    quarter_turns_from,
     route_motion,
-    select_slide,
     staging_states,
-    velocity_reference,
 )
 from vfopt.control.motion import Motion
+from vfopt.control.slides import quarter_turns_from, select_slide, velocity_reference
 from vfopt.errors import ConfigError
 from vfopt.execution import RunStatus, run
 from vfopt.model import Action, FingerState, KinematicModel, Mode, ObjectPose, kinematics

@@ -4,6 +4,7 @@
 - :mod:`~vfopt.control.motion`: the motion primitives (friction, then one finger driven);
 - :mod:`~vfopt.control.segments`: a plan or a trajectory as runs of one action;
 - :mod:`~vfopt.control.feedforward`: open-loop execution of a plan or trajectory;
+- :mod:`~vfopt.control.slides`: the slides the believed model offers at a measured state, and the choice of one;
 - :mod:`~vfopt.control.ibvs`: image-based visual servoing, v_ref = -lambda L^+ e;
 - :mod:`~vfopt.control.hybrid`: the plan's intermediate goals fed to IBVS.
 

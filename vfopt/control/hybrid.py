@@ -44,11 +44,11 @@ from vfopt.control.ibvs import (
     orientation_step,
     position_step,
     servo_tick,
-    sliding_d,
     track_progress,
 )
 from vfopt.control.motion import MotionSettings
 from vfopt.control.segments import Segment, plan_segments, trajectory_segments
+from vfopt.control.slides import sliding_d
 from vfopt.model import SLIDING_MODES
 from vfopt.planning.base import PlanResult
 from vfopt.trajectory import Trajectory

@@ -19,7 +19,7 @@ the object only in 90 deg rolls), so position and orientation are corrected sepa
   target's pose on c with the object where the re-seat would put it, giving v_c. Each
   chain's Jacobian J_c (:func:`vfopt.model.kinematics.object_jacobian`: centre velocity
   per rad of the sticking finger) predicts the slide's velocity, and the slide whose
-  predicted velocity is closest to v_c wins (:func:`select_slide`). How far it goes: the
+  predicted velocity is closest to v_c wins (:func:`vfopt.control.slides.select_slide`). How far it goes: the
   paper's rule, as fast as v_ref asks along the slide, away from the target; the classic
   joint velocities [J_R J_L]^-1 v near it (``IbvsParams.near_m``) and for hybrid. The
   step theta_dot becomes a slide of the sliding contact by delta_d = theta_dot /
@@ -30,7 +30,7 @@ the object only in 90 deg rolls), so position and orientation are corrected sepa
   paper's rule and the default, or as soon as the roll fits on the way).
 - What the wrong model (Table II task 3) needs: re-seats only where the encoders plus
   the believed angle change (with a margin growing with it) keep the fingers inside their
-  joint limits (:func:`chains_at`); a learnt correction of the re-seat jump
+  joint limits (:func:`vfopt.control.slides.chains_at`); a learnt correction of the re-seat jump
   (:func:`learn_jump`); and, out of a dead end where the other chain is out of reach
   (or a stall), the order of slides that keeps every re-seat safe
   (:func:`route_motion`, followed to the target from then on), or else an escape along
@@ -46,11 +46,9 @@ or no frame came for too long (lost_marker).
 from __future__ import annotations
 
 import enum
-import functools
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from types import MappingProxyType
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -69,13 +67,28 @@ from vfopt.control.motion import (
     roll_seat,
     slide_action,
 )
+from vfopt.control.slides import (
+    JOINT_EDGE_RAD,
+    JOINT_MARGIN_RAD,
+    RESEAT_MARGIN_RAD,
+    RESEAT_UNCERTAINTY,
+    TRAVEL_EDGE_M,
+    TRAVEL_MARGIN_M,
+    SlideChoice,
+    chains_at,
+    inside_limits,
+    quarter_turns_from,
+    select_slide,
+    slides_reach,
+    sliding_d,
+    with_sliding_d,
+)
 from vfopt.errors import ConfigError, InfeasibleStateError
 from vfopt.model import (
     SLIDING_MODES,
     Action,
     Configuration,
     FingerState,
-    HandGeometry,
     KinematicModel,
     Mode,
     kinematics,
@@ -89,11 +102,6 @@ if TYPE_CHECKING:
     from vfopt.vision.camera import Camera
     from vfopt.vision.detect import MarkerObservation
     from vfopt.vision.markers import MarkerLayout
-
-HALF_PI = math.pi / 2.0
-FD_STEP_M = 1e-5
-"""Finite-difference step of d theta / d d along a sliding chain."""
-
 
 ROLL_RULES = ("extreme", "first-fit", "nearest")
 """Where IBVS rolls to fix a label error (:attr:`IbvsParams.roll_at`)."""
@@ -208,274 +216,9 @@ class IbvsParams:
             raise ConfigError(f"expected a tolerance > 0 m or None, found {self.tolerance_m!r}", key="ibvs.tolerance_m")
 
 
-# ---------------------------------------------------------------------------------------
-# The law and the slide selection
-# ---------------------------------------------------------------------------------------
-
-
-def velocity_reference(interaction: np.ndarray, error: np.ndarray, gain: float) -> np.ndarray:
-    """v_ref = -lambda pinv(L) e: the object's (vx, vy, omega) per iteration (eq. 13)."""
-    return np.asarray(-gain * (np.linalg.pinv(interaction) @ error))
-
-
-@dataclass(frozen=True, slots=True)
-class SlideChoice:
-    """The slide an IBVS step takes, and what the believed model predicts of it."""
-
-    mode: Mode
-    action: Action
-    estimate: FingerState
-    target: FingerState
-    theta_dot_rad: float  # change of the sticking finger's angle
-    delta_driver_rad: float  # change of the position finger's angle
-    predicted_velocity: np.ndarray  # (vx, vy) the object would move by, re-seat included
-    residual: float  # |predicted - v_ref| / |v_ref|, plus any switch penalty
-    jump: np.ndarray = field(default_factory=lambda: np.zeros(2))  # the re-seat's part of it
-    wanted_d_m: float = 0.0  # the slide the law asked for, before clipping and halving
-
-    @property
-    def driver(self) -> Finger:
-        return driver_of(self.action)
-
-
-def sliding_d(state: FingerState, mode: Mode) -> float:
-    return state.d_right_m if mode is Mode.SLIDE_RIGHT else state.d_left_m
-
-
-def with_sliding_d(state: FingerState, mode: Mode, d: float) -> FingerState:
-    if mode is Mode.SLIDE_RIGHT:
-        return FingerState(state.d_left_m, d, state.quarter_turns)
-    return FingerState(d, state.d_right_m, state.quarter_turns)
-
-
-@dataclass(frozen=True, slots=True)
-class _Chain:
-    """One sliding chain at the estimate: its Jacobian, d theta/d d, the re-seat jump.
-
-    ``jump`` is where re-seating onto this chain moves the object (zero on the seat's);
-    ``theta_*`` are the finger angles the believed model gives on this chain, and
-    ``offset_*`` how much re-seating changes them.
-    """
-
-    mode: Mode
-    jacobian: np.ndarray  # (2,): (dx, dy) per rad of the sticking finger
-    dtheta_dd: float
-    jump: np.ndarray
-    theta_left_rad: float
-    theta_right_rad: float
-    reachable: bool = True  # False: re-seating onto it here would risk a joint limit
-
-
-RESEAT_MARGIN_RAD = math.radians(1.5)
-"""Re-seat onto another chain only where the fingers then stay this far inside their joint limits ..."""
-RESEAT_UNCERTAINTY = 2.5
-"""... plus this many times the believed change of each finger's angle. A wrong object size can
-make the true change several times the believed one near the ends of the workspace: in Table II
-task 3 (2.0 cm believed, 2.5 cm true, pair 2) a re-seat near the extreme position turned the
-left finger 7.6 deg where the believed model said 1.9 deg, so 1.5 x (a 4.3 deg margin) let it
-run into the joint limit; 2.5 x (6.2 deg) refuses it."""
-JOINT_MARGIN_RAD = math.radians(1.0)
-"""A slide's end must leave both fingers this far inside their joint limits ..."""
-JOINT_EDGE_RAD = math.radians(0.25)
-"""... or this far, for a slide that ends on its goal (a goal may lie closer to a limit than
-:data:`JOINT_MARGIN_RAD`: random100-15 puts the right finger 0.87 deg from it)."""
-TRAVEL_MARGIN_M = 0.001
-"""A slide's end stays this far inside the finger travel ..."""
-TRAVEL_EDGE_M = 0.0002
-"""... or this far, for a slide that ends on its goal (a goal may sit at the end: random100-21)."""
-
-
 SEAT_EVIDENCE_RAD = math.radians(0.5)
 """The object is judged flush on the right pad at the start only if that chain fits the encoders this
 much better than the left pad's (:meth:`ServoCore.infer_seat`)."""
-
-
-def _slides_reach(hand: HandGeometry, d: np.ndarray) -> np.ndarray:
-    """Where slides can take a contact: :data:`TRAVEL_MARGIN_M` inside the finger travel."""
-    return (d >= hand.travel_min_m + TRAVEL_MARGIN_M - 1e-9) & (d <= hand.travel_max_m - TRAVEL_MARGIN_M + 1e-9)
-
-
-def _within(hand: HandGeometry, theta_left: float, theta_right: float, margin: float) -> bool:
-    return (hand.left_range.min_rad + margin <= theta_left <= hand.left_range.max_rad - margin
-            and hand.right_range.min_rad + margin <= theta_right <= hand.right_range.max_rad - margin)
-
-
-def clear_measurement_caches() -> None:
-    """Forget what is memoised per measurement (:func:`chains_at`): for timing cold steps."""
-    chains_at.cache_clear()
-
-
-@functools.lru_cache(maxsize=32)
-def chains_at(
-    model: KinematicModel,
-    estimate: FingerState,
-    seat: Mode,
-    encoder: tuple[float, float] | None = None,
-    jump_bias: tuple[float, float] = (0.0, 0.0),
-) -> Mapping[Mode, _Chain]:
-    """Each sliding chain that closes at ``estimate`` (the object sitting on ``seat``'s chain).
-
-    Memoised (a decision asks for the same measurement's chains up to four times), so the
-    mapping is read-only.
-
-    The other chain is ``reachable`` where re-seating leaves the fingers inside their joint
-    limits: the angles after it are predicted as the ``encoder`` angles (when given)
-    plus the believed change, which stays close even where the believed model's angles
-    are off. ``jump_bias`` is added to the believed jump of a slide-on-right ->
-    slide-on-left re-seat (and subtracted for the other way): what the servo has learnt
-    about the model's error (see :class:`ServoState`).
-    """
-    hand, obj = model.hand, model.obj
-    k = estimate.quarter_turns
-    dl, dr = estimate.d_left_m, estimate.d_right_m
-    h = FD_STEP_M
-    here = model.chain(estimate, seat)
-    chains: dict[Mode, _Chain] = {}
-    for mode in SLIDING_MODES:
-        if mode is Mode.SLIDE_RIGHT:
-            sol = kinematics.chain(hand, obj, mode, np.array([dl, dl, dl]), np.array([dr, dr - h, dr + h]), k)
-            stick = sol.theta_left
-        else:
-            sol = kinematics.chain(hand, obj, mode, np.array([dl, dl - h, dl + h]), np.array([dr, dr, dr]), k)
-            stick = sol.theta_right
-        if not bool(np.all(sol.closes)):
-            continue
-        jac = kinematics.object_jacobian(hand, obj, mode, sol, dl, dr, k)[0, :2]
-        dtheta_dd = float(stick[2] - stick[1]) / (2.0 * h)
-        if float(jac @ jac) == 0.0 or dtheta_dd == 0.0:
-            continue
-        tl, tr = float(sol.theta_left[0]), float(sol.theta_right[0])
-        jump = np.zeros(2)
-        if mode is not seat:
-            change_l, change_r = tl - float(here.theta_left), tr - float(here.theta_right)
-            after_l, after_r = (tl, tr) if encoder is None else (encoder[0] + change_l, encoder[1] + change_r)
-            margin_l = RESEAT_MARGIN_RAD + RESEAT_UNCERTAINTY * abs(change_l)
-            margin_r = RESEAT_MARGIN_RAD + RESEAT_UNCERTAINTY * abs(change_r)
-            reachable = (hand.left_range.min_rad + margin_l <= after_l <= hand.left_range.max_rad - margin_l
-                         and hand.right_range.min_rad + margin_r <= after_r <= hand.right_range.max_rad - margin_r)
-            sign = 1.0 if mode is Mode.SLIDE_LEFT else -1.0
-            jump = np.array([float(sol.x[0] - here.x) + sign * jump_bias[0],
-                             float(sol.y[0] - here.y) + sign * jump_bias[1]])
-            chains[mode] = _Chain(mode, np.asarray(jac), dtheta_dd, jump, tl, tr, reachable)
-            continue
-        chains[mode] = _Chain(mode, np.asarray(jac), dtheta_dd, jump, tl, tr)
-    return MappingProxyType(chains)
-
-
-def select_slide(
-    model: KinematicModel,
-    estimate: FingerState,
-    seat: Mode,
-    v_ref: np.ndarray | dict[Mode, np.ndarray],
-    *,
-    modes: tuple[Mode, ...] = SLIDING_MODES,
-    switch_penalty: float = 0.0,
-    max_step_m: float = 0.02,
-    min_step_m: float = 0.0002,
-    chains: Mapping[Mode, _Chain] | None = None,
-    encoder: tuple[float, float] | None = None,
-    rule: str = "decompose",
-) -> SlideChoice | None:
-    r"""The slide whose predicted object velocity is closest to ``v_ref`` (paper section V-A).
-
-    ``estimate`` is the finger state, ``seat`` the chain the object sits on; J_m is the
-    model's Jacobian of chain m ((x, y) rows, per rad of its sticking finger).
-    ``v_ref`` is the (vx, vy) wanted of a slide on each chain (a dict by mode; one array
-    for all): a target may sit at a different pose on each chain, and changing the
-    sticking pad re-seats the object (:class:`ServoCore` accounts for both). Each
-    candidate's theta_dot:
-
-    - ``rule="paper"`` (with both chains allowed): the paper's rule, the object moving as
-      fast as v_m asks along the slide, theta_dot = sign(J . v) |v| / |J|;
-    - ``rule="decompose"`` (with both chains allowed): the classic IBVS joint velocities: (theta_m, theta_o) =
-      [J_m J_o]^-1 v_m, the two slides that together give v_m (m's part is what m does
-      now; the other chain's is left for later iterations), even when the other chain
-      cannot be used here;
-    - with one chain allowed (a hybrid segment), or where the other chain does not
-      close, the least-squares theta_dot = J . v / |J|^2: the closest point along the
-      slide.
-
-    The predicted velocity J_m theta_dot closest to v_m wins (the residual |v_m - J_m
-    theta_dot| / |v_m|, plus ``switch_penalty`` off ``seat``). The step becomes
-    delta_d = theta_dot / (d theta / d d), clipped to [min_step_m, max_step_m] in size and
-    halved until the believed model finds the target state feasible (and, with
-    ``encoder`` angles, until the encoder angles plus the believed change stay inside the
-    joint limits). None if no chain gives a feasible step.
-    """
-    if chains is None:
-        chains = chains_at(model, estimate, seat, encoder)
-    seat_chain = chains.get(seat)
-    choices: list[SlideChoice] = []
-    for mode in modes:
-        chain = chains.get(mode)
-        if chain is None or not chain.reachable:
-            continue
-        v = np.asarray(v_ref[mode] if isinstance(v_ref, dict) else v_ref, dtype=float)[:2]
-        speed = float(np.hypot(v[0], v[1]))
-        if speed == 0.0:
-            continue
-        jac = chain.jacobian
-        other = chains.get(Mode.SLIDE_LEFT if mode is Mode.SLIDE_RIGHT else Mode.SLIDE_RIGHT)
-        theta_dot = float(jac @ v) / float(jac @ jac)
-        if len(modes) > 1 and rule == "paper":
-            theta_dot = math.copysign(speed / math.sqrt(float(jac @ jac)), theta_dot)
-        elif len(modes) > 1 and other is not None:
-            basis = np.column_stack([jac, other.jacobian])
-            if abs(float(np.linalg.det(basis))) > 1e-12:
-                theta_dot = float(np.linalg.solve(basis, v)[0])
-        predicted = jac * theta_dot
-        residual = float(np.hypot(*(predicted - v))) / speed
-        predicted = predicted + chain.jump
-        if mode is not seat:
-            residual += switch_penalty
-        delta_d = wanted = theta_dot / chain.dtheta_dd
-        size = min(max(abs(delta_d), min_step_m), max_step_m)
-        delta_d = math.copysign(size, delta_d)
-        d0 = sliding_d(estimate, mode)
-        low, high = model.hand.travel_min_m + TRAVEL_MARGIN_M, model.hand.travel_max_m - TRAVEL_MARGIN_M
-        if low < high and not low <= d0 + delta_d <= high:
-            delta_d = min(max(d0 + delta_d, low), high) - d0
-        # the step and its halvings, checked in one vectorised call
-        deltas = delta_d / 2.0 ** np.arange(6)
-        deltas = deltas[np.abs(deltas) >= min_step_m / 4.0]
-        if len(deltas) == 0:
-            continue
-        d = d0 + deltas
-        fixed = np.full_like(d, estimate.d_left_m if mode is Mode.SLIDE_RIGHT else estimate.d_right_m)
-        dl, dr = (fixed, d) if mode is Mode.SLIDE_RIGHT else (d, fixed)
-        ends = kinematics.chain(model.hand, model.obj, mode, dl, dr, estimate.quarter_turns)
-        ok = kinematics.feasible(model.hand, ends, dl, dr)
-        if encoder is not None and seat_chain is not None:
-            hand = model.hand
-            after_l = encoder[0] + ends.theta_left - seat_chain.theta_left_rad
-            after_r = encoder[1] + ends.theta_right - seat_chain.theta_right_rad
-            ok &= _safe(hand, after_l, after_r, JOINT_MARGIN_RAD, JOINT_MARGIN_RAD)
-        hits = np.flatnonzero(ok)
-        if len(hits) == 0:
-            continue
-        i = int(hits[0])
-        delta_d = float(deltas[i])
-        target = with_sliding_d(estimate, mode, float(d[i]))
-        end_left, end_right = float(ends.theta_left[i]), float(ends.theta_right[i])
-        action = slide_action(mode, delta_d)
-        driver = driver_of(action)
-        begin_rad = chain.theta_left_rad if driver is Finger.LEFT else chain.theta_right_rad
-        end_rad = end_left if driver is Finger.LEFT else end_right
-        choices.append(SlideChoice(
-            mode, action, estimate, target, theta_dot, end_rad - begin_rad, predicted, residual, chain.jump, wanted,
-        ))
-    if not choices:
-        return None
-    return min(choices, key=lambda c: (c.residual, c.mode is not seat))
-
-
-def quarter_turns_from(yaw_rad: float, theta_sticking_rad: float) -> int:
-    """The orientation label of an object at ``yaw_rad`` flush on a finger at ``theta_sticking_rad``.
-
-    Flush on a pad, yaw = theta - 90 deg + k 90 deg exactly (the chain's yaw), so k is
-    the nearest integer of (yaw - theta + 90 deg) / 90 deg, modulo 4.
-    """
-    return round((yaw_rad - theta_sticking_rad + HALF_PI) / HALF_PI) % 4
 
 
 # ---------------------------------------------------------------------------------------
@@ -646,7 +389,7 @@ class ServoCore:
         for ccw in (True, False):
             for parity in (0, 1):
                 grid = staging_states(self.model, ccw, parity, clearance, STAGING_STEP_M)
-                grids[(ccw, parity)] = grid[np.all(_slides_reach(hand, grid), axis=1)]
+                grids[(ccw, parity)] = grid[np.all(slides_reach(hand, grid), axis=1)]
         object.__setattr__(self, "staging_grids", grids)
         object.__setattr__(self, "_memo", {})
 
@@ -821,7 +564,7 @@ class ServoCore:
         margin = np.full_like(d, JOINT_MARGIN_RAD)
         if goal and d0 + whole == wanted:  # the whole way ends on the goal itself
             margin[0] = JOINT_EDGE_RAD
-        ok = kinematics.feasible(hand, ends, dl, dr) & _safe(hand, after_l, after_r, margin, margin)
+        ok = kinematics.feasible(hand, ends, dl, dr) & inside_limits(hand, after_l, after_r, margin, margin)
         hits = np.flatnonzero(ok)
         if len(hits) == 0:
             return None
@@ -906,7 +649,7 @@ class ServoCore:
         key = ("robust start", state, ccw)
         if key not in self._memo:
             d = np.array([state.d_left_m, state.d_right_m])
-            robust = bool(np.all(_slides_reach(self.model.hand, d))) and self.roll_robust(state, ccw)
+            robust = bool(np.all(slides_reach(self.model.hand, d))) and self.roll_robust(state, ccw)
             self._remember(key, state if robust else self.staging_near(state, ccw))
         found = self._memo[key]
         assert found is None or isinstance(found, FingerState)
@@ -1077,7 +820,7 @@ def escape_motion(core: ServoCore, m: Measurement) -> Motion | None:
     margin_l = RESEAT_MARGIN_RAD + RESEAT_UNCERTAINTY * np.abs(change_l)
     margin_r = RESEAT_MARGIN_RAD + RESEAT_UNCERTAINTY * np.abs(change_r)
     ok = (kinematics.feasible(hand, on_seat, dl, dr) & kinematics.feasible(hand, on_other, dl, dr)
-          & _safe(hand, after_l, after_r, margin_l, margin_r))
+          & inside_limits(hand, after_l, after_r, margin_l, margin_r))
     hits = np.flatnonzero(ok)
     if len(hits) == 0:
         return None
@@ -1120,16 +863,16 @@ def route_motion(core: ServoCore, m: Measurement, target: Target) -> Motion | No
     def solve(mode: Mode, dl: np.ndarray, dr: np.ndarray, margin: np.ndarray) -> tuple[ChainArrays, np.ndarray]:
         """The believed chain, and where it is feasible with the fingers (predicted) inside their limits."""
         sol = kinematics.chain(hand, model.obj, mode, dl, dr, k)
-        ok = kinematics.feasible(hand, sol, dl, dr) & _safe(
+        ok = kinematics.feasible(hand, sol, dl, dr) & inside_limits(
             hand, sol.theta_left + offset[0], sol.theta_right + offset[1], margin, margin)
         return sol, ok
 
-    def reseat_safe(frm: ChainArrays, to: ChainArrays, at: slice) -> np.ndarray:
+    def reseatinside_limits(frm: ChainArrays, to: ChainArrays, at: slice) -> np.ndarray:
         """Where re-seating from chain ``frm`` onto ``to`` is safe, at the states ``at`` of both."""
         to_l, to_r = to.theta_left[at], to.theta_right[at]
         margin_l = RESEAT_MARGIN_RAD + RESEAT_UNCERTAINTY * np.abs(to_l - frm.theta_left[at])
         margin_r = RESEAT_MARGIN_RAD + RESEAT_UNCERTAINTY * np.abs(to_r - frm.theta_right[at])
-        return _safe(hand, to_l + offset[0], to_r + offset[1], margin_l, margin_r)
+        return inside_limits(hand, to_l + offset[0], to_r + offset[1], margin_l, margin_r)
 
     best: tuple[float, Motion] | None = None
     for last in (target.chain,) if target.chain in SLIDING_MODES else SLIDING_MODES:
@@ -1152,9 +895,9 @@ def route_motion(core: ServoCore, m: Measurement, target: Target) -> Motion | No
         on_last, ok_last = solve(last, dl, dr, margin)
         on_other, ok_other = solve(other, dl[:-1], dr[:-1], margin[:-1])
         turn2, turn1 = slice(0, n), slice(n, 2 * n)
-        ok = ok_other[turn2] & ok_last[turn2] & ok_last[-1] & reseat_safe(on_other, on_last, turn2)
+        ok = ok_other[turn2] & ok_last[turn2] & ok_last[-1] & reseatinside_limits(on_other, on_last, turn2)
         if seat is last:  # first along the seat to r, then onto the other chain there
-            ok &= ok_last[turn1] & ok_other[turn1] & reseat_safe(on_last, on_other, turn1)
+            ok &= ok_last[turn1] & ok_other[turn1] & reseatinside_limits(on_last, on_other, turn1)
         hits = np.flatnonzero(ok)
         if len(hits) == 0:
             continue
@@ -1170,15 +913,6 @@ def route_motion(core: ServoCore, m: Measurement, target: Target) -> Motion | No
         if move is not None and (best is None or float(travel[i]) < best[0]):
             best = (float(travel[i]), replace(move[0], label=f"{move[0].label}-route"))
     return None if best is None else best[1]
-
-
-def _safe(hand: HandGeometry, theta_left: np.ndarray, theta_right: np.ndarray,
-          margin_left: float | np.ndarray, margin_right: float | np.ndarray) -> np.ndarray:
-    """Where the angles stay their margins inside the joint limits."""
-    return ((theta_left >= hand.left_range.min_rad + margin_left)
-            & (theta_left <= hand.left_range.max_rad - margin_left)
-            & (theta_right >= hand.right_range.min_rad + margin_right)
-            & (theta_right <= hand.right_range.max_rad - margin_right))
 
 
 def _dead_end(core: ServoCore, m: Measurement, choice: SlideChoice | None, jump_bias: tuple[float, float]) -> bool:
