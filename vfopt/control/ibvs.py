@@ -217,8 +217,8 @@ class IbvsParams:
 
 
 SEAT_EVIDENCE_RAD = math.radians(0.5)
-"""The object is judged flush on the right pad at the start only if that chain fits the encoders this
-much better than the left pad's (:meth:`ServoCore.infer_seat`)."""
+"""At the start the object is judged flush on the right pad (the slide-on-left chain) only if that
+chain fits the encoders this much better than the other (:meth:`ServoCore.infer_seat`)."""
 
 
 # ---------------------------------------------------------------------------------------
@@ -429,8 +429,10 @@ class ServoCore:
                            obs.theta_left_rad, obs.theta_right_rad)
 
     def infer_seat(self, marker: MarkerObservation, obs: Observation) -> Mode:
-        """The chain the object sits on, judged from one frame: the one whose finger angles, at the
-        state the measured pose gives on it (believed model), are nearest the encoders'.
+        """The chain the object sits on, judged from one frame: the slide-on-left chain (flush on
+        the right pad) if its finger angles, at the state the measured pose gives on it
+        (believed model), fit the encoders :data:`SEAT_EVIDENCE_RAD` better than the
+        slide-on-right chain's; else the slide-on-right chain.
 
         The two chains put the same pose at angles a re-seat apart (a few degrees); the
         servo cannot know where a hand was left, and guessing wrong re-seats the object at
