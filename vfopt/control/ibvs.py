@@ -70,14 +70,13 @@ from vfopt.control.motion import (
 from vfopt.control.slides import (
     JOINT_EDGE_RAD,
     JOINT_MARGIN_RAD,
-    RESEAT_MARGIN_RAD,
-    RESEAT_UNCERTAINTY,
     TRAVEL_EDGE_M,
     TRAVEL_MARGIN_M,
     SlideChoice,
     chains_at,
     inside_limits,
     quarter_turns_from,
+    reseat_safe,
     select_slide,
     slides_reach,
     sliding_d,
@@ -815,14 +814,10 @@ def escape_motion(core: ServoCore, m: Measurement) -> Motion | None:
     k = estimate.quarter_turns
     on_seat = kinematics.chain(hand, model.obj, seat, dl, dr, k)
     on_other = kinematics.chain(hand, model.obj, other, dl, dr, k)
-    change_l = on_other.theta_left - on_seat.theta_left
-    change_r = on_other.theta_right - on_seat.theta_right
-    after_l = on_other.theta_left + (m.theta_left_rad - float(here.theta_left))
-    after_r = on_other.theta_right + (m.theta_right_rad - float(here.theta_right))
-    margin_l = RESEAT_MARGIN_RAD + RESEAT_UNCERTAINTY * np.abs(change_l)
-    margin_r = RESEAT_MARGIN_RAD + RESEAT_UNCERTAINTY * np.abs(change_r)
+    offset = (m.theta_left_rad - float(here.theta_left), m.theta_right_rad - float(here.theta_right))
     ok = (kinematics.feasible(hand, on_seat, dl, dr) & kinematics.feasible(hand, on_other, dl, dr)
-          & inside_limits(hand, after_l, after_r, margin_l, margin_r))
+          & reseat_safe(hand, on_seat.theta_left, on_seat.theta_right, on_other.theta_left, on_other.theta_right,
+                        offset))
     hits = np.flatnonzero(ok)
     if len(hits) == 0:
         return None
@@ -869,12 +864,10 @@ def route_motion(core: ServoCore, m: Measurement, target: Target) -> Motion | No
             hand, sol.theta_left + offset[0], sol.theta_right + offset[1], margin, margin)
         return sol, ok
 
-    def reseatinside_limits(frm: ChainArrays, to: ChainArrays, at: slice) -> np.ndarray:
+    def reseat_ok(frm: ChainArrays, to: ChainArrays, at: slice) -> np.ndarray:
         """Where re-seating from chain ``frm`` onto ``to`` is safe, at the states ``at`` of both."""
-        to_l, to_r = to.theta_left[at], to.theta_right[at]
-        margin_l = RESEAT_MARGIN_RAD + RESEAT_UNCERTAINTY * np.abs(to_l - frm.theta_left[at])
-        margin_r = RESEAT_MARGIN_RAD + RESEAT_UNCERTAINTY * np.abs(to_r - frm.theta_right[at])
-        return inside_limits(hand, to_l + offset[0], to_r + offset[1], margin_l, margin_r)
+        return reseat_safe(hand, frm.theta_left[at], frm.theta_right[at], to.theta_left[at], to.theta_right[at],
+                           offset)
 
     best: tuple[float, Motion] | None = None
     for last in (target.chain,) if target.chain in SLIDING_MODES else SLIDING_MODES:
@@ -897,9 +890,9 @@ def route_motion(core: ServoCore, m: Measurement, target: Target) -> Motion | No
         on_last, ok_last = solve(last, dl, dr, margin)
         on_other, ok_other = solve(other, dl[:-1], dr[:-1], margin[:-1])
         turn2, turn1 = slice(0, n), slice(n, 2 * n)
-        ok = ok_other[turn2] & ok_last[turn2] & ok_last[-1] & reseatinside_limits(on_other, on_last, turn2)
+        ok = ok_other[turn2] & ok_last[turn2] & ok_last[-1] & reseat_ok(on_other, on_last, turn2)
         if seat is last:  # first along the seat to r, then onto the other chain there
-            ok &= ok_last[turn1] & ok_other[turn1] & reseatinside_limits(on_last, on_other, turn1)
+            ok &= ok_last[turn1] & ok_other[turn1] & reseat_ok(on_last, on_other, turn1)
         hits = np.flatnonzero(ok)
         if len(hits) == 0:
             continue

@@ -152,12 +152,10 @@ def chains_at(
         tl, tr = float(sol.theta_left[0]), float(sol.theta_right[0])
         jump = np.zeros(2)
         if mode is not seat:
-            change_l, change_r = tl - float(here.theta_left), tr - float(here.theta_right)
-            after_l, after_r = (tl, tr) if encoder is None else (encoder[0] + change_l, encoder[1] + change_r)
-            margin_l = RESEAT_MARGIN_RAD + RESEAT_UNCERTAINTY * abs(change_l)
-            margin_r = RESEAT_MARGIN_RAD + RESEAT_UNCERTAINTY * abs(change_r)
-            reachable = (hand.left_range.min_rad + margin_l <= after_l <= hand.left_range.max_rad - margin_l
-                         and hand.right_range.min_rad + margin_r <= after_r <= hand.right_range.max_rad - margin_r)
+            offset = (0.0, 0.0) if encoder is None else (encoder[0] - float(here.theta_left),
+                                                          encoder[1] - float(here.theta_right))
+            reachable = bool(reseat_safe(hand, np.array([float(here.theta_left)]), np.array([float(here.theta_right)]),
+                                         np.array([tl]), np.array([tr]), offset)[0])
             sign = 1.0 if mode is Mode.SLIDE_LEFT else -1.0
             jump = np.array([float(sol.x[0] - here.x) + sign * jump_bias[0],
                              float(sol.y[0] - here.y) + sign * jump_bias[1]])
@@ -290,3 +288,13 @@ def inside_limits(hand: HandGeometry, theta_left: np.ndarray, theta_right: np.nd
             & (theta_left <= hand.left_range.max_rad - margin_left)
             & (theta_right >= hand.right_range.min_rad + margin_right)
             & (theta_right <= hand.right_range.max_rad - margin_right))
+
+
+def reseat_safe(hand: HandGeometry, from_left: np.ndarray, from_right: np.ndarray, to_left: np.ndarray,
+                to_right: np.ndarray, offset: tuple[float, float]) -> np.ndarray:
+    """Where re-seating from the believed angles ``from_*`` to ``to_*`` keeps the fingers inside their
+    joint limits by RESEAT_MARGIN_RAD plus RESEAT_UNCERTAINTY times each finger's believed change,
+    the fingers after it predicted as ``to_*`` plus ``offset`` (encoders minus believed, here)."""
+    margin_l = RESEAT_MARGIN_RAD + RESEAT_UNCERTAINTY * np.abs(to_left - from_left)
+    margin_r = RESEAT_MARGIN_RAD + RESEAT_UNCERTAINTY * np.abs(to_right - from_right)
+    return inside_limits(hand, to_left + offset[0], to_right + offset[1], margin_l, margin_r)
