@@ -23,8 +23,8 @@ from surface import FIG4, FIG5, ROOT, base_argv, entries, invoke, load_experimen
 from vfopt import schemas  # noqa: E402
 
 INFEASIBLE_GOAL = str(ROOT / "problems" / "infeasible" / "goal_joint_limit.toml")
-JSON_ENTRIES = [e for e in entries()
-                if any(a.option_strings == ["--json"] and isinstance(a, argparse._StoreTrueAction) for a in e.actions())]
+JSON_ENTRIES = [e for e in entries() if any(a.option_strings == ["--json"] and isinstance(a, argparse._StoreTrueAction)
+                                             for a in e.actions())]
 """The commands whose --json prints a document on stdout (an experiment writes one with --json-out FILE)."""
 FAST = {"run": ["--controller", "feedforward", "--faults", "none"]}
 """Options that only make a command's base invocation quicker (the JSON is the same format)."""

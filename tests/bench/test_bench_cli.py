@@ -81,7 +81,10 @@ def test_bench_writes_json_lines_ompl_logs_tables_and_plots(tmp_path: Path) -> N
 @pytest.mark.ompl
 def test_ctrl_c_half_way_then_rerun_completes_the_rest_and_equals_a_clean_run(tmp_path: Path) -> None:
     pytest.importorskip("ompl")
-    args = [*TASKS, "--solvers", "astar,ompl-kpiece1", "--runs", "3", "--jobs", "2", "--quiet", "--no-plots"]
+    # A time limit far above what KPIECE1 needs here: a run the limit cuts short is not reproducible (how far
+    # it got depends on the machine's load), and this test compares a resumed benchmark with a clean one.
+    args = [*TASKS, "--solvers", "astar,ompl-kpiece1", "--runs", "3", "--jobs", "2", "--quiet", "--no-plots",
+            "--time-limit", "60"]
     total = 2 * 5 * 2 * 3
     out = tmp_path / "interrupted"
     process = subprocess.Popen([*VFOPT, "bench", *args, "--out", str(out)], cwd=ROOT, start_new_session=True,
@@ -135,7 +138,7 @@ def test_bad_problem_file_is_reported_and_skipped(tmp_path: Path, capsys: pytest
 
 
 def test_a_raising_solver_is_an_error_row_and_the_benchmark_goes_on(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     class Boom:
         def __init__(self, name: str) -> None:
@@ -145,10 +148,13 @@ def test_a_raising_solver_is_an_error_row_and_the_benchmark_goes_on(
         def solve(self, problem: Problem, budget: object = None) -> object:
             raise RuntimeError("the solver broke")
 
-    monkeypatch.setitem(REGISTRY._specs, "boom", SolverSpec("boom", "always raises", Boom))
+    REGISTRY.register(SolverSpec("boom", "always raises", Boom))
     out = tmp_path / "out"
-    code = main(["bench", str(ROOT / "problems" / "fig4.toml"), str(ROOT / "problems" / "fig5.toml"),
-                 "--solvers", "boom,astar", "--jobs", "0", "--out", str(out), "--no-plots"])
+    try:
+        code = main(["bench", str(ROOT / "problems" / "fig4.toml"), str(ROOT / "problems" / "fig5.toml"),
+                     "--solvers", "boom,astar", "--jobs", "0", "--out", str(out), "--no-plots"])
+    finally:
+        REGISTRY.unregister("boom")
     assert code == 0, capsys.readouterr().err
     records = {(r.problem, r.solver): r for r in ResultStore.in_directory(out).records()}
     assert len(records) == 4
@@ -175,3 +181,33 @@ def test_report_regenerates_everything_from_the_json_lines(
     assert after == before and (out / "plots" / "time.png").exists()
     assert main(["report", str(tmp_path / "nothing")]) == 2
     assert "expected a benchmark directory with results.jsonl, found none" in capsys.readouterr().err
+
+
+def test_a_solver_whose_factory_cannot_be_pickled_is_refused_before_any_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from vfopt.planning.astar import BestFirstSearch
+
+    REGISTRY.register(SolverSpec("local", "a lambda factory", lambda name, **params: BestFirstSearch(name, **params)))
+    out = tmp_path / "out"
+    try:
+        code = main(["bench", str(ROOT / "problems" / "fig4.toml"), "--solvers", "astar,local", "--jobs", "2",
+                     "--out", str(out), "--no-plots", "--quiet"])
+        err = capsys.readouterr().err
+        assert code == 2 and err.count("\n") == 1 and not out.exists()
+        assert ("--solvers: solver 'local' (from this program) cannot be sent to worker processes: its "
+                "factory cannot be pickled") in err and "or run with --jobs 0" in err
+        code = main(["bench", str(ROOT / "problems" / "fig4.toml"), "--solvers", "local", "--jobs", "0",
+                     "--out", str(out), "--no-plots", "--quiet"])
+        assert code == 0, capsys.readouterr().err
+    finally:
+        REGISTRY.unregister("local")
+
+
+def test_without_out_the_results_go_to_results_named_after_the_problem_files(tmp_path: Path,
+                                                                            monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    fig4 = str(ROOT / "problems" / "fig4.toml")
+    assert main(["bench", fig4, "--solvers", "wastar-smooth", "--jobs", "0", "--quiet", "--no-plots"]) == 0
+    records = list(ResultStore.in_directory(tmp_path / "results" / "fig4").records())
+    assert [r.solver for r in records] == ["wastar-smooth"]

@@ -4,11 +4,14 @@ from __future__ import annotations
 
 import argparse
 import signal
+from pathlib import Path
 from types import FrameType
 
 from vfopt.commands.common import EXIT_BAD_INPUT, EXIT_OK, add_executor_arguments, executor_spec
 from vfopt.commands.options import TIME_LIMIT, Integer, OutputPath, warn
 from vfopt.errors import ConfigError
+
+OUT_DIR = OutputPath(directory=True, what="directory")
 
 
 def register(commands: argparse._SubParsersAction) -> None:
@@ -31,11 +34,18 @@ def register(commands: argparse._SubParsersAction) -> None:
                        "with vfopt report DIR1 ... DIRN --out MERGED)")
     bench.add_argument("--cases", metavar="A-B", help="only cases A to B (1-based, inclusive) of each problem file")
     bench.add_argument("--time-limit", type=TIME_LIMIT, default=10.0, help="time budget per run in s (default 10)")
-    bench.add_argument("--out", required=True, metavar="DIR", type=OutputPath(directory=True, what="directory"),
-                       help="output directory (created; resumed if it exists)")
+    bench.add_argument("--out", metavar="DIR", type=OUT_DIR, help="output directory (created; resumed if it exists; "
+                       "default results/NAME, NAME from the problem files' names)")
     bench.add_argument("--quiet", action="store_true", help="no progress bar and no summary on stdout")
     bench.add_argument("--no-plots", action="store_true", help="skip the figures (no matplotlib needed)")
     bench.set_defaults(handler=run)
+
+
+def default_out(problems: list[str]) -> Path:
+    """``results/NAME`` for a bench without ``--out``: NAME joins the problem files' (or folders') names."""
+    names = [Path(p).stem or "problems" for p in problems]
+    name = "-".join(dict.fromkeys(names))
+    return Path("results") / (name if len(name) <= 60 else f"{name[:60]}-etc")
 
 
 def _interrupt(signum: int, frame: FrameType | None) -> None:
@@ -55,7 +65,7 @@ def _interrupted(out: str) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from vfopt.bench.config import load_cases, parse_solvers
+    from vfopt.bench.config import check_picklable, load_cases, parse_solvers
     from vfopt.bench.executors import ExecutorKind, open_workers
     from vfopt.bench.partition import CaseRange, Shard
     from vfopt.bench.report import write_report
@@ -63,12 +73,16 @@ def run(args: argparse.Namespace) -> int:
     from vfopt.bench.store import describe_corrupt
     from vfopt.commands.report import require_plots
 
+    if args.out is None:
+        args.out = OUT_DIR.check(str(default_out(args.problems)))
     spec = executor_spec(args)
     if not args.no_plots:
         require_plots()  # before any run, not after them
     shard = Shard.parse(args.shard) if args.shard is not None else Shard()
     case_range = CaseRange.parse(args.cases) if args.cases is not None else None
     solvers = parse_solvers(args.solvers)  # unknown or unavailable: stops before any run
+    if spec.kind is ExecutorKind.DASK or spec.jobs != 0:  # the solvers' factories travel to other processes
+        check_picklable(solvers)
     config = BenchConfig(runs=args.runs, seed=args.seed, jobs=args.jobs, time_limit_s=args.time_limit, shard=shard)
     cases, failures = load_cases(args.problems)
     for failure in failures:

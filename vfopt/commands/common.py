@@ -1,4 +1,5 @@
-"""What several commands share: exit codes, reading --set items, choosing a problem, executor options."""
+"""What several commands share: exit codes, reading --set items, choosing a problem, a plan's
+summary and plots, executor options."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ import math
 import os
 import sys
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from vfopt.commands.options import TIME_LIMIT, Integer, warn
@@ -17,7 +19,7 @@ from vfopt.errors import ConfigError
 
 if TYPE_CHECKING:
     from vfopt.bench.executors import ExecutorSpec
-    from vfopt.planning.base import Budget
+    from vfopt.planning.base import Budget, PlanResult
     from vfopt.problem import Problem
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
@@ -158,3 +160,75 @@ def add_deprecated_alias(parser: argparse.ArgumentParser, old: str, new: str, de
 def write_json(data: dict[str, Any] | list[Any]) -> None:
     json.dump(data, sys.stdout, indent=1, allow_nan=False)
     sys.stdout.write("\n")
+
+
+def plot_paths(target: str) -> tuple[Path, Path]:
+    """The finger-space figure and the hand view ``--plot FILE.png`` names: FILE.png, FILE_hand.png."""
+    path = Path(target)
+    return path, path.with_name(f"{path.stem}_hand{path.suffix}")
+
+
+def write_plots(result: PlanResult, problem: Problem, target: str, *, hand: bool = True) -> list[Path]:
+    from vfopt.plots import plot_finger_space, plot_hand
+
+    path, hand_path = plot_paths(target)
+    written = [plot_finger_space(result, problem, path)]
+    if hand:
+        written.append(plot_hand(result, problem, hand_path))
+    return written
+
+
+def _guarantee(bound: float | None) -> str:
+    return "no bound" if bound is None else ("optimal" if bound == 1 else f"<= {bound:g} x optimal")
+
+
+def _cost_text(result: PlanResult, cost: float) -> str:
+    if "objective" in result.params:
+        return f"{cost:.4f}"
+    return f"{cost * 100:.2f} cm"
+
+
+def cost_line(result: PlanResult) -> str:
+    """The plan's cost in the summary's words: the lattice cost in cm, or the NLP planners' objective.
+
+    The A* family and OMPL report the lattice cost of eqs. (5)-(6) (metres in the code: a
+    slide its length, a roll 2 l + gamma_rotate); the optimization planners report the
+    objective value of their trajectory NLP (``params["objective"]``), which is not a length.
+    """
+    if not math.isfinite(result.cost):
+        return "cost           none"
+    guarantee = _guarantee(result.suboptimality_bound)
+    if "objective" in result.params:
+        return f"objective      {result.cost:.4f}  (the {result.params['objective']} objective of the NLP; {guarantee})"
+    return f"lattice cost   {result.cost * 100:.2f} cm  ({guarantee})"
+
+
+def print_summary(result: PlanResult, problem: Problem, plots: list[Path]) -> None:
+    """The plan in words, with units (docs/formats.md, "Words and units")."""
+    shown = {k: v for k, v in result.params.items() if k in ("epsilon", "beta", "heuristic")}
+    settings = ", ".join(f"{k}={v}" for k, v in shown.items())
+    lines = [f"{problem.name}: {result.status.value} ({result.solver}{', ' + settings if settings else ''})"]
+    lines.append(f"  {result.message}")
+    stats, metrics = result.stats, result.metrics
+    if result.waypoints:
+        rolls = metrics.rotations
+        lines += [
+            f"  {cost_line(result)}",
+            f"  path length    {metrics.path_length_m * 100:.2f} cm  (object centre, rolls along their four-bar)",
+            f"  switches       {metrics.switches}  (friction changes)",
+            f"  actions        {metrics.actions}  ({metrics.actions - rolls} slides of one step, "
+            f"{rolls} roll{'' if rolls == 1 else 's'})",
+        ]
+    lines.append(
+        f"  search         {stats.expansions} expanded, {stats.generated} generated, "
+        f"{stats.time_s * 1000:.1f} ms"
+    )
+    if len(result.solutions) > 1:  # an anytime planner: every plan it published
+        for i, x in enumerate(result.solutions):
+            lines.append(
+                f"  {'plans' if i == 0 else '':14s} {x.time_s * 1000:8.2f} ms  cost {_cost_text(result, x.cost)}  "
+                f"({_guarantee(x.bound)}, {x.expansions} expanded)"
+            )
+    for plot in plots:
+        lines.append(f"  wrote          {plot}")
+    print("\n".join(lines))

@@ -14,7 +14,15 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from vfopt.commands.common import EXIT_FAILED, EXIT_OK, select_problem, write_json
+from vfopt.commands.common import (
+    EXIT_FAILED,
+    EXIT_OK,
+    plot_paths,
+    print_summary,
+    select_problem,
+    write_json,
+    write_plots,
+)
 from vfopt.commands.options import FIGURE_SUFFIXES, PLOT_NEEDS, Integer, OutputPath, Outputs
 from vfopt.errors import ConfigError
 
@@ -136,7 +144,6 @@ def prepare_plan_refinement(args: argparse.Namespace) -> Callable[[PlanResult, P
 
 
 def _refine_planned(args: argparse.Namespace, refiner: CasadiRefiner, result: PlanResult, problem: Problem) -> int:
-    from vfopt.commands.plan import plot_paths, print_summary, write_plots
     from vfopt.optimize.serialize import no_plan_trajectory_json
     from vfopt.optimize.timing import time_parametrize
     from vfopt.planning.serialize import plan_to_json

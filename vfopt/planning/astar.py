@@ -28,15 +28,20 @@ import math
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from vfopt.model import Action, FingerState, KinematicModel
 from vfopt.planning.base import Budget, PlanResult, PlanStatus, SearchStats
-from vfopt.planning.heuristics import heuristic_table
-from vfopt.planning.lattice import ACTIONS, Lattice, LatticeCache, LatticeEndpoints
+from vfopt.planning.heuristics import HEURISTICS
+from vfopt.planning.lattice import ACTIONS, Lattice
+from vfopt.planning.lattice_cache import LatticeCache, LatticeEndpoints
+from vfopt.planning.specs import ParamSpec, SolverSpec
 from vfopt.planning.waypoints import build_waypoints
-from vfopt.problem import Problem
+
+if TYPE_CHECKING:
+    from vfopt.problem import Problem
 
 NODE_KINDS = ("state", "state-action")
 
@@ -51,7 +56,45 @@ _SLOTS = len(ACTIONS) + 1  # per lattice key with node="state-action": each acti
 _CHECK_EVERY = 512  # expansions between clock reads
 
 
-class BestFirstSearch:
+class LatticeSearch:
+    """What the lattice searches (A* family, ARA*) share: the lattice step and roll cost, the
+    heuristic, whether expanded nodes are kept, snapping, the lattices, and their parameters."""
+
+    def __init__(
+        self,
+        name: str,
+        own: Mapping[str, object],
+        *,
+        step_cm: float,
+        gamma_rotate_cm: float,
+        heuristic: str,
+        record_expanded: bool,
+        snap_start: bool,
+        more: Mapping[str, object] | None = None,
+    ) -> None:
+        self.name = name
+        self._params: dict[str, object] = {
+            **own,
+            "step_cm": step_cm,
+            "gamma_rotate_cm": gamma_rotate_cm,
+            "heuristic": heuristic,
+            "record_expanded": record_expanded,
+            **(more or {}),
+            "snap_start": snap_start,
+        }
+        self.step_m = step_cm / 100.0
+        self.gamma_rotate_m = gamma_rotate_cm / 100.0
+        self.heuristic = heuristic
+        self.record_expanded = record_expanded
+        self.snap_start = snap_start
+        self._lattices = LatticeCache(self.step_m)
+
+    @property
+    def params(self) -> Mapping[str, object]:
+        return dict(self._params)
+
+
+class BestFirstSearch(LatticeSearch):
     """A*, A* with the modified heuristic, weighted A* and both, by their parameters.
 
     Parameters are in the units of files and the command line (cm).
@@ -77,6 +120,10 @@ class BestFirstSearch:
         action reached them) or ``"state-action"`` (the paper's node: state and the action
         that reached it, so beta can prefer a continuing action among equal-cost paths;
         up to 7 times the nodes). Both keep the same guarantee.
+    snap_start
+        Move a start that is off the fixed grid d = travel_min + i * step to its nearest
+        feasible node and plan from there, so that replans from measured states share one
+        lattice (:mod:`vfopt.planning.lattice_cache`); a start on the grid is unaffected.
     """
 
     def __init__(
@@ -90,35 +137,21 @@ class BestFirstSearch:
         heuristic: str = "paper",
         record_expanded: bool = True,
         node: str = "state",
+        snap_start: bool = False,
     ) -> None:
-        self.name = name
-        self._params: dict[str, object] = {
-            "epsilon": epsilon,
-            "beta": beta,
-            "step_cm": step_cm,
-            "gamma_rotate_cm": gamma_rotate_cm,
-            "heuristic": heuristic,
-            "record_expanded": record_expanded,
-            "node": node,
-        }
-        self.epsilon = epsilon
-        self.beta = beta
-        self.step_m = step_cm / 100.0
-        self.gamma_rotate_m = gamma_rotate_cm / 100.0
-        self.heuristic = heuristic
-        self.record_expanded = record_expanded
         if node not in NODE_KINDS:
             raise ValueError(f"expected node to be one of {NODE_KINDS}, found {node!r}")
+        super().__init__(
+            name, {"epsilon": epsilon, "beta": beta}, step_cm=step_cm, gamma_rotate_cm=gamma_rotate_cm,
+            heuristic=heuristic, record_expanded=record_expanded, snap_start=snap_start, more={"node": node},
+        )
+        self.epsilon = epsilon
+        self.beta = beta
         self.node = node
-        self._lattices = LatticeCache(self.step_m)
 
-    @property
-    def params(self) -> Mapping[str, object]:
-        return dict(self._params)
-
-    # -- set-up (cached: a planner reused over problems builds each lattice once) ------
+    # -- set-up (the process's lattice store: each lattice is built once per process) ----
     def lattice(self, model: KinematicModel, anchor: FingerState) -> Lattice:
-        """The lattice of ``model`` through ``anchor``, built once and cached."""
+        """The lattice of ``model`` through ``anchor``, built once and shared."""
         return self._lattices.get(model, anchor)
 
     # -- solve ----------------------------------------------------------------------
@@ -126,11 +159,11 @@ class BestFirstSearch:
         budget = budget or Budget()
         started = time.perf_counter()
         model = problem.model
-        ends = self._lattices.endpoints(problem)
+        ends = self._lattices.endpoints(problem, self.snap_start)
         if not isinstance(ends, LatticeEndpoints):
             return self._result(*ends)
         lattice, start, goal_key = ends.lattice, ends.start, ends.goal
-        h = heuristic_table(lattice, goal_key, self.heuristic, self.gamma_rotate_m)
+        h = self._lattices.heuristic(lattice, goal_key, self.heuristic, self.gamma_rotate_m)
         outcome, stats, tree, expanded, end = _search(
             lattice, h, start, goal_key, self.epsilon, self.beta, self.gamma_rotate_m, budget, started,
             self.record_expanded, by_action=self.node == "state-action",
@@ -138,10 +171,13 @@ class BestFirstSearch:
         expanded_states = _states_of(lattice, expanded)
         found = outcome is _Outcome.FOUND
         if found:
-            status, message = PlanStatus.EXACT, "reached the goal's lattice node"
+            status, message = PlanStatus.EXACT, "reached the goal's lattice node" + ends.snap_note()
         elif outcome is _Outcome.BUDGET:
             status = PlanStatus.TIMEOUT
-            message = f"budget exhausted after {stats.expansions} expansions; plan ends at the node nearest the goal"
+            message = (
+                f"budget exhausted after {stats.expansions} expansions; plan ends at the node nearest the goal"
+                + ends.snap_note()
+            )
         else:
             return self._result(
                 PlanStatus.INFEASIBLE,
@@ -286,6 +322,26 @@ class _Tree:
         return steps
 
 
+LOWER_BOUND_EXPANSIONS = 20_000
+"""Most expansions :func:`lattice_lower_bound` spends on the exact optimum."""
+
+
+def lattice_lower_bound(lattice: Lattice, h: list[float], start: int, goal: int, gamma_rotate_m: float) -> float:
+    """No plan from ``start`` to ``goal`` on ``lattice`` costs less than this: the optimum (A*
+    with ``h``, admissible) when it takes at most :data:`LOWER_BOUND_EXPANSIONS`, else
+    ``h[start]``; inf when the goal is unreachable."""
+    budget = Budget(time_s=None, max_expansions=LOWER_BOUND_EXPANSIONS)
+    outcome, _, tree, _, end = _search(
+        lattice, h, start, goal, 1.0, 1.0, gamma_rotate_m, budget, time.perf_counter(), False
+    )
+    if outcome is _Outcome.EXHAUSTED:
+        return math.inf
+    if outcome is _Outcome.BUDGET:
+        return h[start]
+    costs = (lattice.step_m, lattice.roll_cost_m(gamma_rotate_m))
+    return sum(costs[1] if a.is_rotation else costs[0] for a, _ in tree.steps_to(lattice, end))
+
+
 def _states_of(lattice: Lattice, keys: list[int]) -> np.ndarray:
     if not keys:
         return np.zeros((0, 3))
@@ -295,3 +351,70 @@ def _states_of(lattice: Lattice, keys: list[int]) -> np.ndarray:
     return np.column_stack(
         [lattice.d0_left_m + i_left * lattice.step_m, lattice.d0_right_m + i_right * lattice.step_m, k]
     )
+
+
+def heuristic_param(default: str) -> ParamSpec:
+    """The ``heuristic`` parameter of a lattice search, with its default."""
+    return ParamSpec(
+        "heuristic", str, default,
+        "paper: eq. (7); shift: counts the rolls' fixed shifts (tighter); both admissible",
+        choices=HEURISTICS,
+    )
+
+
+def lattice_params() -> tuple[ParamSpec, ...]:
+    """The parameters every lattice search shares: step, roll cost, expanded nodes, snapping."""
+    return (
+        ParamSpec("step_cm", float, 0.1, "lattice step gamma_slide, also a slide's cost (eq. 5)", 0.0, 5.0, True),
+        ParamSpec(
+            "gamma_rotate_cm", float, 90.0,
+            "a roll's cost beyond 2 l (eq. 6); the paper's 90, alpha in degrees as cost", 0.0,
+        ),
+        ParamSpec("record_expanded", bool, True, "keep the expanded nodes for plots"),
+        ParamSpec(
+            "snap_start", bool, False,
+            "move a start off the fixed grid (travel_min + i step) to its nearest node, so replans share a lattice",
+        ),
+    )
+
+
+def solver_specs() -> list[SolverSpec]:
+    """The registry entries of the A* family (section IV)."""
+    step, gamma, record, snap = lattice_params()
+    common = (
+        step,
+        gamma,
+        record,
+        ParamSpec(
+            "node", str, "state",
+            "search node: state, or state-action (the paper's: state and the action reaching it)",
+            choices=NODE_KINDS,
+        ),
+        snap,
+    )
+    epsilon = ParamSpec("epsilon", float, 2.0, "heuristic weight (eq. 12); cost <= epsilon x optimal", 1.0)
+
+    def beta(default: float) -> ParamSpec:
+        return ParamSpec(
+            "beta", float, default, "heuristic factor when an action repeats its parent's (eqs. 10-11)",
+            0.0, 1.0, True,
+        )
+
+    # Optimal A* defaults to the tighter heuristic: the same cost, a fraction of the
+    # expansions (solvers/fig4a.toml is the paper's Fig. 4a, with eq. 7). The variants whose
+    # plans depend on the heuristic's shape (beta, epsilon) keep the paper's.
+    paper = (heuristic_param("paper"), *common)
+    return [
+        SolverSpec(
+            "astar", "A*: optimal on the lattice (section IV-B)", BestFirstSearch, (heuristic_param("shift"), *common)
+        ),
+        SolverSpec(
+            "astar-smooth", "A* with the modified heuristic beta (section IV-C)", BestFirstSearch,
+            (beta(0.7), *paper),
+        ),
+        SolverSpec("wastar", "weighted A*, epsilon (section IV-D)", BestFirstSearch, (epsilon, *paper)),
+        SolverSpec(
+            "wastar-smooth", "weighted A* with the modified heuristic (the paper's choice)", BestFirstSearch,
+            (epsilon, beta(0.1), *paper),
+        ),
+    ]

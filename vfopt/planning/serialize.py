@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from vfopt.model import Configuration, HandGeometry, Rectangle
 from vfopt.planning.base import PlanResult
-from vfopt.problem import Problem
+
+if TYPE_CHECKING:
+    from vfopt.problem import Problem
 
 PLAN_SCHEMA = "vfopt.plan/1"
 
@@ -59,6 +61,10 @@ def plan_to_json(result: PlanResult, problem: Problem) -> dict[str, Any]:
             "actions": result.metrics.actions,
             "rotations": result.metrics.rotations,
         } if result.waypoints else None,  # no plan, nothing measured: null, as in bench records
+        "solutions": [
+            {"time_s": x.time_s, "cost": _number(x.cost), "bound": x.bound, "expansions": x.expansions}
+            for x in result.solutions
+        ],
         "hand": hand_json(problem.model.hand, problem.model.obj),
         "waypoints": [
             {
