@@ -513,7 +513,7 @@ def bench_root_finder(count: int, seed: int) -> None:
     try:
         from scipy.optimize import fsolve
     except ImportError:
-        print("  scipy is not installed (pip install 'vfopt[bench]'); skipped")
+        print("  scipy is not installed (pip install scipy, or 'vfopt[dev]'); skipped")
         return
     model = KinematicModel()
     hand, obj = model.hand, model.obj
