@@ -41,12 +41,14 @@ import logging
 import math
 import os
 import signal
+import threading
 import time
 from collections.abc import Callable, Iterator
-from concurrent.futures import Executor, Future, ProcessPoolExecutor
+from concurrent.futures import Executor, Future, InvalidStateError, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
 from dataclasses import dataclass, field
+from functools import partial
 from typing import Any, Protocol
 
 from vfopt.errors import ConfigError
@@ -207,13 +209,30 @@ class _LocalPool:
 
     def stop(self) -> None:
         pool = self.executor
-        terminate = getattr(pool, "terminate_workers", None)  # Python >= 3.14
-        if callable(terminate):
-            terminate()
-        else:
-            for process in list((getattr(pool, "_processes", None) or {}).values()):
-                process.terminate()
-        pool.shutdown(wait=False, cancel_futures=True)
+        manager = getattr(pool, "_executor_manager_thread", None)
+        previous = threading.excepthook
+        threading.excepthook = partial(_quiet_cancelled_race, previous)
+        try:
+            terminate = getattr(pool, "terminate_workers", None)  # Python >= 3.14
+            if callable(terminate):
+                terminate()
+            else:
+                for process in list((getattr(pool, "_processes", None) or {}).values()):
+                    process.terminate()
+            pool.shutdown(wait=False, cancel_futures=True)
+            if isinstance(manager, threading.Thread):
+                manager.join(timeout=5.0)  # it marks the pool broken and ends, inside the quiet window
+        finally:
+            threading.excepthook = previous
+
+
+def _quiet_cancelled_race(previous: Callable[[Any], object], args: Any) -> None:
+    """The excepthook while a pool is stopped: CPython < 3.12's pool manager, finding its workers
+    gone, sets BrokenProcessPool on futures Ctrl-C already cancelled and dies printing an
+    InvalidStateError traceback; that one is expected and dropped, any other is reported."""
+    if isinstance(args.exc_value, InvalidStateError) and "CANCELLED" in str(args.exc_value):
+        return
+    previous(args)
 
 
 class _Dask:

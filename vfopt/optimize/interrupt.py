@@ -5,6 +5,9 @@ returns a failed solve (IPOPT's ``NonIpopt_Exception_Thrown``, after a "Keyboard
 warning) instead of raising. A refinement would then report a failure and the program go
 on to the next NLP, so Ctrl-C did nothing visible. :func:`interrupts_kept` notes a SIGINT
 that arrives during the block and raises :class:`KeyboardInterrupt` when the block ends.
+bonmin's branch and bound installs a SIGINT handler of its own while it runs (Python's never
+sees the signal there): it returns ``USER_INTERRUPT``, which :mod:`vfopt.optimize.minlp`
+turns into :class:`KeyboardInterrupt`.
 """
 
 from __future__ import annotations

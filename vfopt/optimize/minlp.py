@@ -331,6 +331,8 @@ def solve_minlp(
     log.debug("bonmin output: %s", log_text[-3000:])
     stats = solver.stats()
     status = str(stats.get("return_status", "unknown"))
+    if status == "USER_INTERRUPT":  # Ctrl-C reached bonmin's own SIGINT handler (its B&B), not Python's
+        raise KeyboardInterrupt
     nodes_found = [int(n) for n in _NODES.findall(log_text)]
     nodes = nodes_found[-1] if nodes_found else 0
     nlps = len(_NLPS.findall(log_text))
