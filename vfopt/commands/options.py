@@ -176,18 +176,19 @@ class OutputPath:
         if not text.strip():
             raise ConfigError(f"expected a {self.what} name, found an empty string")
         path = Path(text)
+        if not self.directory and path.is_dir():
+            raise ConfigError(f"expected a {self.what} name, found the directory {text!r}"
+                              + (f" (e.g. {os.path.join(text, 'out' + self.suffixes[0])})" if self.suffixes else ""))
         if self.suffixes and not self.directory:
             suffix = path.suffix.lower()
-            if not suffix and not path.is_dir():
+            if not suffix:
                 path = path.with_name(path.name + self.suffixes[0])
             elif suffix not in self.suffixes:
                 raise ConfigError(f"expected a file name ending in {', '.join(self.suffixes)}, found {text!r}")
-        if self.directory:
-            if path.exists() and not path.is_dir():
-                raise ConfigError(f"expected a directory, found the file {text!r}")
-        elif path.is_dir():
-            raise ConfigError(f"expected a {self.what} name, found the directory {text!r}"
-                              + (f" (e.g. {os.path.join(text, 'out' + self.suffixes[0])})" if self.suffixes else ""))
+        if self.directory and path.exists() and not path.is_dir():
+            raise ConfigError(f"expected a directory, found the file {text!r}")
+        if not self.directory and path.is_dir():  # FILE, suffix added: FILE.png an existing directory
+            raise ConfigError(f"expected a {self.what} name, found the directory {str(path)!r}")
         check_writable(path)
         why = missing_extra(self.needs)
         if why is not None:
