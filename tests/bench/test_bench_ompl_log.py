@@ -100,3 +100,43 @@ def test_several_logs_and_awkward_text_still_parse(tmp_path: Path, capsys: pytes
     assert db.execute("SELECT count(*) FROM experiments").fetchone() == (2,)
     assert db.execute("SELECT time FROM runs").fetchall() == [(None,)]
     assert db.execute("SELECT name FROM plannerConfigs ORDER BY id").fetchall() == [("wastar:epsilon=3",), ("astar",)]
+
+
+def test_ompls_own_script_reads_vfopt_bench_logs_each_experiment_apart(tmp_path: Path) -> None:
+    """`ompl_benchmark_statistics.py` (the tool users run, not only its reader function) on the logs of
+    a `vfopt bench` over two problem files with one stem and one problem name, one of them in a folder
+    with a space: two experiments, neither name cut to its last word, every run there."""
+    import shutil
+    import subprocess
+    import sys
+
+    import ompl
+
+    script = Path(ompl.__file__).parent / "ompl_benchmark_statistics.py"
+    if not script.exists():
+        pytest.skip("this ompl wheel ships no ompl_benchmark_statistics.py")
+    root = Path(__file__).resolve().parents[2]
+    for folder in ("first set", "second"):
+        (tmp_path / folder).mkdir()
+        shutil.copy(root / "problems" / "fig4.toml", tmp_path / folder / "fig4.toml")  # both named "fig4"
+    out = tmp_path / "bench"
+    done = subprocess.run(
+        [sys.executable, "-m", "vfopt", "bench", str(tmp_path / "first set" / "fig4.toml"),
+         str(tmp_path / "second" / "fig4.toml"), "--solvers", "astar,ompl-rrt", "--runs", "2", "--jobs", "0",
+         "--time-limit", "2", "--no-plots", "--quiet", "--out", str(out)],
+        capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    logs = sorted((out / "ompl").glob("*.log"))
+    assert len(logs) == 2
+    db = tmp_path / "stats.db"
+    stats = subprocess.run([sys.executable, str(script), "-d", str(db), *map(str, logs)],
+                           capture_output=True, text=True, timeout=120)
+    assert stats.returncode == 0, stats.stderr[-2000:]
+    con = sqlite3.connect(db)
+    names = sorted(name for (name,) in con.execute("SELECT name FROM experiments"))
+    assert names == sorted(log.stem for log in logs) and len(set(names)) == 2
+    assert all(" " not in name and name.endswith("fig4") and name != "fig4" for name in names)
+    per_experiment = con.execute(
+        "SELECT e.name, p.name, count(*) FROM runs r JOIN experiments e ON r.experimentid = e.id "
+        "JOIN plannerConfigs p ON r.plannerid = p.id GROUP BY e.name, p.name").fetchall()
+    assert sorted(per_experiment) == sorted((n, s, 2) for n in names for s in ("astar", "ompl-rrt"))
