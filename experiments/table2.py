@@ -312,6 +312,10 @@ def _plot_fig5(rows: list[dict[str, Any]], path: Path, where: str = "simulator")
                      title=f"Fig. 5: object path from (7, 7, 0) to (12, 12, 0), cm ({where})")
 
 
+ERROR_FLOOR_CM = 1e-3
+"""The bottom of Table II's log accuracy axis (10 um)."""
+
+
 def _plot_table(rows: list[dict[str, Any]], path: Path, where: str = "simulator") -> Path | None:
     """Table II as bars: one panel per metric, tasks along x, mean +- std per method, the paper's means as marks."""
     try:
@@ -334,16 +338,23 @@ def _plot_table(rows: list[dict[str, Any]], path: Path, where: str = "simulator"
                 paper = PAPER[key].get(method)
                 papers.append(float(paper[METRICS.index((metric, label))].split("±")[0]) if paper else math.nan)
             x = [t + (i - (len(methods) - 1) / 2) * width for t in range(len(TASKS))]
-            ax.bar(x, means, width, yerr=stds, color=colour, label=name, capsize=2)
+            # On the log axis a bar's mean - std can be <= 0: its lower bar runs to the axis bottom
+            # (ERROR_FLOOR_CM) instead of vanishing.
+            low = [min(sd, m - ERROR_FLOOR_CM) if metric == "error_cm" and m > ERROR_FLOOR_CM else sd
+                   for m, sd in zip(means, stds)]
+            ax.bar(x, means, width, yerr=[low, stds], color=colour, label=name, capsize=2)
             ax.plot(x, papers, "kD", markersize=4, label="paper (mean)" if i == 0 else None)
         ax.set_xticks(range(len(TASKS)), [f"task {t + 1}" for t in range(len(TASKS))])
         ax.set_title(label)
         if metric == "error_cm":
             ax.set_yscale("log")
+            ax.set_ylim(bottom=ERROR_FLOOR_CM)
+            ax.set_title(f"{label}, log axis")
         ax.grid(axis="y", alpha=0.3)
     handles, labels = axes[0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="outside lower center", ncol=len(labels), fontsize=8)
-    fig.suptitle(f"Table II ({where}): mean ± std over 5 pairs; diamonds: the paper's means (its hardware)")
+    fig.suptitle(f"Table II ({where}): mean ± std over 5 pairs; diamonds: the paper's means (its hardware); "
+                 "an accuracy bar down to the axis: mean - std is below it")
     return save_figure(fig, path)
 
 

@@ -48,6 +48,16 @@ def test_ibvs_summary_plot_and_video(capsys: pytest.CaptureFixture[str], tmp_pat
     for word in ("reached", "accuracy", "time taken", "path length", "switches"):
         assert word in out
     assert plot.stat().st_size > 10_000 and video.read_bytes()[:6] in (b"GIF87a", b"GIF89a")
+    from PIL import Image, ImageSequence
+
+    taken = float(out.split("time taken")[1].split()[0])
+    with Image.open(video) as gif:
+        assert gif.size == (640, 480)  # the camera's resolution
+        frames = list(ImageSequence.Iterator(gif))
+        shown_s = sum(frame.info["duration"] for frame in frames) / 1000
+        colours = {colour for frame in frames for _, colour in frame.convert("RGB").getcolors(1 << 16)}
+    assert abs(shown_s - taken) <= 0.6, (shown_s, taken)  # real time: the frames 0.2 s apart, each shown 0.2 s
+    assert {(230, 40, 40), (40, 110, 240), (40, 200, 60), (255, 255, 0)} <= colours  # goal, reference, object, time
 
 
 def test_bad_input_is_one_line_and_exit_2(capsys: pytest.CaptureFixture[str]) -> None:

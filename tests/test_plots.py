@@ -83,3 +83,38 @@ def test_plots_open_no_pyplot_figure(fig4_result, tmp_path):
     plot_finger_space(fig4_result, FIG4, tmp_path / "a.png")
     if before is not None:
         assert len(sys.modules["matplotlib.pyplot"].get_fignums()) == before
+
+
+def _drawn(monkeypatch, draw):
+    """The figure ``draw`` makes, caught before it is saved and cleared."""
+    import vfopt.plots.plan as plan_plots
+
+    caught = []
+    monkeypatch.setattr(plan_plots, "save_figure", lambda fig, path: caught.append(fig) or Path(path))
+    draw()
+    (fig,) = caught
+    return fig
+
+
+def test_hand_view_draws_the_fingers_at_each_roll_and_at_the_slides_shown(fig4_result, tmp_path, monkeypatch):
+    """Intermediate objects can be checked against fingers: outlines at each roll's start and end
+    (two fingers each) and at each intermediate slide waypoint drawn."""
+    from matplotlib.colors import to_rgba
+    from matplotlib.patches import Polygon
+
+    from vfopt.model import Mode
+    from vfopt.plots.common import MODE_COLOURS
+
+    fig = _drawn(monkeypatch, lambda: plot_hand(fig4_result, FIG4, tmp_path / "h.png", every=20))
+    outlines = [p for p in fig.axes[0].patches if isinstance(p, Polygon) and p.get_facecolor()[3] == 0
+                and len(p.get_xy()) == 5]  # four corners, closed: a finger (objects have a face or a "+")
+    roll = [p for p in outlines if p.get_edgecolor() == to_rgba(MODE_COLOURS[Mode.ROTATE])]
+    assert len(roll) >= 4 * fig4_result.metrics.rotations  # two fingers at the start and two at the end
+    slides = [w for w in fig4_result.waypoints[1:-1] if w.action is not None and not w.action.is_rotation]
+    dotted = [p for p in outlines if p.get_linestyle() == ":"]
+    assert len(dotted) == 2 * len(slides[19::20])
+
+
+def test_finger_space_legend_is_outside_the_axes(fig4_result, tmp_path, monkeypatch):
+    fig = _drawn(monkeypatch, lambda: plot_finger_space(fig4_result, FIG4, tmp_path / "f.png"))
+    assert fig.axes[0].get_legend() is None and len(fig.legends) == 1  # below the axes, not over the bands

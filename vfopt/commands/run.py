@@ -244,7 +244,8 @@ def _plan_and_run(args: argparse.Namespace, problem: Problem, spec: ControllerSp
     if args.video:
         from vfopt.plots.run import write_video
 
-        outputs.write("--video", args.video, lambda: write_video(result, args.video))
+        outputs.write("--video", args.video,
+                      lambda: write_video(result, args.video, camera=camera, obj=problem.true_model.obj))
     if args.json:
         from vfopt.run_serialize import run_to_json
 

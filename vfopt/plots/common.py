@@ -31,6 +31,11 @@ MODE_LABELS = {
 }
 
 
+def status_words(status: object) -> str:
+    """A status code as a reader reads it: ``not_reached`` -> ``not reached`` (enums by value)."""
+    return str(getattr(status, "value", status)).replace("_", " ").lower()
+
+
 def figure_class() -> type[Figure]:
     """matplotlib's Figure, or a VfoptError naming the extra to install."""
     try:

@@ -24,7 +24,7 @@ from vfopt.model.contact import object_vertices
 from vfopt.model.roll import roll_feasible
 from vfopt.model.state import alpha_deg
 from vfopt.planning.base import PlanResult, Waypoint
-from vfopt.plots.common import CM, MODE_COLOURS, MODE_LABELS, figure_class, save_figure
+from vfopt.plots.common import CM, MODE_COLOURS, MODE_LABELS, figure_class, save_figure, status_words
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -151,7 +151,8 @@ def plot_finger_space(result: PlanResult, problem: Problem, path: str | Path) ->
     ax.set_ylabel("d_R: along the right finger to the object's far edge (cm)")
     ax.grid(True, linewidth=0.4, alpha=0.5)
     fig.suptitle(title, fontsize=9.5)
-    ax.legend(handles=handles, loc="upper left", fontsize=7.5, framealpha=0.85)
+    # Below the axes, not over them: inside, it hid the top-left band and the nodes expanded there.
+    fig.legend(handles=handles, loc="outside lower center", ncols=2, fontsize=7.5, frameon=False)
     return save_figure(fig, path)
 
 
@@ -302,6 +303,13 @@ def _draw_finger_path(ax: Axes, waypoints: Sequence[Waypoint], goal: tuple[float
     return [handles[m] for m in order if m in handles]
 
 
+def _cost_words(result: PlanResult) -> str:
+    """The cost as the summary words it: a lattice cost in cm, or the NLP planners' objective (no unit)."""
+    if "objective" in result.params:
+        return f"objective {result.cost:.4g}"
+    return f"lattice cost {result.cost * CM:.1f} cm"
+
+
 def _title(result: PlanResult, problem: Problem) -> str:
     params = result.params
     parts = [f"{result.solver}"]
@@ -316,14 +324,14 @@ def _title(result: PlanResult, problem: Problem) -> str:
     if result.success:
         m = result.metrics
         second = (
-            f"cost {result.cost * CM:.1f} cm, switches {m.switches}, actions {m.actions} "
+            f"{_cost_words(result)}, switches {m.switches}, actions {m.actions} "
             f"({m.rotations} roll{'s' if m.rotations != 1 else ''}), {stats}"
         )
         if result.status.value != "exact":
-            second = f"{result.status.value}: " + second
+            second = f"{status_words(result.status)}: " + second
         return first + "\n" + second
     message = textwrap.shorten(result.message, 150, placeholder=" ...")
-    return first + f"\nstatus {result.status.value.upper()}, {stats}\n" + "\n".join(textwrap.wrap(message, 80))
+    return first + f"\n{status_words(result.status)}, {stats}\n" + "\n".join(textwrap.wrap(message, 80))
 
 
 # ---------------------------------------------------------------------------------------
@@ -335,10 +343,11 @@ def plot_hand(result: PlanResult, problem: Problem, path: str | Path, every: int
     Drawn: the palm between the pivots O = (0, 0) and P = (w_p, 0); each finger as a
     thin rectangle from its pivot line (along u(theta) = (cos, sin), length travel_max)
     to its pad, offset by f_w along +n(theta_L) = (sin, -cos) for the left finger and
-    -n(theta_R) for the right one, at the start (light) and at the end (dark); the
-    object at the start, the goal, every roll (mid-roll dashed, with the fingers' pads
-    dashed) and at intermediate waypoints (faded); and the centre's path, coloured by
-    mode (rolls sampled along their four-bar).
+    -n(theta_R) for the right one, at the start (light) and at the end (dark), outlined
+    at each roll's start and end (the roll's colour) and at the intermediate waypoints
+    drawn (dotted); the object at the start, the goal, every roll (mid-roll dashed, with
+    the fingers' pads dashed) and at intermediate waypoints (faded); and the centre's
+    path, coloured by mode (rolls sampled along their four-bar).
 
     Parameters
     ----------
@@ -478,6 +487,9 @@ def _draw_hand_path(ax: Axes, model: KinematicModel, waypoints: Sequence[Waypoin
                 label=None if "roll" in labelled else "centre path, roll",
             )
             mid = roll[len(roll) // 2]
+            _draw_finger_outlines(ax, model, previous, colour=colour, linestyle="-",
+                                  label=None if "roll" in labelled else "fingers at a roll's start and end")
+            _draw_finger_outlines(ax, model, config, colour=colour, linestyle="-")
             _draw_pads(ax, model, mid, colour=colour)
             _draw_object(
                 ax,
@@ -534,6 +546,8 @@ def _draw_hand_path(ax: Axes, model: KinematicModel, waypoints: Sequence[Waypoin
             )
             labelled.add(key)
             if i in shown:
+                _draw_finger_outlines(ax, model, config, colour="#777777", linestyle=":",
+                                      label=None if "faded" in labelled else "fingers at those waypoints (dotted)")
                 _draw_object(
                     ax,
                     model,
@@ -582,6 +596,16 @@ def _draw_fingers(
         )
         # The pad (the contact surface) as a thicker edge.
         ax.plot(outline[2:4, 0], outline[2:4, 1], color="black", linewidth=1.4, zorder=2)
+
+
+def _draw_finger_outlines(ax: Axes, model: KinematicModel, config: Configuration, colour: str, linestyle: str,
+                          label: str | None = None) -> None:
+    """Both fingers at ``config`` as unfilled outlines (intermediate states: the object can be checked against them)."""
+    from matplotlib.patches import Polygon
+
+    for left, theta in ((True, config.theta_left_rad), (False, config.theta_right_rad)):
+        ax.add_patch(Polygon(_finger_outline(model, theta, left), closed=True, facecolor="none", edgecolor=colour,
+                             linewidth=0.8, linestyle=linestyle, zorder=3, label=label if left else None))
 
 
 def _draw_pads(ax: Axes, model: KinematicModel, config: Configuration, colour: str) -> None:

@@ -22,7 +22,7 @@ import numpy as np
 
 from vfopt.model import KinematicModel, Mode
 from vfopt.model.contact import object_vertices
-from vfopt.plots.common import MODE_COLOURS, MODE_LABELS, figure_class, save_figure
+from vfopt.plots.common import MODE_COLOURS, MODE_LABELS, figure_class, save_figure, status_words
 from vfopt.trajectory import Trajectory, TrajectorySample
 
 if TYPE_CHECKING:
@@ -40,7 +40,7 @@ BAND_ALPHA = 0.13
 def _title(result: RefineResult, problem: Problem) -> str:
     m = result.metrics
     line = (
-        f"{problem.name}: refinement {result.status.value} (objective {result.objective_kind.value}); "
+        f"{problem.name}: refinement {status_words(result.status)} (objective {result.objective_kind.value}); "
         f"{m.duration_s:.2f} s, {m.path_length_m * CM:.2f} cm, {m.switches} switches"
     )
     if result.baseline is not None:
