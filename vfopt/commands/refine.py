@@ -284,7 +284,7 @@ def _print_refined(refined: RefineResult, plots: list[Path]) -> None:
         lines.append(f"                 {refined.message}")
     b = refined.baseline
     lines.append(f"  {'':14} {'refined':>10}  {'timed plan' if b is not None else '':>10}")
-    rows = (("duration", "s", 1.0, ".3f", "duration_s"), ("path length", "cm", 100.0, ".2f", "path_length_m"),
+    rows = (("duration", "s", 1.0, ".3f", "duration_s"), ("sampled path", "cm", 100.0, ".2f", "path_length_m"),
             ("switches", "", 1.0, "d", "switches"))
     for label, unit, scale, fmt, name in rows:
         mine = format(getattr(m, name) * scale if unit else getattr(m, name), fmt)
@@ -292,6 +292,7 @@ def _print_refined(refined: RefineResult, plots: list[Path]) -> None:
         lines.append(f"  {label:14} {mine + (' ' + unit if unit else ''):>10}  "
                      f"{theirs + (' ' + unit if unit and theirs else ''):>10}")
     lines.append(f"  goal error     {m.goal_error_m * 1000:.3g} mm  (max chain residual {m.max_violation_m:.1e} m)")
+    lines.append("  (sampled path: the polyline through the samples' object centres, not the plan's path length)")
     for plot in plots:
         lines.append(f"  wrote          {plot}")
     print("\n".join(lines))
