@@ -149,7 +149,7 @@ def _hardware(inputs: BackendInputs) -> Hand:
 
 
 def _hardware_camera(inputs: BackendInputs) -> Camera | None:
-    from vfopt.hardware.camera import load_camera_calibration
+    from vfopt.hardware.camera_calibration import load_camera_calibration
 
     config = _config(inputs, required=True)
     assert config is not None

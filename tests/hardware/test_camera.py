@@ -17,11 +17,10 @@ import pytest
 cv2 = pytest.importorskip("cv2")
 
 from vfopt.errors import CommunicationError, ConfigError, UnknownNameError  # noqa: E402
-from vfopt.hardware.camera import (  # noqa: E402
+from vfopt.hardware.camera import CaptureCamera, FrameSource  # noqa: E402
+from vfopt.hardware.camera_calibration import (  # noqa: E402
     CameraCalibration,
-    CaptureCamera,
     CharucoBoardSpec,
-    FrameSource,
     calibrate_charuco,
     calibrate_from_images,
     load_camera_calibration,

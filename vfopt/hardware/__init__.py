@@ -7,7 +7,8 @@ The stack, bottom up (DESIGN.md, REFERENCE.md section 7):
 - dynamixel-sdk (the motors) and pyserial (the friction-servo microcontroller);
 - one module per device: :mod:`~vfopt.hardware.dynamixel` (the two XM430 finger motors on
   one bus), :mod:`~vfopt.hardware.friction` (the link to the friction servos),
-  :mod:`~vfopt.hardware.camera` (frame capture and camera calibration);
+  :mod:`~vfopt.hardware.camera` (frame capture) with
+  :mod:`~vfopt.hardware.camera_calibration` (intrinsics, their file, the ChArUco fit);
 - :mod:`~vfopt.hardware.protocol2` (Dynamixel Protocol 2.0 as pure functions, what the
   motor emulator speaks and the tests check);
 - :mod:`~vfopt.hardware.calibration` (finger angle <-> motor ticks) and

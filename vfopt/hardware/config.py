@@ -92,7 +92,7 @@ class HandConfig:
     camera_index
         OpenCV ``VideoCapture`` index, or a device path or URL.
     camera_file
-        The camera calibration file (:func:`vfopt.hardware.camera.load_camera_calibration`), or None.
+        The camera calibration file (:func:`vfopt.hardware.camera_calibration.load_camera_calibration`), or None.
     source
         The file this configuration was loaded from (None when built in code).
 
