@@ -51,6 +51,17 @@ def test_changing_the_held_finger_goes_through_high_high() -> None:
     assert command.left.drive is Drive.SQUEEZE
 
 
+def test_a_motion_begun_while_another_switch_is_under_way_calls_it_back_and_dwells() -> None:
+    """The hand still reports {low, high} but {high, high} was commanded (a swap interrupted)."""
+    progress = begin(Motion(Mode.SLIDE_LEFT, Finger.RIGHT, delta_rad=-0.1), HH)
+    command, progress = advance(progress, obs(0.0, LH), HAND, SETTINGS)
+    assert command.friction == LH and command.right.drive is Drive.HOLD and command.left.drive is Drive.HOLD
+    command, progress = advance(progress, obs(1 / 30, LH), HAND, SETTINGS)  # reported as commanded: dwell
+    assert command.right.drive is Drive.HOLD and progress.stage is Stage.FRICTION
+    command, progress = advance(progress, obs(1 / 30 + SETTINGS.switch_dwell_s, LH), HAND, SETTINGS)
+    assert progress.stage is Stage.MOVE and command.right.drive is Drive.POSITION and command.friction == LH
+
+
 def test_a_move_ends_at_its_target_or_when_the_driver_stops_short() -> None:
     motion = Motion(Mode.SLIDE_RIGHT, Finger.LEFT, target_rad=1.7)
     progress = begin(motion, HL)

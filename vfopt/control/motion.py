@@ -168,6 +168,9 @@ def advance(
     if progress.stage in (Stage.SEAT, Stage.FRICTION):
         wanted = motion.seat.friction if progress.stage is Stage.SEAT and motion.seat else motion.friction
         if obs.friction == wanted:
+            if progress.commanded != wanted:  # begun while a switch elsewhere was under way: call it back
+                progress = replace(progress, commanded=wanted)
+                return hold(wanted, capture), progress
             if progress.switched_s is None and progress.commanded != _first_commanded(progress):
                 progress = replace(progress, switched_s=obs.t_s)
             if progress.switched_s is not None and obs.t_s - progress.switched_s < settings.switch_dwell_s - 1e-9:
