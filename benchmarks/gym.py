@@ -15,7 +15,9 @@ same problem, faults, camera and seed (the same plant steps, the same frames ren
 timing only ``hand.step``. ``x hand`` = env time / hand time: what the motion layer, the
 perception (detection) and the observations add. One env step is one whole motion plus a
 measurement, many 1/30 s hand periods (``periods``), so steps/s is the hand's periods/s
-divided by that.
+divided by that. The ``period`` rows run ``vfopt/VFHandPeriod-v0`` (``period=True``), whose
+step is one control period (a new random action each period, episodes of 1,125 periods), with
+each period's frame rendered and measured in the camera rows.
 
 Wall time with ``time.perf_counter`` in this one process; the first line prints the load
 average, since other processes on the machine inflate single times.
@@ -43,10 +45,14 @@ from vfopt.envs.problems import RandomProblems  # noqa: E402
 from vfopt.problem import Problem  # noqa: E402
 from vfopt.sim import SimHand  # noqa: E402
 
-CONFIGS = (("mocap, no frame", "mocap", False), ("camera, no frame", "camera", False),
-           ("camera, frame", "camera", True))
+CONFIGS = (("mocap, no frame", "mocap", False, False), ("camera, no frame", "camera", False, False),
+           ("camera, frame", "camera", True, False), ("period, mocap", "mocap", False, True),
+           ("period, camera", "camera", False, True), ("period, frame", "camera", True, True))
+"""(label, perception, frame in the observation, one control period per step: vfopt/VFHandPeriod-v0)."""
 TARGETS = {False: 2000.0, True: 200.0}  # the issue's steps/s without and with the frame
 EPISODE_STEPS = 25
+EPISODE_PERIODS = 1125
+"""Episodes of the period env: 37.5 s of hand time, about the 25 action steps' (45 periods each)."""
 
 
 class RecordingHand(SimHand):
@@ -68,11 +74,13 @@ class RecordingHand(SimHand):
         return super().step(command, duration_s)
 
 
-def play(perception: str, frame: bool, steps: int, problems: RandomProblems, seed: int) -> dict[str, float]:
+def play(perception: str, frame: bool, period: bool, steps: int, problems: RandomProblems,
+         seed: int) -> dict[str, float]:
     """Random actions on the env; the env's step times, then the same commands on bare hands."""
     RecordingHand.episodes = []
     with mock.patch.object(hand_env, "SimHand", RecordingHand):
-        env = VFHandEnv(problems, perception=perception, frame=frame, max_steps=EPISODE_STEPS)
+        env = VFHandEnv(problems, perception=perception, frame=frame, period=period,
+                        max_steps=EPISODE_PERIODS if period else EPISODE_STEPS)
         env.action_space.seed(seed)
         env.reset(seed=seed)
         step_times, periods, resets = [], 0, 0
@@ -113,11 +121,12 @@ def main(argv: list[str] | None = None) -> int:
     problems = RandomProblems(count=args.problems, seed=args.seed)
     problems.problems()  # drawn once here, not timed
     print(f"vfopt/VFHand-v0, random actions, {args.problems} random problems, default faults, "
-          f"episodes of at most {EPISODE_STEPS} steps, {args.steps} steps per row\n")
+          f"episodes of at most {EPISODE_STEPS} steps ({EPISODE_PERIODS} for the period rows: "
+          f"vfopt/VFHandPeriod-v0, a new random action every period), {args.steps} steps per row\n")
     print(f"{'configuration':18} {'steps/s':>8} {'target':>7} {'median ms':>9} {'periods':>8} "
           f"{'env us/period':>13} {'hand us/period':>14} {'x hand':>7}")
-    for label, perception, frame in CONFIGS:
-        r = play(perception, frame, args.steps, problems, args.seed)
+    for label, perception, frame, period in CONFIGS:
+        r = play(perception, frame, period, args.steps, problems, args.seed)
         rate = r["steps"] / r["env_s"]
         env_us = r["env_s"] / r["periods"] * 1e6
         hand_us = r["hand_s"] / r["hand_periods"] * 1e6

@@ -7,9 +7,11 @@ vfopt/VFHand-v0           ``Discrete``: measure, the four slides by each step si
                           two rolls (:func:`vfopt.envs.actions.discrete_actions`)
 vfopt/VFHandContinuous-v0 ``Box([-1, 1]^2)``: the mode and the position finger's target relative
                           to its angle (:func:`vfopt.envs.actions.continuous_action`)
+vfopt/VFHandPeriod-v0     VFHand-v0's ``Discrete`` actions, one 1/30 s control period per step
+                          (``period=True``): the chosen action's motion advanced by one period
 ========================  ======================================================================
 
-Both take the keyword arguments of :class:`vfopt.envs.hand_env.VFHandEnv`::
+All take the keyword arguments of :class:`vfopt.envs.hand_env.VFHandEnv`::
 
     import gymnasium
     import vfopt.gym
@@ -31,10 +33,12 @@ from vfopt.envs.reward import RewardWeights
 
 DISCRETE_ID = "vfopt/VFHand-v0"
 CONTINUOUS_ID = "vfopt/VFHandContinuous-v0"
+PERIOD_ID = "vfopt/VFHandPeriod-v0"
 ENTRY_POINT = "vfopt.envs.hand_env:VFHandEnv"
 
-__all__ = ["CONTINUOUS_ID", "DISCRETE_ID", "ControllerPolicy", "RandomProblems", "RewardWeights", "VFHandEnv"]
+__all__ = ["CONTINUOUS_ID", "DISCRETE_ID", "PERIOD_ID", "ControllerPolicy", "RandomProblems", "RewardWeights",
+           "VFHandEnv"]
 
-for _id, _kwargs in ((DISCRETE_ID, {}), (CONTINUOUS_ID, {"continuous": True})):
+for _id, _kwargs in ((DISCRETE_ID, {}), (CONTINUOUS_ID, {"continuous": True}), (PERIOD_ID, {"period": True})):
     if _id not in registry:  # importing twice (or reloading) registers once
         register(id=_id, entry_point=ENTRY_POINT, kwargs=_kwargs)

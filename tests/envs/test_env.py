@@ -26,7 +26,7 @@ from vfopt.sim import Faults, SimHand  # noqa: E402
 ROOT = Path(__file__).resolve().parents[2]
 FIG5 = str(ROOT / "problems" / "fig5.toml")
 TASK2 = str(ROOT / "problems" / "table2_task2.toml")
-IDS = (vfopt.gym.DISCRETE_ID, vfopt.gym.CONTINUOUS_ID)
+IDS = (vfopt.gym.DISCRETE_ID, vfopt.gym.CONTINUOUS_ID, vfopt.gym.PERIOD_ID)
 
 
 def make(env_id: str = vfopt.gym.DISCRETE_ID, **kwargs: Any) -> Any:
@@ -139,6 +139,54 @@ def test_a_random_policy_never_raises_never_breaks_the_friction_rules_and_every_
     assert len(endings) >= steps // 25 and "fault" in endings  # random actions do run into limits
     assert len(RecordingHand.sent) > 20 * steps
     assert friction_rule_breaks(RecordingHand.sent) == []
+
+
+def test_one_period_steps_with_actions_changing_at_random_keep_the_friction_rules(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The period env begins a new motion whenever the action changes, mid-switch or mid-slide."""
+    monkeypatch.setattr("vfopt.envs.hand_env.SimHand", RecordingHand)
+    RecordingHand.sent = []
+    env = make(vfopt.gym.PERIOD_ID, problems=RandomProblems(count=5, seed=3), max_steps=600, faults="default")
+    rng = np.random.default_rng(11)
+    env.reset(seed=11)
+    endings: list[str] = []
+    action, left, finished_motions, steps = 0, 0, 0, 2400
+    for _ in range(steps):
+        if left == 0:  # a new action, held for 1 to 60 periods
+            action, left = int(rng.integers(env.action_space.n)), int(rng.integers(1, 61))
+        left -= 1
+        sent_before = len(RecordingHand.sent)
+        _, reward, terminated, truncated, info = env.step(action)
+        assert len(RecordingHand.sent) == sent_before + 1  # one control period a step
+        assert math.isfinite(reward)
+        finished_motions += info["motion_done"]
+        if terminated or truncated:
+            endings.append(info["status"])
+            env.reset()
+    assert endings and finished_motions > 0
+    assert friction_rule_breaks(RecordingHand.sent) == []
+
+
+def test_an_action_held_for_its_periods_ends_where_the_whole_action_step_ends() -> None:
+    whole = make(problems=FIG5, faults="none")
+    period = make(vfopt.gym.PERIOD_ID, problems=FIG5, faults="none")
+    slide = next(i for i, a in enumerate(whole.unwrapped.actions) if a.label == "right_slide_up 8 deg")
+    whole.reset(seed=2)
+    period.reset(seed=2)
+    after_whole, *_ = whole.step(slide)
+    periods, info = 0, {"motion_done": False}
+    while not info["motion_done"]:
+        after_period, _, terminated, truncated, info = period.step(slide)
+        periods += 1
+        assert not (terminated or truncated)
+    assert 10 < periods < 200
+    np.testing.assert_allclose(after_period["encoders"], after_whole["encoders"], atol=1e-4)
+    # the true object (the measurements differ: the noise draws, a frame's latency)
+    ends = [env.unwrapped.metrics() for env in (period, whole)]
+    assert ends[0].position_error_m == pytest.approx(ends[1].position_error_m, abs=1e-5)
+    assert ends[0].orientation_error_deg == pytest.approx(ends[1].orientation_error_deg, abs=0.01)
+    assert period.unwrapped.spec.max_episode_steps is None and period.unwrapped.max_steps == 4500
 
 
 def test_the_friction_rule_check_catches_a_direct_swap() -> None:

@@ -4,8 +4,10 @@ One step is one iteration of the paper's controllers (section V-A): one action
 (:mod:`vfopt.envs.actions`) executed to its end through the motion layer
 (:func:`vfopt.control.motion.advance`, once per 1/30 s control period, on
 :class:`~vfopt.sim.SimHand`), then a measurement from a frame exposed ``settle_s`` after
-the hand stopped (:mod:`vfopt.envs.perception`). docs/gym.md describes the spaces, the
-reward (:mod:`vfopt.envs.reward`) and the seeding.
+the hand stopped (:mod:`vfopt.envs.perception`). With ``period=True`` one step is one
+control period instead: the chosen action's motion advanced by one period (begun anew when
+the action changes or its motion has ended), then a measurement on that period's frame.
+docs/gym.md describes the spaces, the reward (:mod:`vfopt.envs.reward`) and the seeding.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from gymnasium import spaces
 
 from vfopt.backends import Command, Observation
 from vfopt.control.base import Feedback
-from vfopt.control.motion import MotionSettings, advance, begin, hold
+from vfopt.control.motion import MotionProgress, MotionSettings, advance, begin, hold
 from vfopt.envs.actions import (
     DEFAULT_STEP_SIZES_DEG,
     MAX_STEP_DEG,
@@ -42,6 +44,8 @@ from vfopt.sim import CameraSettings, Faults, SimHand
 
 CONTROL_PERIOD_S = RunOptions().period_s
 """The motion layer runs once per camera frame period, as in :func:`vfopt.execution.run`."""
+PERIOD_EPISODE_S = 150.0
+"""Hand time after which an episode of one-period steps is truncated by default (4,500 steps)."""
 MOTION_TIMEOUT_S = 30.0
 """A motion still under way after this much hand time is ended (none takes this long)."""
 DEFAULT_SETTLE_S = 0.25
@@ -79,8 +83,12 @@ class VFHandEnv(gymnasium.Env[dict[str, Any], Any]):
         The discrete slides' sizes, deg of the position finger, each in (0, 60].
     max_step_deg
         The continuous slides' largest size (deg, in (0, 60]).
+    period
+        False: one step is one whole action and a settled measurement; True: one step is
+        one 1/30 s control period of the chosen action's motion (:meth:`step`).
     max_steps
-        Steps after which an episode is truncated.
+        Steps after which an episode is truncated (default 150 actions, or with
+        ``period`` 4,500 periods: 150 s).
     reward
         :class:`~vfopt.envs.reward.RewardWeights`.
     settle_s
@@ -105,7 +113,8 @@ class VFHandEnv(gymnasium.Env[dict[str, Any], Any]):
         continuous: bool = False,
         step_sizes_deg: Sequence[float] = DEFAULT_STEP_SIZES_DEG,
         max_step_deg: float = 32.0,
-        max_steps: int = 150,
+        period: bool = False,
+        max_steps: int | None = None,
         reward: RewardWeights | None = None,
         settle_s: float = DEFAULT_SETTLE_S,
         camera: CameraSettings | None = None,
@@ -121,6 +130,9 @@ class VFHandEnv(gymnasium.Env[dict[str, Any], Any]):
                               key="perception")
         if frame and perception != "camera":
             raise ConfigError(f"expected perception 'camera' for frame=True, found {perception!r}", key="frame")
+        self.period = bool(period)
+        if max_steps is None:
+            max_steps = round(PERIOD_EPISODE_S / CONTROL_PERIOD_S) if self.period else 150
         if isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1:
             raise ConfigError(f"expected an integer max_steps >= 1, found {max_steps!r}", key="max_steps")
         if not (isinstance(settle_s, (int, float)) and math.isfinite(settle_s) and settle_s >= 0):
@@ -159,6 +171,8 @@ class VFHandEnv(gymnasium.Env[dict[str, Any], Any]):
         self._relative = np.zeros(3, dtype=np.float32)
         self._goal = ObjectPose(0.0, 0.0, 0.0)
         self._commanded = (Friction.HIGH, Friction.HIGH)
+        self._current: HandAction | None = None
+        self._progress: MotionProgress | None = None
         self._samples: list[RunSample] = []
         self._switches = SwitchCounter()
         self._distance = 0.0
@@ -201,6 +215,7 @@ class VFHandEnv(gymnasium.Env[dict[str, Any], Any]):
         self._seen = False
         self._relative = np.zeros(3, dtype=np.float32)
         self._frame = None
+        self._current, self._progress = None, None
         self.feedback = []
         obs = hand.reset(hand_seed)
         self.perception.reset(hand_seed, hand)
@@ -218,9 +233,12 @@ class VFHandEnv(gymnasium.Env[dict[str, Any], Any]):
         started = self._obs.t_s
         before = self._switches.switches
         self.feedback = []
-        obs = self._execute(chosen)
-        if obs.fault is None:
-            obs = self._measure(obs, ready_s=obs.t_s + self.settle_s)
+        if self.period:
+            obs = self._advance_one_period(chosen)
+        else:
+            obs = self._execute(chosen)
+            if obs.fault is None:
+                obs = self._measure(obs, ready_s=obs.t_s + self.settle_s)
         self._steps += 1
         truth = self._hand.true_pose()
         distance = self.weights.distance(truth, self._goal)
@@ -232,6 +250,8 @@ class VFHandEnv(gymnasium.Env[dict[str, Any], Any]):
         terminated = reached or fault
         truncated = not terminated and self._steps >= self.max_steps
         info: dict[str, Any] = {"t_s": obs.t_s, "action": chosen.label, "seen": self._seen}
+        if self.period:
+            info["motion_done"] = self._progress is None or self._progress.done
         if terminated or truncated:
             self._over = True
             status = "reached" if reached else "fault" if fault else "truncated"
@@ -298,6 +318,25 @@ class VFHandEnv(gymnasium.Env[dict[str, Any], Any]):
         self._commanded = progress.commanded
         return obs
 
+    def _advance_one_period(self, chosen: HandAction) -> Observation:
+        """One control period of ``chosen``'s motion (begun anew if the action changed or its
+        motion ended; measure holds), then a measurement on that period's frame."""
+        assert self._obs is not None and self.problem is not None
+        if chosen != self._current or self._progress is None or self._progress.done:
+            motion = chosen.motion()
+            self._progress = None if motion is None else begin(motion, self._commanded)
+            self._current = chosen
+        if self._progress is None:
+            command = hold(self._commanded, capture=True)
+        else:
+            command, self._progress = advance(self._progress, self._obs, self.problem.model.hand,
+                                              self.motion_settings, capture=True)
+            self._commanded = self._progress.commanded
+        obs = self._send(command)
+        if obs.fault is None:
+            self._perceive(obs)
+        return obs
+
     def _measure(self, obs: Observation, ready_s: float) -> Observation:
         """Hold until a frame exposed at ``ready_s`` or later is available, take it, detect."""
         settings = self.perception.settings
@@ -310,6 +349,11 @@ class VFHandEnv(gymnasium.Env[dict[str, Any], Any]):
                 break
         if obs.fault is not None:
             return obs
+        self._perceive(obs)
+        return obs
+
+    def _perceive(self, obs: Observation) -> None:
+        """Detect the object in ``obs``'s frame; the observation's pose relative to the goal."""
         seen_obs, marker = self.perception.measure(obs)
         self.feedback[-1] = Feedback(seen_obs, marker)
         self._frame = obs.frame
@@ -321,7 +365,6 @@ class VFHandEnv(gymnasium.Env[dict[str, Any], Any]):
                  math.remainder(pose.yaw_rad - self._goal.yaw_rad, 2.0 * math.pi)], dtype=np.float32,
             ), self._goal_low, self._goal_high)
             self._samples[-1] = replace(self._samples[-1], object_measured=pose)
-        return obs
 
     def _send(self, command: Command) -> Observation:
         assert self._hand is not None

@@ -152,7 +152,7 @@ def _raw(env: gymnasium.Env[Any, Any]) -> VFHandEnv:
     from vfopt.envs.hand_env import VFHandEnv
 
     raw = env.unwrapped
-    if not isinstance(raw, VFHandEnv) or raw.continuous:
+    if not isinstance(raw, VFHandEnv) or raw.continuous or raw.period:
         raise ConfigError(f"expected a discrete VFHandEnv (vfopt/VFHand-v0), found {type(raw).__name__}", key="env")
     return raw
 
