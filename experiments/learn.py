@@ -42,11 +42,15 @@ REPO = Path(__file__).resolve().parent.parent
 if str(REPO) not in sys.path:  # run as a script from anywhere, without installing
     sys.path.insert(0, str(REPO))
 
-from vfopt.envs.evaluate import Episode, run_episode, summarize  # noqa: E402
-from vfopt.envs.hand_env import VFHandEnv  # noqa: E402
-from vfopt.envs.policies import ControllerPolicy  # noqa: E402
-from vfopt.envs.problems import RandomProblems  # noqa: E402
 from vfopt.problem import Problem  # noqa: E402
+
+try:  # the gym extra; without it main() says so in one line (exit 2), as for the learn extra
+    from vfopt.envs.evaluate import Episode, run_episode, summarize
+    from vfopt.envs.hand_env import VFHandEnv
+    from vfopt.envs.policies import ControllerPolicy
+    from vfopt.envs.problems import RandomProblems
+except ImportError:
+    pass
 
 NORMALISED = ["encoders", "object_to_goal"]
 """The observation entries VecNormalize scales (the flags and the friction stay 0/1)."""
@@ -152,7 +156,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     from vfopt.commands.options import require_extra
 
-    require_extra("learn.py", (("stable_baselines3", "learn"), ("torch", "learn")))
+    require_extra("learn.py", (("gymnasium", "learn"), ("stable_baselines3", "learn"), ("torch", "learn")))
     began = time.perf_counter()
     train_set, evaluation = fresh_problems(args)
     print(f"PPO on vfopt/VFHand-v0: {args.timesteps} steps, {args.envs} envs, {len(train_set)} training problems "

@@ -5,4 +5,4 @@ cd "$(dirname "$0")/.."
 bash scripts/setup.sh dev
 .venv/bin/ruff check vfopt tests benchmarks experiments examples
 .venv/bin/mypy
-.venv/bin/pytest -q "$@"
+VFOPT_REQUIRE_PLUGIN=1 .venv/bin/pytest -q "$@"  # the example plugin setup.sh dev installs must be there

@@ -9,6 +9,7 @@ through :func:`vfopt.check_hand`.
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -25,8 +26,12 @@ FIG5 = str(ROOT / "problems" / "fig5.toml")
 
 try:
     import vfopt_example_plugin  # noqa: F401
-except ImportError:  # CI installs it (scripts/setup.sh dev): a missing plugin is a failure, not a skip
-    pytest.fail("the example plugin is not installed: pip install -e examples/plugin", pytrace=False)
+except ImportError:
+    # scripts/test.sh installs it (setup.sh dev) and sets VFOPT_REQUIRE_PLUGIN: there a missing plugin
+    # is a failure; elsewhere (the tests of an sdist, a venv without it) these tests skip.
+    if os.environ.get("VFOPT_REQUIRE_PLUGIN"):
+        pytest.fail("the example plugin is not installed: pip install -e examples/plugin", pytrace=False)
+    pytest.skip("the example plugin is not installed: pip install -e examples/plugin", allow_module_level=True)
 
 
 def run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
