@@ -81,7 +81,7 @@ def test_hw_jog_moves_one_finger_a_little(capsys: pytest.CaptureFixture[str]) ->
     moved = float(out.split("moved ")[1].split(" deg")[0])
     assert 1.0 < moved < 2.5
     code, _, err = run(capsys, "hw", "jog", "--emulated", "--finger", "left", "--deg", "30")
-    assert code == 2 and "expected a jog of 0 to 10 deg" in err and err.count("\n") == 1
+    assert code == 2 and "--deg: expected a number >= -10 deg and <= 10 deg, found '30'" in err and err.count("\n") == 1
 
 
 @pytest.mark.skipif(vision_available() is not None, reason=str(vision_available()))

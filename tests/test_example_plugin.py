@@ -69,7 +69,7 @@ def test_solvers_lists_it_with_its_distribution(capsys: pytest.CaptureFixture[st
     line = next(line for line in out.splitlines() if line.startswith("bfs "))
     assert "[from vfopt-example-plugin]" in line
     code, out, _ = run(capsys, "solvers", "--json")
-    rows = {row["name"]: row for row in json.loads(out)}
+    rows = {row["name"]: row for row in json.loads(out)["solvers"]}  # vfopt.solvers/1
     assert rows["bfs"]["distribution"] == "vfopt-example-plugin" and rows["astar"]["distribution"] == "vfopt"
     assert [p["name"] for p in rows["bfs"]["params"]] == ["step_cm", "gamma_rotate_cm"]
 
@@ -112,9 +112,8 @@ def test_run_on_its_backend_reaches_the_goal(capsys: pytest.CaptureFixture[str],
 
 
 def test_run_help_lists_its_backend_with_its_option(capsys: pytest.CaptureFixture[str]) -> None:
-    with pytest.raises(SystemExit) as exc:
-        main(["run", "--help"])
+    code = main(["run", "--help"])  # main returns the exit code of -h (0), as of every usage error
     out = capsys.readouterr().out
-    assert exc.value.code == 0
+    assert code == 0
     assert "[vfopt-example-plugin]" in next(line for line in out.splitlines() if line.startswith("  traced-sim "))
     assert "option trace: the JSON-lines file to write (required)" in out

@@ -12,7 +12,7 @@ from __future__ import annotations
 import difflib
 from collections.abc import Iterable
 
-CUTOFF = 0.75
+CUTOFF = 0.65
 
 
 def closest(name: str, candidates: Iterable[str]) -> str | None:
