@@ -10,18 +10,11 @@ from standin_perception import no_render, truth
 
 from vfopt.backends import Command, Finger, Observation
 from vfopt.control.base import ControlOutput, Feedback, Verdict
-from vfopt.control.ibvs import (
-    Ibvs,
-    IbvsParams,
-    Measurement,
-    Phase,
-    ServoCore,
-    ServoState,
-    Target,
-    route_motion,
-    staging_states,
-)
-from vfopt.control.motion import Motion
+from vfopt.control.ibvs import Ibvs, IbvsParams
+from vfopt.control.motion import Motion, Origin
+from vfopt.control.orientation import RollStaging, staging_states
+from vfopt.control.recovery import route_motion
+from vfopt.control.servo_state import Measurement, Phase, ServoState, Target
 from vfopt.control.slides import quarter_turns_from, select_slide, velocity_reference
 from vfopt.errors import ConfigError
 from vfopt.execution import RunStatus, run
@@ -204,16 +197,16 @@ def test_verdicts_say_whether_they_end_the_run() -> None:
 def _roll_starts(monkeypatch: pytest.MonkeyPatch) -> list[tuple[float, float]]:
     """Record, for every roll the servo commands, its distance to the extreme staging pose and the time."""
     starts: list[tuple[float, float]] = []
-    original = ServoCore.roll_motion
+    original = RollStaging.roll_motion
 
-    def recording(self: ServoCore, m: Measurement, ccw: bool) -> Motion:
+    def recording(self: RollStaging, m: Measurement, ccw: bool) -> Motion:
         extreme = self.staging(m, ccw)
         assert extreme is not None
-        here = self.pose_on(extreme, m.seat)
+        here = self.model.configuration(extreme, m.seat).object if self.model.is_feasible(extreme, m.seat) else None
         starts.append((math.inf if here is None else m.pose.distance_to(here), m.t_s))
         return original(self, m, ccw)
 
-    monkeypatch.setattr(ServoCore, "roll_motion", recording)
+    monkeypatch.setattr(RollStaging, "roll_motion", recording)
     return starts
 
 
@@ -253,20 +246,20 @@ def test_a_goal_near_the_joint_limits_is_reached_by_a_route(path: str, case: int
     past the dead end the servo follows the safe order of slides (route_motion) to the goal."""
     no_render(monkeypatch)
     problem = load_problems(path)[case]
-    labels: list[str] = []
+    origins: list[Origin] = []
     original = Ibvs.step
 
     def recording(self: Ibvs, state: ServoState, feedback: Feedback) -> ControlOutput[ServoState]:
         out = original(self, state, feedback)
         if out.state.progress is not None and out.state.progress is not state.progress:
-            labels.append(out.state.progress.motion.label)
+            origins.append(out.state.progress.motion.origin)
         return out
 
     monkeypatch.setattr(Ibvs, "step", recording)
     hand = SimHand(problem, Faults(), CameraSettings())
     result = run(Ibvs.for_problem(problem), hand, problem, seed=101 + case, perceive=truth(hand))
     assert result.status is RunStatus.REACHED, result.message
-    assert any(label.endswith("-route") for label in labels)
+    assert Origin.ROUTE in origins
 
 
 def test_no_route_to_a_state_with_another_label() -> None:
@@ -278,7 +271,7 @@ def test_no_route_to_a_state_with_another_label() -> None:
     assert route_motion(core, m, other_label) is None
     same_label = Target(FingerState(0.10, 0.11, 0), None, 0.001)
     move = route_motion(core, m, same_label)
-    assert move is not None and move.label.endswith("-route")
+    assert move is not None and move.origin is Origin.ROUTE and move.label.endswith("-route")
 
 
 def test_when_the_extreme_position_is_out_of_reach_the_servo_rolls_where_it_fits(

@@ -5,6 +5,12 @@
 - :mod:`~vfopt.control.segments`: a plan or a trajectory as runs of one action;
 - :mod:`~vfopt.control.feedforward`: open-loop execution of a plan or trajectory;
 - :mod:`~vfopt.control.slides`: the slides the believed model offers at a measured state, and the choice of one;
+- the visual servo: :mod:`~vfopt.control.servo` (the loop and the narrow interface the servo
+  controllers share), :mod:`~vfopt.control.servo_params`, :mod:`~vfopt.control.servo_state`
+  (targets, measurements, the :class:`~vfopt.control.servo_state.Decision`),
+  :mod:`~vfopt.control.servo_core` (measuring, sizing slides), :mod:`~vfopt.control.law`
+  (the position law), :mod:`~vfopt.control.orientation` (where to roll),
+  :mod:`~vfopt.control.recovery` (routes and escapes out of dead ends);
 - :mod:`~vfopt.control.ibvs`: image-based visual servoing, v_ref = -lambda L^+ e;
 - :mod:`~vfopt.control.hybrid`: the plan's intermediate goals fed to IBVS.
 

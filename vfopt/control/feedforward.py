@@ -79,7 +79,7 @@ class Feedforward:
         if self.segments and self.goal_seat is not None:
             last = self.segments[-1]
             if last.seat is not self.goal_seat:  # a roll ends flush on the pad it started on
-                motions.append(Motion(self.goal_seat, None, label="reseat"))
+                motions.append(Motion(self.goal_seat, None))
         return tuple(motions)
 
     def motion(self, segment: Segment) -> Motion:
@@ -87,12 +87,12 @@ class Feedforward:
         end = segment.driver_angle(segment.end)
         if segment.is_roll:
             target = end + opening_sign(driver) * self.roll_margin_rad
-            return Motion(segment.mode, driver, target_rad=target, seat=segment.seat, label=segment.action.value)
+            return Motion(segment.mode, driver, target_rad=target, seat=segment.seat, action=segment.action)
         if segment.via:
             column = 1 if driver.value == "left" else 2
             via = tuple((p[0], p[column]) for p in segment.via)
-            return Motion(segment.mode, driver, via=via, label=segment.action.value)
-        return Motion(segment.mode, driver, target_rad=end, label=segment.action.value)
+            return Motion(segment.mode, driver, via=via, action=segment.action)
+        return Motion(segment.mode, driver, target_rad=end, action=segment.action)
 
     def start(self, feedback: Feedback) -> FeedforwardState:
         return FeedforwardState(0, None, feedback.observation.friction)

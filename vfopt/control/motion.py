@@ -91,6 +91,14 @@ class Stage(enum.Enum):
     DONE = "done"
 
 
+class Origin(enum.Enum):
+    """Why a controller made a motion: what counts of a run's moves come from."""
+
+    LAW = "law"  # the servo law's own choice (or a plan's segment)
+    ROUTE = "route"  # a safe order of slides out of a dead end (:mod:`vfopt.control.recovery`)
+    ESCAPE = "escape"  # along the current chain to where the other one is safe (:mod:`vfopt.control.recovery`)
+
+
 @dataclass(frozen=True, slots=True)
 class Motion:
     """One primitive: friction of ``mode``, then ``driver`` to a target with the other finger squeezing.
@@ -100,6 +108,7 @@ class Motion:
     profile ``via`` of (seconds from the move's start, absolute angle). ``driver`` None
     only switches the friction (a re-seat). ``seat`` (rolls) first switches to that
     sliding mode so that the object sits flush on the pad the roll starts from.
+    ``action`` is the action the motion makes (None: a re-seat), ``origin`` why.
     """
 
     mode: Mode
@@ -108,11 +117,22 @@ class Motion:
     delta_rad: float = math.nan
     via: tuple[tuple[float, float], ...] = ()
     seat: Mode | None = None
-    label: str = ""
+    action: Action | None = None
+    origin: Origin = Origin.LAW
 
     @property
     def friction(self) -> tuple[Friction, Friction]:
         return self.mode.friction
+
+    @property
+    def is_roll(self) -> bool:
+        return self.action is not None and self.action.is_rotation
+
+    @property
+    def label(self) -> str:
+        """For people: the action's name (``reseat`` for none), and the origin unless the law's."""
+        name = "reseat" if self.action is None else self.action.value
+        return name if self.origin is Origin.LAW else f"{name}-{self.origin.value}"
 
 
 @dataclass(frozen=True, slots=True)

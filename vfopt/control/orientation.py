@@ -1,0 +1,244 @@
+"""The orientation strategy: where the servo rolls to fix a label error (paper section V-A).
+
+"First move the system towards an extreme position (the leftmost for an anti-clockwise
+rotation, the rightmost for a clockwise one), then rotate." :class:`RollStaging` knows
+where rolls fit in the believed model (the states deep inside its roll-feasible region,
+computed once) and makes a roll's motion; :func:`orientation_step` picks the roll's
+direction for a label error and either rolls, where ``IbvsParams.roll_at`` lets it start,
+or makes one move toward where it should (a slide toward the staging state, through the
+same slide selection as the position law).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from vfopt.backends import Finger
+from vfopt.control.base import Verdict
+from vfopt.control.motion import Motion, driver_of, opening_sign, roll_seat
+from vfopt.control.recovery import dead_end, escape_motion
+from vfopt.control.servo_core import ServoCore
+from vfopt.control.servo_params import IbvsParams
+from vfopt.control.servo_state import (
+    Decision,
+    Measurement,
+    ServoState,
+    Target,
+    expect,
+    stall_decision,
+    stalled,
+    track_progress,
+)
+from vfopt.control.slides import slides_reach
+from vfopt.model import Action, FingerState, KinematicModel, Mode, kinematics
+from vfopt.model.roll import roll_feasible
+
+STAGING_STEP_M = 0.002
+"""Grid step of the precomputed roll-staging states."""
+
+
+@dataclass(frozen=True, slots=True)
+class RollStaging:
+    """Where rolls fit in the believed ``model``, and the roll's motion.
+
+    ``grids`` holds, per (ccw, label parity), the states deep inside the believed
+    roll-feasible region (:func:`staging_states`, twice ``params.roll_clearance_m``
+    deep) that slides can reach (1 mm inside the travel), computed once here.
+    """
+
+    model: KinematicModel
+    params: IbvsParams
+    grids: dict[tuple[bool, int], np.ndarray] = field(init=False, repr=False)
+    _memo: dict[tuple[object, ...], FingerState | None] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        clearance = 2.0 * self.params.roll_clearance_m
+        hand = self.model.hand
+        grids = {}
+        for ccw in (True, False):
+            for parity in (0, 1):
+                grid = staging_states(self.model, ccw, parity, clearance, STAGING_STEP_M)
+                grids[(ccw, parity)] = grid[np.all(slides_reach(hand, grid), axis=1)]
+        object.__setattr__(self, "grids", grids)
+        object.__setattr__(self, "_memo", {})
+
+    def _remember(self, key: tuple[object, ...], value: FingerState | None) -> None:
+        if len(self._memo) > 4096:
+            self._memo.clear()
+        self._memo[key] = value
+
+    def roll_ready(self, m: Measurement, ccw: bool) -> bool:
+        """Whether the believed model lets the roll start here, with the clearance around."""
+        return m.estimate is not None and self.roll_robust(m.estimate, ccw)
+
+    def roll_motion(self, m: Measurement, ccw: bool) -> Motion:
+        """The roll: its driver opened past the believed end angle, relative to where it is now."""
+        seat = roll_seat(ccw)
+        assert m.estimate is not None
+        # roll_robust judged the estimate clipped into the finger travel (a measured state can
+        # lie a little beyond it); plan the roll from that same clipped state.
+        hand = self.model.hand
+        estimate = replace(
+            m.estimate,
+            d_left_m=min(max(m.estimate.d_left_m, hand.travel_min_m), hand.travel_max_m),
+            d_right_m=min(max(m.estimate.d_right_m, hand.travel_min_m), hand.travel_max_m),
+        )
+        action = Action.ROTATE_CCW if ccw else Action.ROTATE_CW
+        driver = driver_of(action)
+        start = self.model.configuration(estimate, seat)
+        end = self.model.roll_path(estimate, ccw)[-1]
+        begin_rad = start.theta_left_rad if driver is Finger.LEFT else start.theta_right_rad
+        end_rad = end.theta_left_rad if driver is Finger.LEFT else end.theta_right_rad
+        delta = end_rad - begin_rad + opening_sign(driver) * self.params.roll_margin_rad
+        return Motion(Mode.ROTATE, driver, delta_rad=delta, seat=seat, action=action)
+
+    def staging(self, m: Measurement, ccw: bool) -> FingerState | None:
+        """Where IBVS stages a roll: the paper's extreme position (section V-A).
+
+        "First move the system towards an extreme position (the leftmost for an
+        anti-clockwise rotation, the rightmost for a clockwise one), then rotate": the
+        leftmost (for CCW, in the gripper frame) or rightmost (CW) object position among
+        the states deep inside the believed roll-feasible region (see
+        :func:`staging_states`). With ``IbvsParams.roll_at`` = ``"nearest"`` it is the
+        nearest such state instead.
+        """
+        if m.estimate is None:
+            return None
+        state = replace(m.estimate, quarter_turns=m.quarter_turns)
+        if self.params.roll_at == "nearest":
+            return self.staging_near(state, ccw)
+        key = ("extreme", ccw, state.quarter_turns % 4)
+        if key not in self._memo:
+            grid = self.grids[(ccw, state.quarter_turns % 2)]
+            found = None
+            if len(grid):
+                seat = roll_seat(ccw)
+                sol = kinematics.chain(self.model.hand, self.model.obj, seat, grid[:, 0], grid[:, 1],
+                                       state.quarter_turns)
+                i = int(np.argmin(sol.x) if ccw else np.argmax(sol.x))
+                found = FingerState(float(grid[i, 0]), float(grid[i, 1]), state.quarter_turns)
+            self._remember(key, found)
+        return self._memo[key]
+
+    def staging_near(self, state: FingerState, ccw: bool) -> FingerState | None:
+        """The staging state (see :meth:`staging`) nearest to ``state`` in |dd_L| + |dd_R|."""
+        grid = self.grids[(ccw, state.quarter_turns % 2)]
+        if len(grid) == 0:
+            return None
+        cost = np.abs(grid[:, 0] - state.d_left_m) + np.abs(grid[:, 1] - state.d_right_m)
+        best = grid[int(np.argmin(cost))]
+        return FingerState(float(best[0]), float(best[1]), state.quarter_turns)
+
+    def robust_roll_start(self, state: FingerState, ccw: bool) -> FingerState | None:
+        """``state`` if a roll starts robustly there (:meth:`roll_robust`) and slides can take the
+        object there, else the nearest staging state.
+
+        Memoised: hybrid asks it for the plan's roll start at every step of the approach.
+        """
+        key = ("robust start", state, ccw)
+        if key not in self._memo:
+            d = np.array([state.d_left_m, state.d_right_m])
+            robust = bool(np.all(slides_reach(self.model.hand, d))) and self.roll_robust(state, ccw)
+            self._remember(key, state if robust else self.staging_near(state, ccw))
+        return self._memo[key]
+
+    def roll_robust(self, state: FingerState, ccw: bool) -> bool:
+        """Whether the believed model lets a roll start at ``state`` and within the clearance around it.
+
+        The clearance is checked only within the finger travel (no state beyond it is ever a start).
+        """
+        c = self.params.roll_clearance_m
+        hand = self.model.hand
+        dl = np.clip(state.d_left_m + np.array([0.0, c, -c, 0.0, 0.0]), hand.travel_min_m, hand.travel_max_m)
+        dr = np.clip(state.d_right_m + np.array([0.0, 0.0, 0.0, c, -c]), hand.travel_min_m, hand.travel_max_m)
+        return bool(np.all(roll_feasible(hand, self.model.obj, ccw, dl, dr, state.quarter_turns)))
+
+
+
+def staging_states(model: KinematicModel, ccw: bool, quarter_turns: int, clearance_m: float,
+                   step_m: float = 0.001) -> np.ndarray:
+    """(n, 2) finger states (d_L, d_R) on a grid where a roll is feasible also ``clearance_m`` around."""
+    hand = model.hand
+    d = np.arange(hand.travel_min_m, hand.travel_max_m + 1e-9, step_m)
+    grid_l, grid_r = np.meshgrid(d, d, indexing="ij")
+    ok = roll_feasible(hand, model.obj, ccw, grid_l, grid_r, quarter_turns)
+    seat = roll_seat(ccw)
+    sol = kinematics.chain(hand, model.obj, seat, grid_l, grid_r, quarter_turns)
+    ok &= kinematics.feasible(hand, sol, grid_l, grid_r)
+    r = max(1, math.ceil(clearance_m / step_m - 1e-9))
+    eroded = ok.copy()
+    for shift in range(1, r + 1):
+        for axis in (0, 1):
+            for sign in (1, -1):
+                moved = np.roll(ok, sign * shift, axis=axis)
+                edge = [slice(None), slice(None)]
+                edge[axis] = slice(0, shift) if sign > 0 else slice(-shift, None)
+                moved[tuple(edge)] = False
+                eroded &= moved
+    idx = np.argwhere(eroded)
+    return np.stack([d[idx[:, 0]], d[idx[:, 1]]], axis=-1) if len(idx) else np.zeros((0, 2))
+
+
+def orientation_step(core: ServoCore, rolls: RollStaging, state: ServoState, m: Measurement, k_error: int) -> Decision:
+    """Fix a label error: toward the extreme position where the roll fits, then roll (section V-A)."""
+    p = core.params
+    if k_error == 2:
+        distances = {}
+        for ccw in (True, False):
+            staging = rolls.staging(m, ccw)
+            if staging is not None and m.estimate is not None:
+                distances[ccw] = abs(staging.d_left_m - m.estimate.d_left_m) + abs(
+                    staging.d_right_m - m.estimate.d_right_m)
+        ccw = min(distances, key=distances.__getitem__) if distances else True
+    else:
+        ccw = k_error == 1
+    if state.last_k == m.quarter_turns and state.rolled_last:
+        state = replace(state, roll_attempts=state.roll_attempts + 1)
+        if state.roll_attempts >= p.max_roll_attempts:
+            return Decision.end(Verdict.NOT_REACHED, state, f"{state.roll_attempts} rolls did not change the label")
+    return _toward_roll(core, rolls, replace(state, last_k=m.quarter_turns), m, ccw)
+
+
+def _toward_roll(core: ServoCore, rolls: RollStaging, state: ServoState, m: Measurement, ccw: bool) -> Decision:
+    """Roll if it may start here (by ``roll_at``), else one move toward where it should."""
+    p = core.params
+    abandoned = state.extreme_abandoned == (ccw, m.quarter_turns)
+    staging = rolls.staging(m, ccw)
+    if abandoned and m.estimate is not None:
+        staging = rolls.staging_near(replace(m.estimate, quarter_turns=m.quarter_turns), ccw)
+    if staging is None:
+        if rolls.roll_ready(m, ccw):
+            return Decision.move(replace(state, rolls=state.rolls + 1), rolls.roll_motion(m, ccw))
+        return Decision.end(Verdict.NOT_REACHED, state,
+                            f"no state where a {'ccw' if ccw else 'cw'} roll fits at label {m.quarter_turns}")
+    target = Target(staging, None, p.roll_clearance_m, f"{'ccw' if ccw else 'cw'} roll's staging position")
+    here = core.target_pose(target, m.seat)
+    error = math.inf if here is None else m.pose.distance_to(here)
+    state = track_progress(state, ("staging", ccw, m.quarter_turns, abandoned), error, p)
+    # the paper rolls at the extreme position; "first-fit" and "nearest" as soon as the roll fits
+    arrived = p.roll_at != "extreme" or abandoned or error <= p.extreme_tolerance_m
+    if (arrived or stalled(state, p)) and rolls.roll_ready(m, ccw):
+        return Decision.move(replace(state, rolls=state.rolls + 1), rolls.roll_motion(m, ccw))
+    if stalled(state, p):
+        if p.roll_at == "extreme" and not abandoned:
+            # the extreme position is out of reach from here (the approach stalled where the
+            # roll does not fit): roll at the nearest place where it fits instead
+            return _toward_roll(core, rolls, replace(state, extreme_abandoned=(ccw, m.quarter_turns)), m, ccw)
+        return stall_decision(state, error, target.label)
+    choice = None
+    if state.next_mode is not None:
+        choice = core.slide_toward(m, replace(target, modes=(state.next_mode,)), jump_bias=state.jump_bias)
+    state = replace(state, next_mode=None)
+    if choice is None:
+        choice = core.slide_toward(m, target, jump_bias=state.jump_bias)
+    if dead_end(core, m, choice, state.jump_bias):
+        escape = escape_motion(core, m)
+        if escape is not None:
+            other = Mode.SLIDE_LEFT if m.seat is Mode.SLIDE_RIGHT else Mode.SLIDE_RIGHT
+            return Decision.move(replace(state, prediction=None, next_mode=other), escape)
+    if choice is None:
+        return Decision.end(Verdict.STALLED, state, f"no slide moves the object toward the {target.label}")
+    return Decision.move(expect(state, m, choice), core.slide_motion(choice))

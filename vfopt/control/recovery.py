@@ -1,0 +1,169 @@
+"""Recovery routes: what the servo does where the greedy law is at a dead end.
+
+The law (:mod:`vfopt.control.law`) picks the slide that best follows v_ref here and now.
+Near the joint limits that can lead nowhere: re-seating onto the other chain would risk a
+joint limit (:func:`vfopt.control.slides.chains_at`), and the seat's chain alone does not
+reach the target. :func:`dead_end` tells that case; :func:`route_motion` then follows the
+shortest order of at most three slides in which every re-seat is safe, and
+:func:`escape_motion` moves along the current chain to where the other one is safe. Neither
+is the paper's (``IbvsParams.servo = "paper"`` turns them off); on Table II they are a
+quarter of IBVS's moves.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from vfopt.backends import Finger
+from vfopt.control.motion import Motion, Origin, driver_of, slide_action
+from vfopt.control.servo_core import ServoCore
+from vfopt.control.servo_state import Measurement, Target
+from vfopt.control.slides import (
+    JOINT_EDGE_RAD,
+    JOINT_MARGIN_RAD,
+    TRAVEL_MARGIN_M,
+    SlideChoice,
+    chains_at,
+    inside_limits,
+    reseat_safe,
+    sliding_d,
+    with_sliding_d,
+)
+from vfopt.model import SLIDING_MODES, Mode, kinematics
+from vfopt.model.kinematics import ChainArrays
+
+ESCAPE_STEP_M = 0.001
+ESCAPE_RANGE_M = 0.04
+ESCAPE_RESIDUAL = 0.5
+"""Escape when the best slide leaves more than this fraction of v_ref for a chain out of reach."""
+
+
+def escape_motion(core: ServoCore, m: Measurement) -> Motion | None:
+    """A slide along the seat's chain to the nearest state where the other chain can be used.
+
+    Where re-seating onto the other chain would take a finger too close to its joint
+    limit (:func:`chains_at`), the slides of the seat's chain alone may not reach the
+    target: the servo is at a dead end, which a local law cannot see. This moves the
+    object along its chain (only its sliding contact changes) to the nearest state,
+    within 4 cm, where the re-seat is safe by the same rule, predicting the fingers there
+    as the encoders plus the believed change since here.
+    """
+    estimate = m.estimate
+    if estimate is None:
+        return None
+    model, hand = core.model, core.model.hand
+    seat = m.seat
+    other = Mode.SLIDE_LEFT if seat is Mode.SLIDE_RIGHT else Mode.SLIDE_RIGHT
+    here = model.chain(estimate, seat)
+    steps = np.arange(ESCAPE_STEP_M, ESCAPE_RANGE_M + 1e-12, ESCAPE_STEP_M)
+    deltas = np.ravel(np.column_stack([steps, -steps]))  # nearest first
+    d = sliding_d(estimate, seat) + deltas
+    fixed = np.full_like(d, estimate.d_left_m if seat is Mode.SLIDE_RIGHT else estimate.d_right_m)
+    dl, dr = (fixed, d) if seat is Mode.SLIDE_RIGHT else (d, fixed)
+    k = estimate.quarter_turns
+    on_seat = kinematics.chain(hand, model.obj, seat, dl, dr, k)
+    on_other = kinematics.chain(hand, model.obj, other, dl, dr, k)
+    offset = (m.theta_left_rad - float(here.theta_left), m.theta_right_rad - float(here.theta_right))
+    ok = (kinematics.feasible(hand, on_seat, dl, dr) & kinematics.feasible(hand, on_other, dl, dr)
+          & reseat_safe(hand, on_seat.theta_left, on_seat.theta_right, on_other.theta_left, on_other.theta_right,
+                        offset))
+    hits = np.flatnonzero(ok)
+    if len(hits) == 0:
+        return None
+    i = int(hits[0])
+    action = slide_action(seat, float(deltas[i]))
+    driver = driver_of(action)
+    begin_rad = float(here.theta_left if driver is Finger.LEFT else here.theta_right)
+    end_rad = float(on_seat.theta_left[i] if driver is Finger.LEFT else on_seat.theta_right[i])
+    return Motion(seat, driver, delta_rad=end_rad - begin_rad, action=action, origin=Origin.ESCAPE)
+
+
+ROUTE_RANGE_M = 0.04
+"""How far along the first chain a route may go before its middle slide (see :func:`route_motion`)."""
+
+
+def route_motion(core: ServoCore, m: Measurement, target: Target) -> Motion | None:
+    """The first move of the shortest safe route to ``target``'s finger state, in at most three slides.
+
+    Where the greedy law is at a dead end near the joint limits, the order of the slides
+    decides whether the target can be reached at all: every re-seat on the way must pass
+    the rule of :func:`chains_at`. A route ends on chain c (the target's, or either): along
+    c to some r, along the other chain o to the target's o-coordinate, then along c to the
+    target's c-coordinate. Over both c and every r within :data:`ROUTE_RANGE_M` (1 mm
+    apart; only r = here when the object sits on o), this keeps the routes whose states
+    are feasible, whose fingers stay inside their joint limits and whose two re-seats are
+    safe (the fingers predicted as the encoders plus the believed change since here),
+    and takes the one with the least finger travel. Planned again at every decision
+    (receding horizon), so its later moves start from where the object really went.
+    None when no route passes, or the target's state has another label.
+    """
+    estimate, goal = m.estimate, target.state
+    if estimate is None or goal.quarter_turns % 4 != estimate.quarter_turns % 4:
+        return None
+    model, hand, seat = core.model, core.model.hand, m.seat
+    k = estimate.quarter_turns
+    here = model.chain(estimate, seat)
+    offset = (m.theta_left_rad - float(here.theta_left), m.theta_right_rad - float(here.theta_right))
+    low, high = hand.travel_min_m + TRAVEL_MARGIN_M, hand.travel_max_m - TRAVEL_MARGIN_M
+
+    def solve(mode: Mode, dl: np.ndarray, dr: np.ndarray, margin: np.ndarray) -> tuple[ChainArrays, np.ndarray]:
+        """The believed chain, and where it is feasible with the fingers (predicted) inside their limits."""
+        sol = kinematics.chain(hand, model.obj, mode, dl, dr, k)
+        ok = kinematics.feasible(hand, sol, dl, dr) & inside_limits(
+            hand, sol.theta_left + offset[0], sol.theta_right + offset[1], margin, margin)
+        return sol, ok
+
+    def reseat_ok(frm: ChainArrays, to: ChainArrays, at: slice) -> np.ndarray:
+        """Where re-seating from chain ``frm`` onto ``to`` is safe, at the states ``at`` of both."""
+        return reseat_safe(hand, frm.theta_left[at], frm.theta_right[at], to.theta_left[at], to.theta_right[at],
+                           offset)
+
+    best: tuple[float, Motion] | None = None
+    for last in (target.chain,) if target.chain in SLIDING_MODES else SLIDING_MODES:
+        other = Mode.SLIDE_LEFT if last is Mode.SLIDE_RIGHT else Mode.SLIDE_RIGHT
+        e_c, e_o = sliding_d(estimate, last), sliding_d(estimate, other)
+        g_c, g_o = sliding_d(goal, last), sliding_d(goal, other)
+        if seat is last:
+            steps = np.arange(-ROUTE_RANGE_M, ROUTE_RANGE_M + 1e-12, 0.001)
+            r = np.clip(np.concatenate([[0.0], steps]) + e_c, low, high)
+        else:
+            r = np.array([e_c])
+        n = len(r)
+        # the states where the route turns, (e_o, r) -> (g_o, r) -> (g_o, g_c), each chain in one call:
+        # [0, n) at (g_o, r), [n, 2n) at (e_o, r), and (on the last chain) the goal itself at 2n
+        o_coord = np.concatenate([np.full(n, g_o), np.full(n, e_o), [g_o]])
+        c_coord = np.concatenate([r, r, [g_c]])
+        dl, dr = (o_coord, c_coord) if other is Mode.SLIDE_LEFT else (c_coord, o_coord)
+        margin = np.full(2 * n + 1, JOINT_MARGIN_RAD)
+        margin[-1] = JOINT_EDGE_RAD  # the last slide ends on the goal (see slide_to)
+        on_last, ok_last = solve(last, dl, dr, margin)
+        on_other, ok_other = solve(other, dl[:-1], dr[:-1], margin[:-1])
+        turn2, turn1 = slice(0, n), slice(n, 2 * n)
+        ok = ok_other[turn2] & ok_last[turn2] & ok_last[-1] & reseat_ok(on_other, on_last, turn2)
+        if seat is last:  # first along the seat to r, then onto the other chain there
+            ok &= ok_last[turn1] & ok_other[turn1] & reseat_ok(on_last, on_other, turn1)
+        hits = np.flatnonzero(ok)
+        if len(hits) == 0:
+            continue
+        travel = np.abs(r - e_c) + abs(g_o - e_o) + np.abs(g_c - r)
+        i = int(hits[np.argmin(travel[hits])])
+        min_step = core.params.min_step_m
+        if seat is last and abs(float(r[i]) - e_c) >= min_step:
+            move = core.slide_to(m, with_sliding_d(estimate, last, float(r[i])), last)
+        elif abs(g_o - e_o) >= min_step:
+            move = core.slide_to(m, goal, other, goal=True)  # the goal's coordinate, final from here
+        else:
+            move = core.slide_to(m, goal, last, goal=True)
+        if move is not None and (best is None or float(travel[i]) < best[0]):
+            best = (float(travel[i]), replace(move[0], origin=Origin.ROUTE))
+    return None if best is None else best[1]
+
+
+def dead_end(core: ServoCore, m: Measurement, choice: SlideChoice | None, jump_bias: tuple[float, float]) -> bool:
+    """The best slide stays on the seat's chain, leaving much undone for a chain out of reach."""
+    if m.estimate is None or (choice is not None and (choice.mode is not m.seat or choice.residual <= ESCAPE_RESIDUAL)):
+        return False
+    chains = chains_at(core.model, m.estimate, m.seat, (m.theta_left_rad, m.theta_right_rad), jump_bias)
+    return any(not c.reachable for c in chains.values())

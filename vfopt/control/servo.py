@@ -1,0 +1,219 @@
+"""The visual servo as one narrow interface: what IBVS, hybrid and replan are built on.
+
+:class:`Servo` is the loop of paper section V-A and the moves a controller may ask of it.
+A controller built on it is a ``decide(state, measurement) -> Decision`` function: the
+servo runs the motion under way, waits for a frame exposed after it settled, measures the
+marker (:meth:`Servo.poll`), and makes the motion the controller decided
+(:meth:`Servo.act`); :meth:`Servo.tick` is the three in one. What ``decide`` may ask:
+
+- :meth:`Servo.toward`: one step of the position law toward a target (:mod:`vfopt.control.law`);
+- :meth:`Servo.fix_label`: one step of the orientation strategy (:mod:`vfopt.control.orientation`);
+- :meth:`Servo.slide_to`, :meth:`Servo.escape`, :meth:`Servo.roll`: single moves (a planned
+  slide the whole way, the escape of :mod:`vfopt.control.recovery`, a roll);
+- :meth:`Servo.at_goal`, :meth:`Servo.count`, :meth:`Servo.track`: the goal test, the iteration
+  cap and the stall window.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
+
+from vfopt.backends import Observation
+from vfopt.control.base import ControlOutput, Feedback, Verdict
+from vfopt.control.law import position_step
+from vfopt.control.motion import Motion, MotionSettings, advance, begin, hold
+from vfopt.control.orientation import RollStaging, orientation_step
+from vfopt.control.recovery import escape_motion
+from vfopt.control.servo_core import ServoCore, make_core
+from vfopt.control.servo_params import IbvsParams
+from vfopt.control.servo_state import (
+    Decision,
+    Measurement,
+    Phase,
+    ServoState,
+    Target,
+    count_iteration,
+    initial_state,
+    learn_jump,
+    track_progress,
+)
+from vfopt.control.slides import SlideChoice
+from vfopt.model import SLIDING_MODES, FingerState, KinematicModel, Mode
+from vfopt.model.state import ObjectPose
+
+if TYPE_CHECKING:
+    from vfopt.problem import Problem
+    from vfopt.vision.camera import Camera
+    from vfopt.vision.markers import MarkerLayout
+
+Decide = Callable[[ServoState, Measurement], Decision]
+"""A servo controller's choice once a fresh measurement is in."""
+
+
+@dataclass(frozen=True, slots=True)
+class Fresh:
+    """:meth:`Servo.poll`'s answer when a fresh measurement is in: decide on it, then :meth:`Servo.act`."""
+
+    state: ServoState
+    measurement: Measurement
+    observation: Observation
+
+
+@dataclass(frozen=True, slots=True)
+class Servo:
+    """The servo loop and the moves it offers (build with :meth:`for_problem`)."""
+
+    core: ServoCore
+    rolls: RollStaging
+
+    @classmethod
+    def for_problem(
+        cls,
+        problem: Problem,
+        params: IbvsParams | None = None,
+        camera: Camera | None = None,
+        layout: MarkerLayout | None = None,
+        settings: MotionSettings | None = None,
+    ) -> Servo:
+        """The servo for ``problem``'s believed model and goal (vision defaults unless given)."""
+        core = make_core(problem, params, camera, layout, settings)
+        return cls(core, RollStaging(core.model, core.params))
+
+    @property
+    def params(self) -> IbvsParams:
+        return self.core.params
+
+    @property
+    def model(self) -> KinematicModel:
+        return self.core.model
+
+    @property
+    def goal(self) -> Target:
+        """The problem's goal, on its chain, within the servo's tolerance."""
+        return self.core.goal_target
+
+    # -- the loop --------------------------------------------------------------------
+    def start(self, feedback: Feedback) -> ServoState:
+        return initial_state(feedback)
+
+    def tick(self, state: ServoState, feedback: Feedback, decide: Decide) -> ControlOutput[ServoState]:
+        """One period of the loop: run the move, or wait for a fresh frame, decide and act."""
+        polled = self.poll(state, feedback)
+        if isinstance(polled, ControlOutput):
+            return polled
+        return self.act(decide(polled.state, polled.measurement), polled.observation)
+
+    def poll(self, state: ServoState, feedback: Feedback) -> ControlOutput[ServoState] | Fresh:
+        """Run the motion under way, or wait for a frame exposed after it settled and measure it.
+
+        A :class:`ControlOutput` to send while there is nothing to decide (or a verdict:
+        the time cap, no frame or no marker for too long); :class:`Fresh` when there is.
+        """
+        core = self.core
+        obs = feedback.observation
+        p = core.params
+        if state.phase is Phase.MOVE:
+            assert state.progress is not None
+            command, progress = advance(state.progress, obs, core.model.hand, core.settings)
+            if not progress.done:
+                return ControlOutput(command, replace(state, progress=progress, commanded=progress.commanded))
+            motion = progress.motion
+            seat = state.seat
+            if motion.mode in SLIDING_MODES:
+                seat = motion.mode
+            elif motion.seat is not None:
+                seat = motion.seat  # a roll ends flush on the pad it started on
+            state = replace(state, phase=Phase.MEASURE, progress=None, commanded=progress.commanded, seat=seat,
+                            fresh_after_s=obs.t_s + p.settle_s, missed=0, last_frame_s=obs.t_s)
+            return ControlOutput(hold(state.commanded, capture=True), state)
+        waiting = hold(state.commanded, capture=True)
+        if obs.t_s - state.started_s > p.max_time_s:
+            return ControlOutput(waiting, state, Verdict.NOT_REACHED,
+                                 f"time cap of {p.max_time_s:g} s reached after {state.iteration} iterations")
+        frame_t = obs.frame_t_s
+        if frame_t is None or frame_t == state.seen_frame_s or frame_t < state.fresh_after_s:
+            if obs.t_s - state.last_frame_s > p.frame_timeout_s:
+                return ControlOutput(waiting, state, Verdict.LOST_MARKER,
+                                     f"no camera frame for {p.frame_timeout_s:g} s")
+            return ControlOutput(waiting, state)
+        state = replace(state, seen_frame_s=frame_t, last_frame_s=obs.t_s)
+        if feedback.marker is None:
+            state = replace(state, missed=state.missed + 1)
+            if state.missed >= p.max_missed_frames:
+                why = "the frame was lost" if obs.frame is None else "the marker was not detected"
+                return ControlOutput(waiting, state, Verdict.LOST_MARKER,
+                                     f"no marker in {state.missed} consecutive frames (last: {why})")
+            return ControlOutput(waiting, state)
+        state = replace(state, missed=0)
+        if state.iteration == 0 and state.last_motion is None:  # nothing moved yet: which pad is the object on?
+            state = replace(state, seat=core.infer_seat(feedback.marker, obs))
+        measurement = core.measure(feedback.marker, obs, state.seat)
+        return Fresh(learn_jump(state, measurement), measurement, obs)
+
+    def act(self, decision: Decision, obs: Observation) -> ControlOutput[ServoState]:
+        """Carry out ``decision``: end the run with its verdict, or begin its motion."""
+        state = decision.state
+        if decision.verdict is not None:
+            return ControlOutput(hold(state.commanded), state, decision.verdict, decision.message)
+        motion = decision.motion
+        assert motion is not None
+        progress = begin(motion, state.commanded)
+        state = replace(state, phase=Phase.MOVE, progress=progress, last_motion=motion)
+        command, progress = advance(progress, obs, self.core.model.hand, self.core.settings)
+        return ControlOutput(command, replace(state, progress=progress, commanded=progress.commanded))
+
+    # -- what a decision may ask ----------------------------------------------------
+    def at_goal(self, m: Measurement) -> float | None:
+        """The measured distance to the goal when it is within the servo's tolerance with the goal's label."""
+        goal = self.goal
+        final = self.core.final_pose(goal, m.seat)
+        if goal.state.quarter_turns % 4 != m.quarter_turns % 4 or final is None:
+            return None
+        distance = m.pose.distance_to(final)
+        return distance if distance <= goal.tolerance_m else None
+
+    def count(self, state: ServoState) -> tuple[ServoState, Decision | None]:
+        """One more iteration; the decision to give up at the iteration cap."""
+        return count_iteration(state, self.params)
+
+    def track(self, state: ServoState, key: tuple[object, ...], error_m: float) -> ServoState:
+        """The stall window toward the thing ``key`` names, ``error_m`` away."""
+        return track_progress(state, key, error_m, self.params)
+
+    def toward(self, state: ServoState, m: Measurement, target: Target, gain: float | None = None) -> Decision:
+        """One step of the position law toward ``target`` (same label)."""
+        return position_step(self.core, state, m, target, gain)
+
+    def fix_label(self, state: ServoState, m: Measurement, k_error: int) -> Decision:
+        """One step of the orientation strategy for a label error of ``k_error`` quarter turns."""
+        return orientation_step(self.core, self.rolls, state, m, k_error)
+
+    def target_pose(self, target: Target, seat: Mode, jump_bias: tuple[float, float] = (0.0, 0.0)) -> ObjectPose | None:
+        return self.core.target_pose(target, seat, jump_bias)
+
+    def slide_to(self, m: Measurement, state: FingerState, mode: Mode,
+                 goal: bool = False) -> tuple[Motion, float] | None:
+        """A slide of ``mode`` the whole way to ``state``'s sliding coordinate (see :meth:`ServoCore.slide_to`)."""
+        return self.core.slide_to(m, state, mode, goal)
+
+    def slide_toward(self, m: Measurement, target: Target,
+                     jump_bias: tuple[float, float] = (0.0, 0.0)) -> Motion | None:
+        """One IBVS slide toward ``target`` (any of its modes), None where none moves toward it."""
+        choice: SlideChoice | None = self.core.slide_toward(m, target, jump_bias=jump_bias)
+        return None if choice is None else self.core.slide_motion(choice)
+
+    def escape(self, m: Measurement) -> Motion | None:
+        """Along the current chain to the nearest state where re-seating is safe (:mod:`vfopt.control.recovery`)."""
+        return escape_motion(self.core, m)
+
+    def roll_ready(self, m: Measurement, ccw: bool) -> bool:
+        return self.rolls.roll_ready(m, ccw)
+
+    def roll(self, m: Measurement, ccw: bool) -> Motion:
+        return self.rolls.roll_motion(m, ccw)
+
+    def roll_start(self, state: FingerState, ccw: bool) -> FingerState | None:
+        """``state`` if a roll starts robustly there, else the nearest state where it does."""
+        return self.rolls.robust_roll_start(state, ccw)

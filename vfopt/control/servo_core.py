@@ -1,0 +1,277 @@
+"""The servo's view of the hand: the believed model, the camera, the goal; measuring and sizing slides.
+
+:class:`ServoCore` turns one detected marker into a :class:`~vfopt.control.servo_state.Measurement`
+(the finger state the measured pose gives on the chain the object sits on, believed model),
+puts targets where the object will be compared with them, and sizes the slides the law
+and the recoveries ask for: :meth:`ServoCore.slide_toward` (one IBVS step, eq. 13 and the
+slide selection of :mod:`vfopt.control.slides`) and :meth:`ServoCore.slide_to` (the whole
+way to a sliding coordinate along one chain). Pure: memoised results of its fixed data
+only.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from vfopt.backends import Finger, Observation
+from vfopt.control.base import goal_configuration
+from vfopt.control.motion import Motion, MotionSettings, driver_of, slide_action
+from vfopt.control.servo_params import IbvsParams
+from vfopt.control.servo_state import Measurement, Target, bias_between
+from vfopt.control.slides import (
+    JOINT_EDGE_RAD,
+    JOINT_MARGIN_RAD,
+    TRAVEL_EDGE_M,
+    TRAVEL_MARGIN_M,
+    SlideChoice,
+    chains_at,
+    inside_limits,
+    quarter_turns_from,
+    select_slide,
+    sliding_d,
+)
+from vfopt.errors import InfeasibleStateError
+from vfopt.model import SLIDING_MODES, Configuration, FingerState, KinematicModel, Mode, kinematics
+from vfopt.model.state import ObjectPose
+
+if TYPE_CHECKING:
+    from vfopt.problem import Problem
+    from vfopt.vision.camera import Camera
+    from vfopt.vision.detect import MarkerObservation
+    from vfopt.vision.markers import MarkerLayout
+
+SEAT_EVIDENCE_RAD = math.radians(0.5)
+"""At the start the object is judged flush on the right pad (the slide-on-left chain) only if that
+chain fits the encoders this much better than the other (:meth:`ServoCore.infer_seat`)."""
+
+
+@dataclass(frozen=True, slots=True)
+class ServoCore:
+    """The believed model, the camera, the goal and the parameters; pure helpers."""
+
+    model: KinematicModel
+    goal: Configuration
+    camera: Camera
+    layout: MarkerLayout
+    params: IbvsParams
+    settings: MotionSettings
+    tolerance_m: float
+    interaction: np.ndarray = field(init=False, repr=False)
+    interaction_pinv: np.ndarray = field(init=False, repr=False)
+    _memo: dict[tuple[object, ...], object] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        from vfopt.vision.features import interaction_matrix
+
+        interaction = interaction_matrix(self.camera)
+        object.__setattr__(self, "interaction", interaction)
+        object.__setattr__(self, "interaction_pinv", np.linalg.pinv(interaction))
+        object.__setattr__(self, "_memo", {})
+
+    @property
+    def goal_target(self) -> Target:
+        return Target(self.goal.state, self.goal.mode, self.tolerance_m)
+
+    # -- measuring -------------------------------------------------------------------
+    def features_of(self, pose: ObjectPose) -> np.ndarray:
+        """The features the marker shows with the object at ``pose`` (memoised: targets recur)."""
+        key = ("features", pose)
+        found = self._memo.get(key)
+        if found is None:
+            from vfopt.vision.features import desired_features
+
+            found = desired_features(self.camera, self.layout, pose)
+            self._remember(key, found)
+        assert isinstance(found, np.ndarray)
+        return found
+
+    def _remember(self, key: tuple[object, ...], value: object) -> None:
+        """Memoise a pure function of the core's fixed data (bounded: cleared when large)."""
+        if len(self._memo) > 4096:
+            self._memo.clear()
+        self._memo[key] = value
+
+    def measure(self, marker: MarkerObservation, obs: Observation, seat: Mode) -> Measurement:
+        pose = marker.pose
+        sticking = obs.theta_left_rad if seat is Mode.SLIDE_RIGHT else obs.theta_right_rad
+        k = quarter_turns_from(pose.yaw_rad, sticking)
+        estimate: FingerState | None
+        try:
+            estimate = self.model.state_from_position(pose.x_m, pose.y_m, k, seat)
+        except InfeasibleStateError:
+            estimate = None
+        return Measurement(obs.t_s, pose, np.asarray(marker.features, dtype=float), k, seat, estimate,
+                           obs.theta_left_rad, obs.theta_right_rad)
+
+    def infer_seat(self, marker: MarkerObservation, obs: Observation) -> Mode:
+        """The chain the object sits on, judged from one frame: the slide-on-left chain (flush on
+        the right pad) if its finger angles, at the state the measured pose gives on it
+        (believed model), fit the encoders :data:`SEAT_EVIDENCE_RAD` better than the
+        slide-on-right chain's; else the slide-on-right chain.
+
+        The two chains put the same pose at angles a re-seat apart (a few degrees); the
+        servo cannot know where a hand was left, and guessing wrong re-seats the object at
+        the first friction command (random100-83 ran into a joint limit that way).
+        """
+        gaps = {}
+        for chain in SLIDING_MODES:
+            estimate = self.measure(marker, obs, chain).estimate
+            if estimate is None:  # (a measured state may lie a little beyond the travel: still a candidate)
+                continue
+            believed = self.model.chain(estimate, chain)
+            gaps[chain] = max(abs(obs.theta_left_rad - float(believed.theta_left)),
+                              abs(obs.theta_right_rad - float(believed.theta_right)))
+        right, left = gaps.get(Mode.SLIDE_RIGHT, math.inf), gaps.get(Mode.SLIDE_LEFT, math.inf)
+        # where the chains nearly agree either guess is harmless: keep the usual one (flush on the left pad)
+        return Mode.SLIDE_LEFT if left < right - SEAT_EVIDENCE_RAD else Mode.SLIDE_RIGHT
+
+    def pose_on(self, state: FingerState, chain: Mode) -> ObjectPose | None:
+        """The object's pose at ``state`` on ``chain`` (None where that chain is infeasible; memoised)."""
+        key = ("pose", state, chain)
+        if key in self._memo:
+            return self._memo[key]  # type: ignore[return-value]
+        pose = None
+        if self.model.is_feasible(state, chain):
+            pose = self.model.configuration(state, chain).object
+        self._remember(key, pose)
+        return pose
+
+    def target_pose(
+        self, target: Target, seat: Mode, jump_bias: tuple[float, float] = (0.0, 0.0)
+    ) -> ObjectPose | None:
+        """The target's pose to compare with an object sitting on ``seat``'s chain.
+
+        For a target to be reached on another chain, the pose from which re-seating
+        lands on it: the believed pose on ``seat``'s chain, less the learnt jump bias.
+        """
+        pose = self.pose_on(target.state, seat)
+        if pose is None:
+            if target.chain is None or target.chain is seat:
+                return None
+            return self.pose_on(target.state, target.chain)
+        if target.chain is not None and target.chain is not seat:
+            bx, by = bias_between(seat, target.chain, jump_bias)
+            pose = ObjectPose(pose.x_m - bx, pose.y_m - by, pose.yaw_rad)
+        return pose
+
+    def final_pose(self, target: Target, seat: Mode) -> ObjectPose | None:
+        """The target's pose on the chain it must be reached on."""
+        return self.target_pose(target, target.chain or seat)
+
+    # -- steps -----------------------------------------------------------------------
+    def slide_toward(
+        self,
+        m: Measurement,
+        target: Target,
+        gain: float | None = None,
+        switch_penalty: float | None = None,
+        jump_bias: tuple[float, float] = (0.0, 0.0),
+        rule: str | None = None,
+    ) -> SlideChoice | None:
+        """The IBVS position step toward ``target`` (eq. 13 and the slide selection).
+
+        For each chain c the error is taken against the target's pose on c, with the
+        object where re-seating onto c would put it (its measured features plus L times
+        the believed re-seat jump): e_c = s + L jump_c - s*(target on c), and
+        v_c = -lambda L^+ e_c.
+        """
+        if m.estimate is None:
+            return None
+        from vfopt.vision.features import feature_error
+
+        gain = self.params.gain if gain is None else gain
+        encoder = (m.theta_left_rad, m.theta_right_rad)
+        chains = chains_at(self.model, m.estimate, m.seat, encoder, jump_bias)
+        v_ref: dict[Mode, np.ndarray] = {}
+        for mode, chain in chains.items():
+            goal = self.target_pose(target, mode, jump_bias)
+            if goal is None:
+                continue
+            error = feature_error(m.features, self.features_of(goal))
+            error = error + self.interaction @ np.array([chain.jump[0], chain.jump[1], 0.0])
+            v_ref[mode] = -gain * (self.interaction_pinv @ error)
+        modes = tuple(mode for mode in target.modes if mode in v_ref)
+        p = self.params
+        penalty = p.switch_penalty if switch_penalty is None else switch_penalty
+        return select_slide(self.model, m.estimate, m.seat, v_ref, modes=modes, switch_penalty=penalty,
+                            max_step_m=p.max_step_m, min_step_m=p.min_step_m, chains=chains, encoder=encoder,
+                            rule=p.step_rule if rule is None else rule)
+
+    def slide_motion(self, choice: SlideChoice) -> Motion:
+        return Motion(choice.mode, choice.driver, delta_rad=choice.delta_driver_rad, action=choice.action)
+
+    def slide_to(self, m: Measurement, state: FingerState, mode: Mode,
+                 goal: bool = False) -> tuple[Motion, float] | None:
+        """The slide of ``mode`` that takes the estimated finger state to ``state``'s sliding coordinate.
+
+        The whole way in one move, through the believed model's chain (no linearisation:
+        a planned slide can sweep a long arc), or as far toward it as the believed model
+        and the encoders allow (1 deg inside the joint limits, 1 mm inside the travel).
+        With ``goal``, ``state`` is where the object must end, and the slide may end there
+        even inside those margins (down to :data:`JOINT_EDGE_RAD` and
+        :data:`TRAVEL_EDGE_M`). Returns (motion, the slide's length along the finger), or
+        None where no part of it is possible (or the re-seat is out of reach, see
+        :func:`chains_at`).
+        """
+        estimate = m.estimate
+        if estimate is None:
+            return None
+        chains = chains_at(self.model, estimate, m.seat, (m.theta_left_rad, m.theta_right_rad))
+        chain, seat_chain = chains.get(mode), chains.get(m.seat)
+        if chain is None or not chain.reachable or seat_chain is None:
+            return None
+        hand = self.model.hand
+        wanted = sliding_d(state, mode)
+        low, high = hand.travel_min_m + TRAVEL_MARGIN_M, hand.travel_max_m - TRAVEL_MARGIN_M
+        if goal:
+            low = min(low, max(wanted, hand.travel_min_m + TRAVEL_EDGE_M))
+            high = max(high, min(wanted, hand.travel_max_m - TRAVEL_EDGE_M))
+        d0 = sliding_d(estimate, mode)
+        whole = min(max(wanted, low), high) - d0
+        if whole == 0.0:
+            return None
+        # the whole way if the believed model allows it, else as far as it does
+        fractions = np.linspace(1.0, 0.05, 20)
+        d = d0 + whole * fractions
+        fixed = np.full_like(d, estimate.d_left_m if mode is Mode.SLIDE_RIGHT else estimate.d_right_m)
+        dl, dr = (fixed, d) if mode is Mode.SLIDE_RIGHT else (d, fixed)
+        ends = kinematics.chain(hand, self.model.obj, mode, dl, dr, estimate.quarter_turns)
+        after_l = m.theta_left_rad + ends.theta_left - seat_chain.theta_left_rad
+        after_r = m.theta_right_rad + ends.theta_right - seat_chain.theta_right_rad
+        margin = np.full_like(d, JOINT_MARGIN_RAD)
+        if goal and d0 + whole == wanted:  # the whole way ends on the goal itself
+            margin[0] = JOINT_EDGE_RAD
+        ok = kinematics.feasible(hand, ends, dl, dr) & inside_limits(hand, after_l, after_r, margin, margin)
+        hits = np.flatnonzero(ok)
+        if len(hits) == 0:
+            return None
+        i = int(hits[0])
+        delta_d = float(d[i]) - d0
+        action = slide_action(mode, delta_d)
+        driver = driver_of(action)
+        begin_rad = chain.theta_left_rad if driver is Finger.LEFT else chain.theta_right_rad
+        end_rad = float(ends.theta_left[i] if driver is Finger.LEFT else ends.theta_right[i])
+        return Motion(mode, driver, delta_rad=end_rad - begin_rad, action=action), delta_d
+
+
+def make_core(
+    problem: Problem,
+    params: IbvsParams | None = None,
+    camera: Camera | None = None,
+    layout: MarkerLayout | None = None,
+    settings: MotionSettings | None = None,
+) -> ServoCore:
+    """A :class:`ServoCore` for ``problem``: its believed model and goal, the vision defaults."""
+    from vfopt.vision.camera import Camera
+    from vfopt.vision.markers import MarkerLayout
+
+    params = params or IbvsParams()
+    tolerance = params.tolerance_m if params.tolerance_m is not None else 0.5 * problem.tolerances.position_m
+    return ServoCore(
+        problem.model, goal_configuration(problem), camera or Camera(), layout or MarkerLayout(), params,
+        settings or MotionSettings(), tolerance,
+    )

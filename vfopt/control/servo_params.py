@@ -1,0 +1,121 @@
+"""The visual servo's parameters (:class:`IbvsParams`), shared by IBVS, hybrid and replan."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from vfopt.errors import ConfigError
+
+ROLL_RULES = ("extreme", "first-fit", "nearest")
+"""Where IBVS rolls to fix a label error (:attr:`IbvsParams.roll_at`)."""
+
+
+@dataclass(frozen=True, slots=True)
+class IbvsParams:
+    """The servo's parameters.
+
+    Parameters
+    ----------
+    gain
+        lambda, per iteration.
+    tolerance_m
+        Stop when the measured position is this close (None: half the problem's position
+        tolerance, leaving the other half for the measurement's own error).
+    max_iterations, max_time_s
+        Caps: iterations (measure, move) and hand time.
+    stall_iterations, stall_progress_m
+        Stalled when the error toward the current target has not dropped by
+        ``stall_progress_m`` over ``stall_iterations`` iterations.
+    max_step_m, min_step_m
+        Bounds of one slide along the sliding finger.
+    settle_s
+        A measurement frame must be exposed this long after a move ended.
+    max_missed_frames
+        Consecutive frames without the marker that end the run (lost_marker).
+    frame_timeout_s
+        Time without any new frame that ends the run (lost_marker).
+    switch_penalty
+        Added to the residual |J theta_dot - v_ref| / |v_ref| of a slide that needs a
+        friction switch (0: the paper's plain choice).
+    near_m, near_switch_penalty
+        Within ``near_m`` of the target the switch penalty is ``near_switch_penalty`` and
+        the step rule is ``"decompose"``: each re-seat moves the object by an amount the
+        believed model predicts only roughly, and near the goal that error, and the
+        paper rule's full-speed steps across the goal, would keep the servo switching
+        back and forth.
+    roll_margin_rad
+        How far past the believed end of a roll its driver is commanded (the hand stops
+        it where the object wedges).
+    roll_clearance_m
+        A roll starts only where the believed model finds it feasible also this far away
+        in d_L and d_R; the staging target lies twice as deep inside the feasible region.
+    max_roll_attempts
+        Rolls that may fail to change the label before giving up (not_reached).
+    step_rule
+        How far a slide goes: ``"paper"`` (the default: as far as v_ref asks, along the
+        chosen slide, section V-A) or ``"decompose"`` (the chosen slide's share of the
+        two slides that together give v_ref: fewer iterations and switches).
+    roll_at
+        Where an orientation step rolls. ``"extreme"`` (the default, the paper's rule,
+        section V-A): move to the extreme position where the roll fits (the leftmost for
+        CCW, the rightmost for CW), then roll. ``"first-fit"``: head the same way, but roll
+        as soon as the roll fits on the way (shorter paths, fewer switches).
+        ``"nearest"``: head for the nearest state where the roll fits.
+    extreme_tolerance_m
+        With ``"extreme"``, the roll starts within this distance of the extreme position.
+        Where the approach stalls short of it, the servo rolls if the roll fits there,
+        else heads for the nearest state where it fits and rolls there (the extreme is
+        out of reach from here: Fig. 4 stalls 2.2 cm short of it).
+    """
+
+    gain: float = 0.7
+    tolerance_m: float | None = None
+    max_iterations: int = 120
+    max_time_s: float = 400.0
+    stall_iterations: int = 12
+    stall_progress_m: float = 0.0003
+    max_step_m: float = 0.02
+    min_step_m: float = 0.0002
+    settle_s: float = 0.1
+    max_missed_frames: int = 15
+    frame_timeout_s: float = 2.0
+    switch_penalty: float = 0.0
+    near_m: float = 0.003
+    near_switch_penalty: float = 0.5
+    roll_margin_rad: float = math.radians(12.0)
+    roll_clearance_m: float = 0.0015
+    max_roll_attempts: int = 3
+    roll_at: str = "extreme"
+    extreme_tolerance_m: float = 0.002
+    step_rule: str = "paper"
+
+    def __post_init__(self) -> None:
+        if self.step_rule not in ("paper", "decompose"):
+            raise ConfigError(f"expected step_rule 'paper' or 'decompose', found {self.step_rule!r}",
+                              key="ibvs.step_rule")
+        if self.roll_at not in ROLL_RULES:
+            raise ConfigError(f"expected roll_at among {', '.join(ROLL_RULES)}, found {self.roll_at!r}",
+                              key="ibvs.roll_at")
+        positive = ("gain", "max_time_s", "stall_progress_m", "max_step_m", "min_step_m", "frame_timeout_s",
+                    "extreme_tolerance_m")
+        for name in positive:
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ConfigError(f"expected a number > 0, found {value!r}", key=f"ibvs.{name}")
+        for name in ("settle_s", "switch_penalty", "near_m", "near_switch_penalty", "roll_margin_rad",
+                     "roll_clearance_m"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ConfigError(f"expected a number >= 0, found {value!r}", key=f"ibvs.{name}")
+        for name in ("max_iterations", "stall_iterations", "max_missed_frames", "max_roll_attempts"):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"expected an integer >= 1, found {getattr(self, name)!r}", key=f"ibvs.{name}")
+        if self.gain > 2.0:
+            raise ConfigError(f"expected a gain <= 2 (per iteration), found {self.gain!r}", key="ibvs.gain")
+        if self.min_step_m >= self.max_step_m:
+            raise ConfigError(f"expected min_step_m < max_step_m, found {self.min_step_m} >= {self.max_step_m}",
+                              key="ibvs.min_step_m")
+        if self.tolerance_m is not None and not (math.isfinite(self.tolerance_m) and self.tolerance_m > 0):
+            raise ConfigError(f"expected a tolerance > 0 m or None, found {self.tolerance_m!r}", key="ibvs.tolerance_m")
+
