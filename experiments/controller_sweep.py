@@ -45,10 +45,13 @@ class Job:
     case: int  # 0-based
     controller: str
     solver: str = SOLVER
+    faults: str = "default"  # a fault set (vfopt.sim.faults.FaultPreset)
+    fault_values: tuple[str, ...] = ()  # NAME=VALUE overrides of it
+    seed_base: int = 1000
 
     @property
     def seed(self) -> int:
-        return 1000 + self.case
+        return self.seed_base + self.case
 
 
 def run_job(job: Job) -> dict[str, Any]:
@@ -60,7 +63,8 @@ def run_job(job: Job) -> dict[str, Any]:
     from vfopt.planning.base import Budget
     from vfopt.planning.registry import REGISTRY
     from vfopt.problem import load_problems
-    from vfopt.sim import CameraSettings, Faults, SimHand
+    from vfopt.sim import CameraSettings, SimHand
+    from vfopt.sim.faults import fault_preset
 
     problem = load_problems(REPO / job.problems)[job.case]
     out: dict[str, Any] = {"job": asdict(job), "problem": problem.name}
@@ -74,7 +78,8 @@ def run_job(job: Job) -> dict[str, Any]:
     else:
         rule = "first-fit" if job.controller == "ibvs-first-fit" else "extreme"
         controller = make_controller("ibvs", problem, ibvs=IbvsParams(roll_at=rule))
-    result = run(controller, SimHand(problem, Faults(), CameraSettings()), problem, seed=job.seed)
+    faults = fault_preset(job.faults, job.fault_values)
+    result = run(controller, SimHand(problem, faults, CameraSettings()), problem, seed=job.seed)
     m = result.metrics
     return {**out, "status": result.status.value, "message": result.message, "error_cm": m.position_error_m * 100,
             "path_cm": m.path_length_m * 100, "switches": m.switches, "time_s": m.time_s}
@@ -112,7 +117,25 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--solver", default=SOLVER, help=f"hybrid's planner, a name or preset (default {SOLVER})")
     parser.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
     parser.add_argument("--json", help="also write every run to this JSON file")
+    parser.add_argument("--faults", choices=("default", "none", "hardware"), default="default",
+                        help="the simulator's fault set (default: default)")
+    parser.add_argument("--fault", dest="fault_values", action="append", default=[], metavar="NAME=VALUE",
+                        help="override one field of the fault set (repeatable, SI units)")
+    parser.add_argument("--controllers", default=",".join(CONTROLLERS),
+                        help=f"comma-separated, among {', '.join(CONTROLLERS)} (default all)")
+    parser.add_argument("--seed-base", type=int, default=1000, help="case i runs with seed base + i (default 1000)")
     args = parser.parse_args(argv)
+    from vfopt.errors import ConfigError
+    from vfopt.sim.faults import fault_preset
+
+    try:
+        fault_preset(args.faults, args.fault_values)
+    except ConfigError as exc:
+        parser.error(str(exc))
+    controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
+    unknown = [c for c in controllers if c not in CONTROLLERS]
+    if unknown or not controllers:
+        parser.error(f"expected --controllers among {', '.join(CONTROLLERS)}, found {args.controllers!r}")
     from vfopt.bench.runner import progress_bar
     from vfopt.problem import load_problems
 
@@ -120,7 +143,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.cases < 1:
         parser.error(f"expected --cases >= 1, found {args.cases}")
     cases = min(args.cases, available)
-    todo = [Job(args.problems, case, name, args.solver) for case in range(cases) for name in CONTROLLERS]
+    todo = [Job(args.problems, case, name, args.solver, args.faults, tuple(args.fault_values), args.seed_base)
+            for case in range(cases) for name in controllers]
     started = time.perf_counter()
     bar = progress_bar(len(todo))
     rows = []
@@ -129,7 +153,8 @@ def main(argv: list[str] | None = None) -> int:
             rows.append(row)
             bar(1)
     bar(None)
-    print(f"{args.problems}, cases 1-{cases}, simulator with default faults and the rendered camera\n")
+    overrides = f" ({', '.join(args.fault_values)})" if args.fault_values else ""
+    print(f"{args.problems}, cases 1-{cases}, simulator with {args.faults} faults{overrides} and the rendered camera\n")
     print(summary(rows))
     print(f"\n{len(rows)} runs in {time.perf_counter() - started:.1f} s with {args.workers} workers")
     if args.json:

@@ -36,19 +36,45 @@ def test_changing_the_held_finger_goes_through_high_high() -> None:
     assert friction_step(HL, LH) == HH
     assert friction_step(HH, LH) == LH
     assert friction_step(HL, HH) == HH
+    slowest = SETTINGS.switch_max_s
     progress = begin(Motion(Mode.SLIDE_LEFT, Finger.RIGHT, delta_rad=-0.1), HL)
     command, progress = advance(progress, obs(0.0, HL), HAND, SETTINGS)
     assert command.friction == HH and command.left.drive is Drive.HOLD and command.right.drive is Drive.HOLD
     command, progress = advance(progress, obs(0.1, HL), HAND, SETTINGS)  # still switching: wait
     assert command.friction == HH
-    command, progress = advance(progress, obs(0.5, HH), HAND, SETTINGS)
+    command, progress = advance(progress, obs(0.5, HH), HAND, SETTINGS)  # reported, but maybe not done
+    assert command.friction == HH
+    command, progress = advance(progress, obs(slowest, HH), HAND, SETTINGS)  # the slowest switch is over
     assert command.friction == LH and progress.stage is Stage.FRICTION
-    command, progress = advance(progress, obs(1.0, LH), HAND, SETTINGS)  # reported: dwell first
+    command, progress = advance(progress, obs(slowest + 0.5, LH), HAND, SETTINGS)  # reported: not confirmed
     assert command.right.drive is Drive.HOLD
-    command, progress = advance(progress, obs(1.0 + SETTINGS.switch_dwell_s, LH, right=1.6), HAND, SETTINGS)
+    command, progress = advance(progress, obs(2 * slowest - 0.01, LH), HAND, SETTINGS)
+    assert command.right.drive is Drive.HOLD
+    command, progress = advance(progress, obs(2 * slowest, LH, right=1.6), HAND, SETTINGS)
     assert progress.stage is Stage.MOVE
     assert command.right.drive is Drive.POSITION and command.right.target_rad == pytest.approx(1.5)
     assert command.left.drive is Drive.SQUEEZE
+
+
+def test_a_switch_onto_the_other_pad_is_confirmed_by_the_re_seat_the_encoders_show() -> None:
+    """Flush on the left pad (slide-on-right chain): the switch to {low, high} re-seats the object onto the
+    right pad, and the fingers jump with no finger driven. That jump confirms the switch before the slowest
+    switch time; an encoder change below the evidence threshold (noise) does not."""
+    slowest = SETTINGS.switch_max_s
+    progress = begin(Motion(Mode.SLIDE_LEFT, Finger.RIGHT, delta_rad=-0.1), HH, seat=Mode.SLIDE_RIGHT)
+    command, progress = advance(progress, obs(0.0, HH), HAND, SETTINGS)
+    assert command.friction == LH
+    noise = SETTINGS.reseat_evidence_rad / 2
+    command, progress = advance(progress, obs(0.5, LH, left=1.5 + noise), HAND, SETTINGS)
+    assert command.right.drive is Drive.HOLD  # reported, the encoders still where they were
+    command, progress = advance(progress, obs(0.6, LH, left=1.5 + math.radians(3.0)), HAND, SETTINGS)
+    assert progress.stage is Stage.MOVE and command.right.drive is Drive.POSITION
+    assert 0.6 < slowest
+    # the same switch with the object already on the right pad: no re-seat to see, the slowest time
+    progress = begin(Motion(Mode.SLIDE_LEFT, Finger.RIGHT, delta_rad=-0.1), HH, seat=Mode.SLIDE_LEFT)
+    command, progress = advance(progress, obs(0.0, HH), HAND, SETTINGS)
+    command, progress = advance(progress, obs(0.6, LH, left=1.5 + math.radians(3.0)), HAND, SETTINGS)
+    assert command.right.drive is Drive.HOLD
 
 
 def test_a_move_ends_at_its_target_or_when_the_driver_stops_short() -> None:
@@ -75,12 +101,19 @@ def test_targets_stay_inside_the_joint_limits() -> None:
 
 
 def test_a_roll_first_seats_the_object_on_its_pad() -> None:
+    slowest = SETTINGS.switch_max_s
     progress = begin(Motion(Mode.ROTATE, Finger.RIGHT, delta_rad=-1.0, seat=Mode.SLIDE_RIGHT), LH)
     command, progress = advance(progress, obs(0.0, LH), HAND, SETTINGS)
     assert command.friction == HH and progress.stage is Stage.SEAT
     command, progress = advance(progress, obs(0.5, HH), HAND, SETTINGS)
+    assert command.friction == HH  # reported; the slowest switch is not over
+    command, progress = advance(progress, obs(slowest, HH), HAND, SETTINGS)
     assert command.friction == HL
-    command, progress = advance(progress, obs(1.0, HL), HAND, SETTINGS)
-    _, progress = advance(progress, obs(1.2, HL), HAND, SETTINGS)
-    command, progress = advance(progress, obs(1.3, HL), HAND, SETTINGS)
-    assert command.friction == HH  # now the roll's own friction
+    command, progress = advance(progress, obs(slowest + 0.5, HL), HAND, SETTINGS)
+    assert command.friction == HL and progress.stage is Stage.SEAT
+    command, progress = advance(progress, obs(2 * slowest, HL), HAND, SETTINGS)
+    assert command.friction == HH and progress.stage is Stage.FRICTION  # now the roll's own friction
+    command, progress = advance(progress, obs(2 * slowest + 0.5, HH), HAND, SETTINGS)
+    assert command.right.drive is Drive.HOLD
+    command, progress = advance(progress, obs(3 * slowest, HH), HAND, SETTINGS)
+    assert progress.stage is Stage.MOVE and command.right.drive is Drive.POSITION

@@ -40,6 +40,7 @@ class FeedforwardState:
     index: int
     progress: MotionProgress | None
     commanded: tuple[Friction, Friction]
+    seat: Mode | None = None  # the chain the last motion left the object on (None: not known yet)
 
 
 @dataclass(frozen=True, slots=True)
@@ -105,15 +106,17 @@ class Feedforward:
         progress = state.progress
         index = state.index
         motions = self.program
+        seat = state.seat
         if progress is not None and progress.done:
             index += 1
+            seat = progress.seat
             progress = None
         if index >= len(motions):
-            done = replace(state, index=index, progress=None)
+            done = replace(state, index=index, progress=None, seat=seat)
             return ControlOutput(hold(state.commanded), done, Verdict.DONE,
                                  f"executed {len(self.segments)} segments open loop")
         if progress is None:
-            progress = begin(motions[index], state.commanded)
+            progress = begin(motions[index], state.commanded, seat)
         command: Command
         command, progress = advance(progress, obs, self.model.hand, self.settings)
-        return ControlOutput(command, FeedforwardState(index, progress, progress.commanded))
+        return ControlOutput(command, FeedforwardState(index, progress, progress.commanded, seat))

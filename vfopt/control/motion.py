@@ -21,7 +21,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from vfopt.backends import Command, Finger, FingerCommand, Observation
-from vfopt.model import Action, HandGeometry, Mode
+from vfopt.model import SLIDING_MODES, Action, HandGeometry, Mode
 from vfopt.model.state import Friction
 
 _SLIDE_DRIVER = {
@@ -72,16 +72,24 @@ class MotionSettings:
         Targets are kept this far inside the (believed) joint limits.
     speed_rad_s
         Profile velocity of position moves; None: the hand's limit.
-    switch_dwell_s
-        After the hand reports a friction change, wait this long before moving (the
-        servos may lag the report; the object re-seats when they are done).
+    switch_max_s
+        The slowest friction switch, from its command to the surface really switched
+        (the friction servos take 0.3 to 0.8 s; the hand reports a fixed time after the
+        command, so a surface may switch after the report). No switch is taken as done,
+        and no finger is driven after it, before the hand reports it and either this
+        much time has passed or the encoders show the re-seat the switch was to make.
+    reseat_evidence_rad
+        A switch that changes the pad the object sits flush on re-seats it, and the
+        fingers jump to the other chain's angles with no finger driven: a change of
+        either encoder by this much while holding confirms that the switch is done.
     """
 
     arrive_rad: float = math.radians(0.15)
     still_s: float = 0.15
     joint_margin_rad: float = math.radians(0.5)
     speed_rad_s: float | None = None
-    switch_dwell_s: float = 0.1
+    switch_max_s: float = 0.8
+    reseat_evidence_rad: float = math.radians(0.4)
 
 
 class Stage(enum.Enum):
@@ -143,26 +151,27 @@ class MotionProgress:
     stage: Stage
     commanded: tuple[Friction, Friction]
     move_start_s: float = math.nan
-    switched_s: float | None = None  # when the wanted friction was first reported
     target_rad: float = math.nan
     still_since_s: float | None = None
     blocked: bool = False
     done_s: float = math.nan
-    initial: tuple[Friction, Friction] | None = None  # the friction commanded when the stage began
+    seat: Mode | None = None  # the chain the object sits on, when known
+    pending_s: float | None = None  # when the friction switch under way was commanded (None: none)
+    pending_encoders: tuple[float, float] = (math.nan, math.nan)  # the encoders then
 
     @property
     def done(self) -> bool:
         return self.stage is Stage.DONE
 
 
-def _first_commanded(progress: MotionProgress) -> tuple[Friction, Friction] | None:
-    return progress.initial
+def begin(motion: Motion, commanded: tuple[Friction, Friction], seat: Mode | None = None) -> MotionProgress:
+    """Start ``motion``; ``commanded`` is the friction last sent to the hand (and confirmed).
 
-
-def begin(motion: Motion, commanded: tuple[Friction, Friction]) -> MotionProgress:
-    """Start ``motion``; ``commanded`` is the friction last sent to the hand."""
+    ``seat`` is the chain the object sits on now (None: unknown); a switch onto another
+    chain is confirmed by the re-seat it makes (see :class:`MotionSettings`).
+    """
     first = Stage.SEAT if motion.seat is not None else Stage.FRICTION
-    return MotionProgress(motion, first, commanded, initial=commanded)
+    return MotionProgress(motion, first, commanded, seat=seat)
 
 
 def hold(friction: tuple[Friction, Friction], capture: bool = False) -> Command:
@@ -186,14 +195,18 @@ def advance(
     """The command for this period and the motion's next progress (pure)."""
     motion = progress.motion
     if progress.stage in (Stage.SEAT, Stage.FRICTION):
-        wanted = motion.seat.friction if progress.stage is Stage.SEAT and motion.seat else motion.friction
-        if obs.friction == wanted:
-            if progress.switched_s is None and progress.commanded != _first_commanded(progress):
-                progress = replace(progress, switched_s=obs.t_s)
-            if progress.switched_s is not None and obs.t_s - progress.switched_s < settings.switch_dwell_s - 1e-9:
+        seat_stage = progress.stage is Stage.SEAT and motion.seat is not None
+        wanted_mode = motion.seat if seat_stage and motion.seat is not None else motion.mode
+        wanted = wanted_mode.friction
+        if progress.pending_s is not None:
+            if not switch_confirmed(progress, obs, settings, wanted_mode):
                 return hold(progress.commanded, capture), progress
+            progress = replace(progress, pending_s=None)
+        if obs.friction == wanted:
+            if wanted_mode in SLIDING_MODES:
+                progress = replace(progress, seat=wanted_mode)
             if progress.stage is Stage.SEAT:
-                progress = replace(progress, stage=Stage.FRICTION, switched_s=None, initial=progress.commanded)
+                progress = replace(progress, stage=Stage.FRICTION)
                 return advance(progress, obs, hand, settings, capture)
             if motion.driver is None:
                 done = replace(progress, stage=Stage.DONE, done_s=obs.t_s)
@@ -205,7 +218,9 @@ def advance(
             step = friction_step(obs.friction, wanted)
             if step != progress.commanded and obs.friction != progress.commanded:
                 step = progress.commanded  # let the switch under way finish first
-            progress = replace(progress, commanded=step)
+            if step != progress.commanded:
+                progress = replace(progress, commanded=step, pending_s=obs.t_s,
+                                   pending_encoders=(obs.theta_left_rad, obs.theta_right_rad))
             return hold(step, capture), progress
     if progress.stage is Stage.DONE:
         return hold(progress.commanded, capture), progress
@@ -227,6 +242,29 @@ def advance(
     else:
         progress = replace(progress, still_since_s=None)
     return _drive(progress, target, capture, settings), progress
+
+
+def switch_confirmed(progress: MotionProgress, obs: Observation, settings: MotionSettings, wanted: Mode) -> bool:
+    """Whether the friction switch under way (commanded at ``progress.pending_s``) is surely done.
+
+    Done when the hand reports the commanded friction and either ``switch_max_s`` has
+    passed since the command, or the switch is the last one toward ``wanted``, a sliding
+    mode on another chain than the object's known seat, and an encoder has jumped by
+    ``reseat_evidence_rad`` since the command (the re-seat it makes: no finger is driven
+    while a surface switches).
+    """
+    assert progress.pending_s is not None
+    if obs.friction != progress.commanded:
+        return False
+    if obs.t_s - progress.pending_s >= settings.switch_max_s - 1e-9:
+        return True
+    reseat = (progress.commanded == wanted.friction and wanted in SLIDING_MODES
+              and progress.seat is not None and progress.seat is not wanted)
+    if not reseat:
+        return False
+    jump = max(abs(obs.theta_left_rad - progress.pending_encoders[0]),
+               abs(obs.theta_right_rad - progress.pending_encoders[1]))
+    return jump >= settings.reseat_evidence_rad
 
 
 def _drive(progress: MotionProgress, target: float, capture: bool, settings: MotionSettings) -> Command:

@@ -82,9 +82,21 @@ def escape_motion(core: ServoCore, m: Measurement) -> Motion | None:
 
 ROUTE_RANGE_M = 0.04
 """How far along the first chain a route may go before its middle slide (see :func:`route_motion`)."""
+DIRECT_FRACTION = 0.6
+"""A route slides straight along the seat's chain, without a middle slide on the other one, where
+the other chain's coordinate is already this fraction of the target's tolerance from the target's."""
 
 
 def route_motion(core: ServoCore, m: Measurement, target: Target) -> Motion | None:
+    """The first move of the shortest safe route to ``target`` (:func:`_route`), aiming the middle slide
+    short by the creep the last one will make; where no such route is safe, one that does not."""
+    route = _route(core, m, target, m.creep)
+    if route is None and m.creep != 0.0:
+        route = _route(core, m, target, 0.0)
+    return route
+
+
+def _route(core: ServoCore, m: Measurement, target: Target, creep: float) -> Motion | None:
     """The first move of the shortest safe route to ``target``'s finger state, in at most three slides.
 
     Where the greedy law is at a dead end near the joint limits, the order of the slides
@@ -131,9 +143,11 @@ def route_motion(core: ServoCore, m: Measurement, target: Target) -> Motion | No
         else:
             r = np.array([e_c])
         n = len(r)
-        # the states where the route turns, (e_o, r) -> (g_o, r) -> (g_o, g_c), each chain in one call:
-        # [0, n) at (g_o, r), [n, 2n) at (e_o, r), and (on the last chain) the goal itself at 2n
-        o_coord = np.concatenate([np.full(n, g_o), np.full(n, e_o), [g_o]])
+        # the last slide creeps the o-coordinate by kappa (g_c - r) (vfopt.control.slip): aim short of g_o
+        g_o_r = np.clip(g_o - creep * (g_c - r), hand.travel_min_m, hand.travel_max_m)
+        # the states where the route turns, (e_o, r) -> (g_o', r) -> (g_o, g_c), each chain in one call:
+        # [0, n) at (g_o', r), [n, 2n) at (e_o, r), and (on the last chain) the goal itself at 2n
+        o_coord = np.concatenate([g_o_r, np.full(n, e_o), [g_o]])
         c_coord = np.concatenate([r, r, [g_c]])
         dl, dr = (o_coord, c_coord) if other is Mode.SLIDE_LEFT else (c_coord, o_coord)
         margin = np.full(2 * n + 1, JOINT_MARGIN_RAD)
@@ -144,16 +158,20 @@ def route_motion(core: ServoCore, m: Measurement, target: Target) -> Motion | No
         ok = ok_other[turn2] & ok_last[turn2] & ok_last[-1] & reseat_ok(on_other, on_last, turn2)
         if seat is last:  # first along the seat to r, then onto the other chain there
             ok &= ok_last[turn1] & ok_other[turn1] & reseat_ok(on_last, on_other, turn1)
+        min_step = core.params.min_step_m
+        direct = abs(float(g_o_r[0]) - e_o) < max(min_step, DIRECT_FRACTION * target.tolerance_m)
+        if seat is last and direct and bool(ok_last[-1]):
+            ok[0] = True  # the target lies along the seat's chain (r = here): no re-seat on the way
         hits = np.flatnonzero(ok)
         if len(hits) == 0:
             continue
-        travel = np.abs(r - e_c) + abs(g_o - e_o) + np.abs(g_c - r)
+        travel = np.abs(r - e_c) + np.abs(g_o_r - e_o) + np.abs(g_c - r)
         i = int(hits[np.argmin(travel[hits])])
-        min_step = core.params.min_step_m
         if seat is last and abs(float(r[i]) - e_c) >= min_step:
             move = core.slide_to(m, with_sliding_d(estimate, last, float(r[i])), last)
-        elif abs(g_o - e_o) >= min_step:
-            move = core.slide_to(m, goal, other, goal=True)  # the goal's coordinate, final from here
+        elif abs(float(g_o_r[i]) - e_o) >= min_step and not (seat is last and direct and i == 0):
+            # the goal's coordinate (less the creep to come), final from here
+            move = core.slide_to(m, with_sliding_d(goal, other, float(g_o_r[i])), other, goal=True)
         else:
             move = core.slide_to(m, goal, last, goal=True)
         if move is not None and (best is None or float(travel[i]) < best[0]):
@@ -165,5 +183,5 @@ def dead_end(core: ServoCore, m: Measurement, choice: SlideChoice | None, jump_b
     """The best slide stays on the seat's chain, leaving much undone for a chain out of reach."""
     if m.estimate is None or (choice is not None and (choice.mode is not m.seat or choice.residual <= ESCAPE_RESIDUAL)):
         return False
-    chains = chains_at(core.model, m.estimate, m.seat, (m.theta_left_rad, m.theta_right_rad), jump_bias)
+    chains = chains_at(core.model, m.estimate, m.seat, (m.theta_left_rad, m.theta_right_rad), jump_bias, m.creep)
     return any(not c.reachable for c in chains.values())

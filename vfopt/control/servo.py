@@ -37,6 +37,7 @@ from vfopt.control.servo_state import (
     count_iteration,
     initial_state,
     learn_jump,
+    learn_slip,
     track_progress,
 )
 from vfopt.control.slides import SlideChoice
@@ -103,7 +104,7 @@ class Servo:
         polled = self.poll(state, feedback)
         if isinstance(polled, ControlOutput):
             return polled
-        return self.act(decide(polled.state, polled.measurement), polled.observation)
+        return self.act(decide(polled.state, polled.measurement), polled)
 
     def poll(self, state: ServoState, feedback: Feedback) -> ControlOutput[ServoState] | Fresh:
         """Run the motion under way, or wait for a frame exposed after it settled and measure it.
@@ -150,18 +151,24 @@ class Servo:
         if state.iteration == 0 and state.last_motion is None:  # nothing moved yet: which pad is the object on?
             state = replace(state, seat=core.infer_seat(feedback.marker, obs))
         measurement = core.measure(feedback.marker, obs, state.seat)
-        return Fresh(learn_jump(state, measurement), measurement, obs)
+        state = learn_slip(learn_jump(state, measurement), measurement)
+        measurement = replace(measurement, creep=state.slip.kappa, creep_budget=state.slip.budget)
+        return Fresh(state, measurement, obs)
 
-    def act(self, decision: Decision, obs: Observation) -> ControlOutput[ServoState]:
-        """Carry out ``decision``: end the run with its verdict, or begin its motion."""
+    def act(self, decision: Decision, fresh: Fresh) -> ControlOutput[ServoState]:
+        """Carry out ``decision`` taken on ``fresh``: end the run with its verdict, or begin its motion."""
         state = decision.state
         if decision.verdict is not None:
             return ControlOutput(hold(state.commanded), state, decision.verdict, decision.message)
         motion = decision.motion
         assert motion is not None
-        progress = begin(motion, state.commanded)
-        state = replace(state, phase=Phase.MOVE, progress=progress, last_motion=motion)
-        command, progress = advance(progress, obs, self.core.model.hand, self.core.settings)
+        progress = begin(motion, state.commanded, state.seat)
+        m = fresh.measurement
+        slide_from = None
+        if motion.driver is not None and not motion.is_roll and motion.mode is state.seat and m.estimate is not None:
+            slide_from = (m.estimate, motion.mode)  # a slide on the seat's chain: it will teach the slip
+        state = replace(state, phase=Phase.MOVE, progress=progress, last_motion=motion, slide_from=slide_from)
+        command, progress = advance(progress, fresh.observation, self.core.model.hand, self.core.settings)
         return ControlOutput(command, replace(state, progress=progress, commanded=progress.commanded))
 
     # -- what a decision may ask ----------------------------------------------------

@@ -29,9 +29,11 @@ from vfopt.control.slides import (
     TRAVEL_MARGIN_M,
     SlideChoice,
     chains_at,
+    creep_clear,
     inside_limits,
     quarter_turns_from,
     select_slide,
+    slide_ends,
     sliding_d,
 )
 from vfopt.errors import InfeasibleStateError
@@ -185,7 +187,7 @@ class ServoCore:
 
         gain = self.params.gain if gain is None else gain
         encoder = (m.theta_left_rad, m.theta_right_rad)
-        chains = chains_at(self.model, m.estimate, m.seat, encoder, jump_bias)
+        chains = chains_at(self.model, m.estimate, m.seat, encoder, jump_bias, m.creep)
         v_ref: dict[Mode, np.ndarray] = {}
         for mode, chain in chains.items():
             goal = self.target_pose(target, mode, jump_bias)
@@ -199,7 +201,8 @@ class ServoCore:
         penalty = p.switch_penalty if switch_penalty is None else switch_penalty
         return select_slide(self.model, m.estimate, m.seat, v_ref, modes=modes, switch_penalty=penalty,
                             max_step_m=p.max_step_m, min_step_m=p.min_step_m, chains=chains, encoder=encoder,
-                            rule=p.step_rule if rule is None else rule)
+                            rule=p.step_rule if rule is None else rule, creep=m.creep,
+                            creep_budget=m.creep_budget)
 
     def slide_motion(self, choice: SlideChoice) -> Motion:
         return Motion(choice.mode, choice.driver, delta_rad=choice.delta_driver_rad, action=choice.action)
@@ -210,7 +213,9 @@ class ServoCore:
 
         The whole way in one move, through the believed model's chain (no linearisation:
         a planned slide can sweep a long arc), or as far toward it as the believed model
-        and the encoders allow (1 deg inside the joint limits, 1 mm inside the travel).
+        and the encoders allow (1 deg inside the joint limits, 1 mm inside the travel),
+        the sticking contact predicted to creep by the learnt slip (``m.creep``) and the
+        end kept clear of the limits also with more (:func:`creep_clear`).
         With ``goal``, ``state`` is where the object must end, and the slide may end there
         even inside those margins (down to :data:`JOINT_EDGE_RAD` and
         :data:`TRAVEL_EDGE_M`). Returns (motion, the slide's length along the finger), or
@@ -220,7 +225,8 @@ class ServoCore:
         estimate = m.estimate
         if estimate is None:
             return None
-        chains = chains_at(self.model, estimate, m.seat, (m.theta_left_rad, m.theta_right_rad))
+        encoder = (m.theta_left_rad, m.theta_right_rad)
+        chains = chains_at(self.model, estimate, m.seat, encoder, (0.0, 0.0), m.creep)
         chain, seat_chain = chains.get(mode), chains.get(m.seat)
         if chain is None or not chain.reachable or seat_chain is None:
             return None
@@ -237,15 +243,16 @@ class ServoCore:
         # the whole way if the believed model allows it, else as far as it does
         fractions = np.linspace(1.0, 0.05, 20)
         d = d0 + whole * fractions
-        fixed = np.full_like(d, estimate.d_left_m if mode is Mode.SLIDE_RIGHT else estimate.d_right_m)
-        dl, dr = (fixed, d) if mode is Mode.SLIDE_RIGHT else (d, fixed)
-        ends = kinematics.chain(hand, self.model.obj, mode, dl, dr, estimate.quarter_turns)
+        ends, dl, dr = slide_ends(self.model, estimate, mode, d, m.creep)
         after_l = m.theta_left_rad + ends.theta_left - seat_chain.theta_left_rad
         after_r = m.theta_right_rad + ends.theta_right - seat_chain.theta_right_rad
         margin = np.full_like(d, JOINT_MARGIN_RAD)
         if goal and d0 + whole == wanted:  # the whole way ends on the goal itself
             margin[0] = JOINT_EDGE_RAD
         ok = kinematics.feasible(hand, ends, dl, dr) & inside_limits(hand, after_l, after_r, margin, margin)
+        # the slip budget; a slide onto the goal may end at the joint limit itself in the worst case
+        ok &= creep_clear(self.model, estimate, mode, d, m.creep, m.creep_budget, encoder, seat_chain,
+                          0.0 if goal else JOINT_EDGE_RAD)
         hits = np.flatnonzero(ok)
         if len(hits) == 0:
             return None

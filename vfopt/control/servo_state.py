@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import enum
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -20,6 +20,7 @@ import numpy as np
 from vfopt.control.base import Verdict
 from vfopt.control.motion import Motion, MotionProgress
 from vfopt.control.servo_params import IbvsParams
+from vfopt.control.slip import SlipEstimate
 from vfopt.errors import ConfigError
 from vfopt.model import SLIDING_MODES, FingerState, Mode
 from vfopt.model.state import Friction, ObjectPose
@@ -47,7 +48,12 @@ class Target:
 
 @dataclass(frozen=True, slots=True)
 class Measurement:
-    """One usable frame: the measured pose and features, the label, and the finger state on the seat's chain."""
+    """One usable frame: the measured pose and features, the label, and the finger state on the seat's chain.
+
+    ``creep`` is the servo's learnt slip (kappa, :mod:`vfopt.control.slip`) when it was taken:
+    what every slide decided on this measurement predicts; slides stay clear of the limits
+    also with kappa up to ``creep + creep_budget``.
+    """
 
     t_s: float
     pose: ObjectPose
@@ -57,6 +63,8 @@ class Measurement:
     estimate: FingerState | None
     theta_left_rad: float
     theta_right_rad: float
+    creep: float = 0.0
+    creep_budget: float = 0.0
 
 
 class Phase(enum.Enum):
@@ -105,6 +113,8 @@ class ServoState:
     next_mode: Mode | None = None  # after an escape: the chain the next slide uses
     routed: tuple[object, ...] | None = None  # the target whose dead end made the servo follow routes to it
     extreme_abandoned: tuple[bool, int] | None = None  # (ccw, label) whose extreme position proved out of reach
+    slip: SlipEstimate = field(default_factory=SlipEstimate)  # the learnt creep of the sticking contact
+    slide_from: tuple[FingerState, Mode] | None = None  # where the slide under way started, on its chain
 
 
     @property
@@ -224,3 +234,14 @@ def expect(state: ServoState, m: Measurement, choice: SlideChoice | None = None,
         sign = 1.0 if mode is Mode.SLIDE_LEFT else -1.0
         return replace(state, prediction=(m.pose.x_m + float(jump[0]), m.pose.y_m + float(jump[1]), sign))
     return replace(state, prediction=None)
+
+
+def learn_slip(state: ServoState, m: Measurement) -> ServoState:
+    """Fold the slide just made (along the chain the object sat on) into the slip estimate."""
+    if state.slide_from is None:
+        return state
+    before, chain = state.slide_from
+    slip = state.slip
+    if m.estimate is not None and m.seat is chain:
+        slip = slip.learn(before, m.estimate, chain)
+    return replace(state, slip=slip, slide_from=None)

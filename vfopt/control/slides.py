@@ -22,6 +22,7 @@ import numpy as np
 from vfopt.backends import Finger
 from vfopt.control.motion import driver_of, slide_action
 from vfopt.model import SLIDING_MODES, Action, FingerState, HandGeometry, KinematicModel, Mode, kinematics
+from vfopt.model.kinematics import ChainArrays
 
 HALF_PI = math.pi / 2.0
 FD_STEP_M = 1e-5
@@ -55,12 +56,6 @@ class SlideChoice:
 
 def sliding_d(state: FingerState, mode: Mode) -> float:
     return state.d_right_m if mode is Mode.SLIDE_RIGHT else state.d_left_m
-
-
-def with_sliding_d(state: FingerState, mode: Mode, d: float) -> FingerState:
-    if mode is Mode.SLIDE_RIGHT:
-        return FingerState(state.d_left_m, d, state.quarter_turns)
-    return FingerState(d, state.d_right_m, state.quarter_turns)
 
 
 @dataclass(frozen=True, slots=True)
@@ -98,6 +93,76 @@ TRAVEL_MARGIN_M = 0.001
 """A slide's end stays this far inside the finger travel ..."""
 TRAVEL_EDGE_M = 0.0002
 """... or this far, for a slide that ends on its goal (a goal may sit at the end: random100-21)."""
+STEP_BUDGET = 0.15
+"""The slip budget (:func:`creep_clear`) lets a move overshoot its commanded angle by this fraction."""
+BUDGET_TRAVEL_SLACK_M = 0.002
+"""The slip budget's worst case may end this far beyond the modelled finger travel (the pads are longer)."""
+BUDGET_MAX_FACTOR, BUDGET_FACTORS = 4.0, 41
+"""The slip budget follows the worst slide out to this many times its predicted length, in these many states."""
+
+
+def sticking_d(state: FingerState, mode: Mode) -> float:
+    """The sticking contact's coordinate of a slide of ``mode`` (d_L for slide-on-right)."""
+    return state.d_left_m if mode is Mode.SLIDE_RIGHT else state.d_right_m
+
+
+def with_sliding_d(state: FingerState, mode: Mode, d: float, creep: float = 0.0) -> FingerState:
+    """``state`` slid along ``mode`` to sliding coordinate ``d``, the sticking contact crept by
+    ``creep`` times the slide (see :mod:`vfopt.control.slip`)."""
+    moved = creep * (d - sliding_d(state, mode))
+    if mode is Mode.SLIDE_RIGHT:
+        return FingerState(state.d_left_m + moved, d, state.quarter_turns)
+    return FingerState(d, state.d_right_m + moved, state.quarter_turns)
+
+
+def slide_ends(model: KinematicModel, estimate: FingerState, mode: Mode, d: np.ndarray,
+               creep: float = 0.0) -> tuple[ChainArrays, np.ndarray, np.ndarray]:
+    """The believed chain of ``mode`` where slides from ``estimate`` to sliding coordinates ``d`` end,
+    the sticking contact crept by ``creep`` times each slide; and the (d_L, d_R) there."""
+    stick = sticking_d(estimate, mode) + creep * (d - sliding_d(estimate, mode))
+    dl, dr = (stick, d) if mode is Mode.SLIDE_RIGHT else (d, stick)
+    return kinematics.chain(model.hand, model.obj, mode, dl, dr, estimate.quarter_turns), dl, dr
+
+
+def creep_clear(model: KinematicModel, estimate: FingerState, mode: Mode, d: np.ndarray, creep: float,
+                budget: float, encoder: tuple[float, float] | None, seat_chain: ChainAt | None,
+                joint_margin_rad: float = JOINT_EDGE_RAD) -> np.ndarray:
+    r"""Where slides to sliding coordinates ``d`` stay clear of the limits whatever the slip: the slip budget.
+
+    A slide is commanded as the driver's angle at its predicted end (the sticking contact
+    crept by ``creep`` kappa times the slide). If the contact creeps more, kappa + ``budget``,
+    the same driver angle takes the object further (with kappa = 0.3 a slide goes about
+    1.4 times as far as with a firm grip), and a move may overshoot its angle by
+    :data:`STEP_BUDGET`. Every state the object passes on the way to that worst end must
+    close, lie within the finger travel (give or take :data:`BUDGET_TRAVEL_SLACK_M`) and
+    (the fingers predicted as the ``encoder`` angles plus the believed change) keep
+    ``joint_margin_rad`` from the joint limits.
+    """
+    d = np.asarray(d, dtype=float)
+    d0 = sliding_d(estimate, mode)
+    delta = d - d0
+    if len(d) == 0 or not np.any(delta):
+        return np.ones(len(d), dtype=bool)
+    hand = model.hand
+    driver = driver_of(slide_action(mode, float(delta[np.flatnonzero(delta)[0]])))
+    here = model.chain(estimate, mode)
+    start = float(here.theta_left if driver is Finger.LEFT else here.theta_right)
+    nominal, _, _ = slide_ends(model, estimate, mode, d, creep)
+    commanded = np.abs((nominal.theta_left if driver is Finger.LEFT else nominal.theta_right) - start)
+    factors = np.linspace(0.0, BUDGET_MAX_FACTOR, BUDGET_FACTORS)
+    wide = d0 + np.outer(delta, factors)  # (n, F): the way there, and beyond
+    worst, dl, dr = slide_ends(model, estimate, mode, wide.ravel(), creep + budget)
+    turned = np.abs((worst.theta_left if driver is Finger.LEFT else worst.theta_right) - start).reshape(wide.shape)
+    ok = (worst.closes & kinematics.within_travel(hand, dl, dr, BUDGET_TRAVEL_SLACK_M)).reshape(wide.shape)
+    if encoder is not None and seat_chain is not None:
+        after_l = encoder[0] + worst.theta_left - seat_chain.theta_left_rad
+        after_r = encoder[1] + worst.theta_right - seat_chain.theta_right_rad
+        ok &= inside_limits(hand, after_l, after_r, joint_margin_rad, joint_margin_rad).reshape(wide.shape)
+    # the driver's angle grows along the way: the states up to the first beyond the worst end are passed
+    # (all of them, if the driver turns too little to get there within the widest factor)
+    beyond = np.sum(turned <= (commanded * (1.0 + STEP_BUDGET))[:, None], axis=1)
+    passed = np.arange(len(factors))[None, :] <= beyond[:, None]
+    return np.asarray(np.all(ok | ~passed, axis=1))
 
 
 def slides_reach(hand: HandGeometry, d: np.ndarray) -> np.ndarray:
@@ -117,8 +182,13 @@ def chains_at(
     seat: Mode,
     encoder: tuple[float, float] | None = None,
     jump_bias: tuple[float, float] = (0.0, 0.0),
+    creep: float = 0.0,
 ) -> Mapping[Mode, ChainAt]:
     """Each sliding chain that closes at ``estimate`` (the object sitting on ``seat``'s chain).
+
+    With ``creep`` kappa (:mod:`vfopt.control.slip`) a slide moves the sticking contact by
+    kappa times the sliding one: the Jacobian and d theta / d d are then along that
+    direction (finite differences of the chain), not at a fixed sticking contact.
 
     Memoised (a decision asks for the same measurement's chains up to four times), so the
     mapping is read-only.
@@ -136,17 +206,22 @@ def chains_at(
     h = FD_STEP_M
     here = model.chain(estimate, seat)
     chains: dict[Mode, ChainAt] = {}
+    c = creep * h
     for mode in SLIDING_MODES:
         if mode is Mode.SLIDE_RIGHT:
-            sol = kinematics.chain(hand, obj, mode, np.array([dl, dl, dl]), np.array([dr, dr - h, dr + h]), k)
+            sol = kinematics.chain(hand, obj, mode, np.array([dl, dl - c, dl + c]), np.array([dr, dr - h, dr + h]), k)
             stick = sol.theta_left
         else:
-            sol = kinematics.chain(hand, obj, mode, np.array([dl, dl - h, dl + h]), np.array([dr, dr, dr]), k)
+            sol = kinematics.chain(hand, obj, mode, np.array([dl, dl - h, dl + h]), np.array([dr, dr - c, dr + c]), k)
             stick = sol.theta_right
         if not bool(np.all(sol.closes)):
             continue
-        jac = kinematics.object_jacobian(hand, obj, mode, sol, dl, dr, k)[0, :2]
         dtheta_dd = float(stick[2] - stick[1]) / (2.0 * h)
+        if creep == 0.0:
+            jac = kinematics.object_jacobian(hand, obj, mode, sol, dl, dr, k)[0, :2]
+        else:  # along the crept direction: (dx, dy) per rad of the sticking finger
+            turn = float(stick[2] - stick[1])
+            jac = np.array([float(sol.x[2] - sol.x[1]), float(sol.y[2] - sol.y[1])]) / turn if turn else np.zeros(2)
         if float(jac @ jac) == 0.0 or dtheta_dd == 0.0:
             continue
         tl, tr = float(sol.theta_left[0]), float(sol.theta_right[0])
@@ -178,6 +253,8 @@ def select_slide(
     chains: Mapping[Mode, ChainAt] | None = None,
     encoder: tuple[float, float] | None = None,
     rule: str = "decompose",
+    creep: float = 0.0,
+    creep_budget: float = 0.0,
 ) -> SlideChoice | None:
     r"""The slide whose predicted object velocity is closest to ``v_ref`` (paper section V-A).
 
@@ -203,10 +280,14 @@ def select_slide(
     delta_d = theta_dot / (d theta / d d), clipped to [min_step_m, max_step_m] in size and
     halved until the believed model finds the target state feasible (and, with
     ``encoder`` angles, until the encoder angles plus the believed change stay inside the
-    joint limits). None if no chain gives a feasible step.
+    joint limits). With ``creep`` kappa the sticking contact is predicted to creep by kappa
+    times the slide (:mod:`vfopt.control.slip`; ``chains`` must be computed with it), and a
+    step must also pass the slip budget (:func:`creep_clear`, kappa up to ``creep +
+    creep_budget``). None if no chain gives a
+    feasible step.
     """
     if chains is None:
-        chains = chains_at(model, estimate, seat, encoder)
+        chains = chains_at(model, estimate, seat, encoder, creep=creep)
     seat_chain = chains.get(seat)
     choices: list[SlideChoice] = []
     for mode in modes:
@@ -244,10 +325,9 @@ def select_slide(
         if len(deltas) == 0:
             continue
         d = d0 + deltas
-        fixed = np.full_like(d, estimate.d_left_m if mode is Mode.SLIDE_RIGHT else estimate.d_right_m)
-        dl, dr = (fixed, d) if mode is Mode.SLIDE_RIGHT else (d, fixed)
-        ends = kinematics.chain(model.hand, model.obj, mode, dl, dr, estimate.quarter_turns)
-        ok = kinematics.feasible(model.hand, ends, dl, dr)
+        ends, dl, dr = slide_ends(model, estimate, mode, d, creep)
+        ok = kinematics.feasible(model.hand, ends, dl, dr) & creep_clear(model, estimate, mode, d, creep,
+                                                                         creep_budget, encoder, seat_chain)
         if encoder is not None and seat_chain is not None:
             hand = model.hand
             after_l = encoder[0] + ends.theta_left - seat_chain.theta_left_rad
@@ -258,7 +338,7 @@ def select_slide(
             continue
         i = int(hits[0])
         delta_d = float(deltas[i])
-        target = with_sliding_d(estimate, mode, float(d[i]))
+        target = with_sliding_d(estimate, mode, float(d[i]), creep)
         end_left, end_right = float(ends.theta_left[i]), float(ends.theta_right[i])
         action = slide_action(mode, delta_d)
         driver = driver_of(action)
