@@ -27,15 +27,20 @@ import math
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from vfopt.model import Action, FingerState, KinematicModel
 from vfopt.planning.base import Budget, PlanResult, PlanStatus, SearchStats
-from vfopt.planning.heuristics import heuristic_table
-from vfopt.planning.lattice import ACTIONS, Lattice, LatticeCache, LatticeEndpoints
+from vfopt.planning.heuristics import HEURISTICS
+from vfopt.planning.lattice import ACTIONS, Lattice
+from vfopt.planning.lattice_cache import LatticeCache, LatticeEndpoints
+from vfopt.planning.specs import ParamSpec, SolverSpec
 from vfopt.planning.waypoints import build_waypoints
-from vfopt.problem import Problem
+
+if TYPE_CHECKING:
+    from vfopt.problem import Problem
 
 NODE_KINDS = ("state", "state-action")
 
@@ -76,6 +81,10 @@ class BestFirstSearch:
         action reached them) or ``"state-action"`` (the paper's node: state and the action
         that reached it, so beta can prefer a continuing action among equal-cost paths;
         up to 7 times the nodes). Both keep the same guarantee.
+    snap_start
+        Move a start that is off the fixed grid d = travel_min + i * step to its nearest
+        feasible node and plan from there, so that replans from measured states share one
+        lattice (:mod:`vfopt.planning.lattice_cache`); a start on the grid is unaffected.
     """
 
     def __init__(
@@ -89,6 +98,7 @@ class BestFirstSearch:
         heuristic: str = "paper",
         record_expanded: bool = True,
         node: str = "state",
+        snap_start: bool = False,
     ) -> None:
         self.name = name
         self._params: dict[str, object] = {
@@ -99,6 +109,7 @@ class BestFirstSearch:
             "heuristic": heuristic,
             "record_expanded": record_expanded,
             "node": node,
+            "snap_start": snap_start,
         }
         self.epsilon = epsilon
         self.beta = beta
@@ -109,15 +120,16 @@ class BestFirstSearch:
         if node not in NODE_KINDS:
             raise ValueError(f"expected node to be one of {NODE_KINDS}, found {node!r}")
         self.node = node
+        self.snap_start = snap_start
         self._lattices = LatticeCache(self.step_m)
 
     @property
     def params(self) -> Mapping[str, object]:
         return dict(self._params)
 
-    # -- set-up (cached: a planner reused over problems builds each lattice once) ------
+    # -- set-up (the process's lattice store: each lattice is built once per process) ----
     def lattice(self, model: KinematicModel, anchor: FingerState) -> Lattice:
-        """The lattice of ``model`` through ``anchor``, built once and cached."""
+        """The lattice of ``model`` through ``anchor``, built once and shared."""
         return self._lattices.get(model, anchor)
 
     # -- solve ----------------------------------------------------------------------
@@ -125,11 +137,11 @@ class BestFirstSearch:
         budget = budget or Budget()
         started = time.perf_counter()
         model = problem.model
-        ends = self._lattices.endpoints(problem)
+        ends = self._lattices.endpoints(problem, self.snap_start)
         if not isinstance(ends, LatticeEndpoints):
             return self._result(*ends)
         lattice, start, goal_key = ends.lattice, ends.start, ends.goal
-        h = heuristic_table(lattice, goal_key, self.heuristic, self.gamma_rotate_m)
+        h = self._lattices.heuristic(lattice, goal_key, self.heuristic, self.gamma_rotate_m)
         outcome, stats, tree, expanded, end = _search(
             lattice, h, start, goal_key, self.epsilon, self.beta, self.gamma_rotate_m, budget, started,
             self.record_expanded, by_action=self.node == "state-action",
@@ -137,10 +149,13 @@ class BestFirstSearch:
         expanded_states = _states_of(lattice, expanded)
         found = outcome is _Outcome.FOUND
         if found:
-            status, message = PlanStatus.EXACT, "reached the goal's lattice node"
+            status, message = PlanStatus.EXACT, "reached the goal's lattice node" + ends.snap_note()
         elif outcome is _Outcome.BUDGET:
             status = PlanStatus.TIMEOUT
-            message = f"budget exhausted after {stats.expansions} expansions; plan ends at the node nearest the goal"
+            message = (
+                f"budget exhausted after {stats.expansions} expansions; plan ends at the node nearest the goal"
+                + ends.snap_note()
+            )
         else:
             return self._result(
                 PlanStatus.INFEASIBLE,
@@ -294,3 +309,58 @@ def _states_of(lattice: Lattice, keys: list[int]) -> np.ndarray:
     return np.column_stack(
         [lattice.d0_left_m + i_left * lattice.step_m, lattice.d0_right_m + i_right * lattice.step_m, k]
     )
+
+
+def solver_specs() -> list[SolverSpec]:
+    """The registry entries of the A* family (section IV)."""
+    common = (
+        ParamSpec("step_cm", float, 0.1, "lattice step gamma_slide, also a slide's cost (eq. 5)", 0.0, 5.0, True),
+        ParamSpec(
+            "gamma_rotate_cm", float, 90.0,
+            "a roll's cost beyond 2 l (eq. 6); the paper's 90, alpha in degrees as cost", 0.0,
+        ),
+        ParamSpec("record_expanded", bool, True, "keep the expanded nodes for plots"),
+        ParamSpec(
+            "node", str, "state",
+            "search node: state, or state-action (the paper's: state and the action reaching it)",
+            choices=NODE_KINDS,
+        ),
+        ParamSpec(
+            "snap_start", bool, False,
+            "move a start off the fixed grid (travel_min + i step) to its nearest node, so replans share a lattice",
+        ),
+    )
+    epsilon = ParamSpec("epsilon", float, 2.0, "heuristic weight (eq. 12); cost <= epsilon x optimal", 1.0)
+
+    def heuristic(default: str) -> ParamSpec:
+        return ParamSpec(
+            "heuristic", str, default,
+            "paper: eq. (7); shift: counts the rolls' fixed shifts (tighter); both admissible",
+            choices=HEURISTICS,
+        )
+
+    # Optimal A* defaults to the tighter heuristic: the same cost, a fraction of the
+    # expansions (solvers/fig4a.toml is the paper's Fig. 4a, with eq. 7). The variants whose
+    # plans depend on the heuristic's shape (beta, epsilon) keep the paper's.
+    paper = (heuristic("paper"), *common)
+
+    def beta(default: float) -> ParamSpec:
+        return ParamSpec(
+            "beta", float, default, "heuristic factor when an action repeats its parent's (eqs. 10-11)",
+            0.0, 1.0, True,
+        )
+
+    return [
+        SolverSpec(
+            "astar", "A*: optimal on the lattice (section IV-B)", BestFirstSearch, (heuristic("shift"), *common)
+        ),
+        SolverSpec(
+            "astar-smooth", "A* with the modified heuristic beta (section IV-C)", BestFirstSearch,
+            (beta(0.7), *paper),
+        ),
+        SolverSpec("wastar", "weighted A*, epsilon (section IV-D)", BestFirstSearch, (epsilon, *paper)),
+        SolverSpec(
+            "wastar-smooth", "weighted A* with the modified heuristic (the paper's choice)", BestFirstSearch,
+            (epsilon, beta(0.1), *paper),
+        ),
+    ]
