@@ -35,7 +35,7 @@ REPO = Path(__file__).resolve().parent.parent
 if str(REPO) not in sys.path:  # run as a script from anywhere, without installing
     sys.path.insert(0, str(REPO))
 
-CONTROLLERS = ("ibvs", "ibvs-first-fit", "hybrid")
+CONTROLLERS = ("ibvs", "ibvs-first-fit", "hybrid", "replan")
 SOLVER = "solvers/paper.toml"
 
 
@@ -68,13 +68,13 @@ def run_job(job: Job) -> dict[str, Any]:
 
     problem = load_problems(REPO / job.problems)[job.case]
     out: dict[str, Any] = {"job": asdict(job), "problem": problem.name}
-    if job.controller == "hybrid":
+    if job.controller in ("hybrid", "replan"):
         preset = REPO / job.solver
         solver, params, source = resolve_solver(str(preset) if preset.is_file() else job.solver, [])
         plan = REGISTRY.create(solver, source=source, **params).solve(problem, Budget(time_s=30.0))
         if not plan.success:
             return {**out, "status": f"no plan ({plan.status.value})", "message": plan.message}
-        controller = make_controller("hybrid", problem, plan=plan)
+        controller = make_controller(job.controller, problem, plan=plan)
     else:
         rule = "first-fit" if job.controller == "ibvs-first-fit" else "extreme"
         controller = make_controller("ibvs", problem, ibvs=IbvsParams(roll_at=rule))

@@ -35,13 +35,13 @@ import logging
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from vfopt.backends import SAFE_FRICTION, Command, GroundTruth, Hand, Observation
-from vfopt.control.base import Controller, Feedback, Verdict, goal_configuration
+from vfopt.control.base import Controller, Feedback, StepNote, Verdict, goal_configuration
 from vfopt.errors import VfoptError
 from vfopt.model.state import Friction, ObjectPose
 
@@ -72,7 +72,11 @@ class RunStatus(enum.Enum):
 
 @dataclass(frozen=True, slots=True)
 class RunSample:
-    """The hand at one control period; ``object_true`` is None on a real hand."""
+    """The hand at one control period; ``object_true`` is None on a real hand.
+
+    ``note`` is what the controller added at this period (:class:`vfopt.control.base.StepNote`:
+    its events, a pose it predicted where the marker was not seen, its size estimate).
+    """
 
     t_s: float
     friction_left: Friction
@@ -82,6 +86,7 @@ class RunSample:
     moving: bool
     object_true: ObjectPose | None
     object_measured: ObjectPose | None
+    note: StepNote | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -97,7 +102,12 @@ class RunMetrics:
 
 @dataclass(frozen=True, slots=True)
 class RunStats:
-    """Counters of a run: loop steps, frames, detections, and the controller's step times."""
+    """Counters of a run: loop steps, frames, detections, and the controller's step times.
+
+    ``decision_p95_s`` is the 95th percentile, over the periods that brought a camera
+    frame, of detecting the markers in it plus the controller's step: the perception-to-
+    command latency the loop adds.
+    """
 
     steps: int = 0
     frames: int = 0
@@ -105,6 +115,7 @@ class RunStats:
     control_max_s: float = 0.0
     control_mean_s: float = 0.0
     detect_mean_s: float = 0.0
+    decision_p95_s: float = 0.0
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -200,7 +211,7 @@ def run(
             while True:
                 started = time.perf_counter()
                 out = controller.step(state, feedback)
-                recorder.control_time(time.perf_counter() - started)
+                recorder.control_time(time.perf_counter() - started, out.note)
                 if out.verdict.final:
                     verdict, message = out.verdict, out.message
                     break
@@ -283,13 +294,21 @@ class _Recorder:
         self.detections = 0
         self.control_times: list[float] = []
         self.detect_times: list[float] = []
+        self.decision_times: list[float] = []
+        self.last_detect_s: float | None = None
 
     def video_due(self, t_s: float) -> bool:
         every = self.options.video_every_s
         return every is not None and t_s >= self.next_video_s
 
-    def control_time(self, seconds: float) -> None:
+    def control_time(self, seconds: float, note: StepNote | None = None) -> None:
+        """The controller's step took ``seconds`` on the last sample's feedback, and noted ``note`` on it."""
         self.control_times.append(seconds)
+        if self.last_detect_s is not None:  # a period with a frame: detection plus the step
+            self.decision_times.append(self.last_detect_s + seconds)
+            self.last_detect_s = None
+        if note is not None and self.samples:
+            self.samples[-1] = replace(self.samples[-1], note=note)
 
     def feedback(self, obs: Observation, detect: Perceive) -> Feedback:
         marker = None
@@ -299,6 +318,7 @@ class _Recorder:
             if obs.frame is not None:
                 self.frames += 1
                 self.detect_times.append(time.perf_counter() - started)
+                self.last_detect_s = self.detect_times[-1]
         if marker is not None:
             self.detections += 1
         every = self.options.video_every_s
@@ -347,6 +367,7 @@ class _Recorder:
             control_max_s=max(controls),
             control_mean_s=sum(controls) / len(controls),
             detect_mean_s=sum(self.detect_times) / len(self.detect_times) if self.detect_times else 0.0,
+            decision_p95_s=float(np.percentile(self.decision_times, 95)) if self.decision_times else 0.0,
         )
         video = tuple(self.video)
         cap = self.options.video_max_frames

@@ -6,6 +6,7 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
+from vfopt.control.base import ControlEvent
 from vfopt.execution import RunResult, RunSample
 from vfopt.model.state import ObjectPose
 
@@ -23,7 +24,8 @@ def pose_json(pose: ObjectPose | None) -> dict[str, float] | None:
 
 
 def sample_json(sample: RunSample) -> dict[str, Any]:
-    return {
+    note = sample.note
+    data: dict[str, Any] = {
         "t_s": sample.t_s,
         "friction": {"left": sample.friction_left.value, "right": sample.friction_right.value},
         "theta_left_rad": sample.theta_left_rad,
@@ -31,7 +33,31 @@ def sample_json(sample: RunSample) -> dict[str, Any]:
         "moving": sample.moving,
         "object_true": pose_json(sample.object_true),
         "object_measured": pose_json(sample.object_measured),
+        "object_predicted": pose_json(None if note is None else note.object_predicted),
     }
+    if note is not None and note.object_width_m is not None:
+        data["object_width_m"] = note.object_width_m
+        data["object_width_std_m"] = note.object_width_std_m
+    if note is not None and note.events:
+        data["events"] = [event_json(event) for event in note.events]
+    return data
+
+
+def event_json(event: ControlEvent) -> dict[str, Any]:
+    """A controller's event (a replan) as a sample's ``events`` entry: kind, message, its named values."""
+    data: dict[str, Any] = {"kind": event.kind.value, "message": event.message}
+    for key, value in event.values:
+        data[key] = _number(value) if isinstance(value, float) else value
+    return data
+
+
+def estimate_json(result: RunResult) -> dict[str, float | None] | None:
+    """The controller's last estimate of the object's size in the run (None when it made none)."""
+    for sample in reversed(result.samples):
+        note = sample.note
+        if note is not None and note.object_width_m is not None:
+            return {"object_width_m": note.object_width_m, "object_width_std_m": note.object_width_std_m}
+    return None
 
 
 def run_to_json(result: RunResult, problem_name: str, extra: Mapping[str, Any] | None = None) -> dict[str, Any]:
@@ -61,8 +87,12 @@ def run_to_json(result: RunResult, problem_name: str, extra: Mapping[str, Any] |
             "control_max_s": s.control_max_s,
             "control_mean_s": s.control_mean_s,
             "detect_mean_s": s.detect_mean_s,
+            "decision_p95_s": s.decision_p95_s,
         },
     }
+    estimate = estimate_json(result)
+    if estimate is not None:
+        data["estimate"] = estimate
     if extra:
         data.update(extra)
     data["samples"] = [sample_json(sample) for sample in result.samples]

@@ -12,9 +12,12 @@
   (the position law), :mod:`~vfopt.control.orientation` (where to roll),
   :mod:`~vfopt.control.recovery` (routes and escapes out of dead ends);
 - :mod:`~vfopt.control.ibvs`: image-based visual servoing, v_ref = -lambda L^+ e;
-- :mod:`~vfopt.control.hybrid`: the plan's intermediate goals fed to IBVS.
+- :mod:`~vfopt.control.hybrid`: the plan's intermediate goals fed to IBVS;
+- :mod:`~vfopt.control.replan`: the planner in the loop, on a model adapted online
+  (:mod:`~vfopt.control.estimate`: the object's size from camera, encoders and chain);
+- :mod:`~vfopt.control.slip`: the sticking contact's creep, learnt from measured slides.
 
-:func:`make_controller` builds any of the three by :class:`ControllerKind`.
+:func:`make_controller` builds any of them by :class:`ControllerKind`.
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ from vfopt.errors import ConfigError
 if TYPE_CHECKING:
     from vfopt.control.hybrid import HybridParams
     from vfopt.control.ibvs import IbvsParams
+    from vfopt.control.replan import ReplanParams
     from vfopt.planning.base import PlanResult
     from vfopt.problem import Problem
     from vfopt.trajectory import Trajectory
@@ -49,6 +53,7 @@ class ControllerKind(enum.Enum):
     FEEDFORWARD = "feedforward"
     IBVS = "ibvs"
     HYBRID = "hybrid"
+    REPLAN = "replan"
 
     @property
     def needs_plan(self) -> bool:
@@ -65,11 +70,13 @@ def make_controller(
     hybrid: HybridParams | None = None,
     camera: Camera | None = None,
     layout: MarkerLayout | None = None,
+    replan: ReplanParams | None = None,
 ) -> Controller[Any]:
     """A controller of ``kind`` for ``problem``.
 
     Feedforward and hybrid need a ``plan`` or a ``trajectory`` (a refined one takes
-    precedence). Feedforward executes a plan through its time-parametrisation
+    precedence); replan needs a ``plan`` (the offline one it starts from). Feedforward
+    executes a plan through its time-parametrisation
     (:func:`vfopt.optimize.timing.time_parametrize`, when that module is installed), or
     segment by segment otherwise. Raises :class:`ConfigError` for an unknown kind or a
     missing plan.
@@ -86,6 +93,12 @@ def make_controller(
         return Ibvs.for_problem(problem, ibvs, camera, layout)
     if plan is None and trajectory is None:
         raise ConfigError(f"expected a plan or a trajectory for the {kind.value} controller, found neither")
+    if kind is ControllerKind.REPLAN:
+        from vfopt.control.replan import Replan
+
+        if plan is None:
+            raise ConfigError("expected a plan for the replan controller (the offline plan it starts from), found none")
+        return Replan.from_plan(plan, problem, ibvs, replan, hybrid, camera, layout)
     if kind is ControllerKind.HYBRID:
         from vfopt.control.hybrid import Hybrid
 

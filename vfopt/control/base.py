@@ -58,14 +58,45 @@ class Feedback:
         return None if self.marker is None else self.marker.pose
 
 
+class EventKind(enum.Enum):
+    """What a controller reports having done at a step (a sample event in ``vfopt.run/1``)."""
+
+    REPLAN = "replan"  # planned again from the measured state (vfopt.control.replan)
+
+
+@dataclass(frozen=True, slots=True)
+class ControlEvent:
+    """Something a controller did at a step: its kind, a message, and named values (SI units)."""
+
+    kind: EventKind
+    message: str = ""
+    values: tuple[tuple[str, float | int | str | None], ...] = ()
+
+
+@dataclass(frozen=True, slots=True)
+class StepNote:
+    """What a controller adds to the run's sample of the step it decided on (docs/formats.md).
+
+    ``object_predicted``: the pose it used in place of a marker it did not see (predicted
+    from the encoders through its model); ``object_width_m`` and ``object_width_std_m``:
+    its online estimate of the object's size, where it makes one.
+    """
+
+    events: tuple[ControlEvent, ...] = ()
+    object_predicted: ObjectPose | None = None
+    object_width_m: float | None = None
+    object_width_std_m: float | None = None
+
+
 @dataclass(frozen=True, slots=True)
 class ControlOutput(Generic[S]):
-    """A controller's answer: the command, its next state, and whether it is finished."""
+    """A controller's answer: the command, its next state, whether it is finished, and a note for the sample."""
 
     command: Command
     state: S
     verdict: Verdict = Verdict.CONTINUE
     message: str = ""
+    note: StepNote | None = None
 
 
 def goal_configuration(problem: Problem) -> Configuration:

@@ -176,7 +176,7 @@ def _slide(servo: Servo, hp: HybridParams, state: ServoState, m: Measurement, se
         return None
     step = servo.slide_to(m, end, segment.mode, goal=last)
     remaining = abs(sliding_d(end, segment.mode) - sliding_d(m.estimate, segment.mode))
-    if step is None and segment.mode is not m.seat and remaining > ESCAPE_FOR_M:
+    if step is None and segment.mode is not m.seat and remaining > ESCAPE_FOR_M and not p.paper:
         # the segment's pad is out of reach here (re-seating would risk a joint limit):
         # move along the current pad to where it is safe rather than drop the segment
         escape = servo.escape(m)

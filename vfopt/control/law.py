@@ -8,7 +8,7 @@ Away from the target the step follows ``IbvsParams.step_rule`` with
 ``switch_penalty``; within ``near_m`` the classic joint velocities with
 ``near_switch_penalty``. Where the law is stuck (a stall, or a dead end where the chain
 it needs is out of reach) it hands over to the recoveries of
-:mod:`vfopt.control.recovery`, unless the servo is the paper's.
+:mod:`vfopt.control.recovery`, unless the servo is the paper's (``IbvsParams.servo``).
 """
 
 from __future__ import annotations
@@ -54,7 +54,7 @@ def position_step(core: ServoCore, state: ServoState, m: Measurement, target: Ta
     key = (target.label, state.goal_index)
     state = track_progress(state, (*key, state.routed == key), error, p)
     if stalled(state, p):
-        route = None if state.routed == key else route_motion(core, m, target)
+        route = None if state.routed == key or p.paper else route_motion(core, m, target)
         if route is None:
             return stall_decision(state, error, f"the {target.label}")
         # the greedy law made no progress: the route's order of slides, with a fresh stall window
@@ -73,7 +73,7 @@ def position_step(core: ServoCore, state: ServoState, m: Measurement, target: Ta
     state = replace(state, next_mode=None)
     if choice is None:
         choice = core.slide_toward(m, target, gain, penalty, bias, rule)
-    if dead_end(core, m, choice, bias):
+    if not p.paper and dead_end(core, m, choice, bias):
         route = route_motion(core, m, target)
         if route is not None:
             return Decision.move(replace(state, prediction=None, routed=key), route)

@@ -38,6 +38,8 @@ from vfopt.model.roll import roll_feasible
 
 STAGING_STEP_M = 0.002
 """Grid step of the precomputed roll-staging states."""
+CLEARANCE_FALLBACKS = ((1.0, STAGING_STEP_M), (1.0, 0.001), (0.5, 0.001), (0.25, 0.001))
+"""(fraction of ``IbvsParams.roll_clearance_m``, grid step) tried in turn for the staging grid."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -46,23 +48,33 @@ class RollStaging:
 
     ``grids`` holds, per (ccw, label parity), the states deep inside the believed
     roll-feasible region (:func:`staging_states`, twice ``params.roll_clearance_m``
-    deep) that slides can reach (1 mm inside the travel), computed once here.
+    deep) that slides can reach (1 mm inside the travel), computed once here. A larger
+    object has a smaller region (a 2.5 cm cube's is a dozen states of that grid, a
+    2.56 cm one's none): where the grid is empty, it is taken on a finer grid and with
+    less clearance (:data:`CLEARANCE_FALLBACKS`), and ``clearances`` says what each key
+    got; :meth:`roll_robust` asks a roll start for that clearance.
     """
 
     model: KinematicModel
     params: IbvsParams
     grids: dict[tuple[bool, int], np.ndarray] = field(init=False, repr=False)
+    clearances: dict[tuple[bool, int], float] = field(init=False, repr=False)
     _memo: dict[tuple[object, ...], FingerState | None] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        clearance = 2.0 * self.params.roll_clearance_m
         hand = self.model.hand
-        grids = {}
+        grids, clearances = {}, {}
         for ccw in (True, False):
             for parity in (0, 1):
-                grid = staging_states(self.model, ccw, parity, clearance, STAGING_STEP_M)
-                grids[(ccw, parity)] = grid[np.all(slides_reach(hand, grid), axis=1)]
+                for fraction, step in CLEARANCE_FALLBACKS:
+                    clearance = fraction * self.params.roll_clearance_m
+                    grid = staging_states(self.model, ccw, parity, 2.0 * clearance, step)
+                    grid = grid[np.all(slides_reach(hand, grid), axis=1)]
+                    if len(grid):
+                        break
+                grids[(ccw, parity)], clearances[(ccw, parity)] = grid, clearance
         object.__setattr__(self, "grids", grids)
+        object.__setattr__(self, "clearances", clearances)
         object.__setattr__(self, "_memo", {})
 
     def _remember(self, key: tuple[object, ...], value: FingerState | None) -> None:
@@ -150,7 +162,7 @@ class RollStaging:
 
         The clearance is checked only within the finger travel (no state beyond it is ever a start).
         """
-        c = self.params.roll_clearance_m
+        c = self.clearances[(ccw, state.quarter_turns % 2)]
         hand = self.model.hand
         dl = np.clip(state.d_left_m + np.array([0.0, c, -c, 0.0, 0.0]), hand.travel_min_m, hand.travel_max_m)
         dr = np.clip(state.d_right_m + np.array([0.0, 0.0, 0.0, c, -c]), hand.travel_min_m, hand.travel_max_m)
@@ -223,7 +235,7 @@ def _toward_roll(core: ServoCore, rolls: RollStaging, state: ServoState, m: Meas
     if (arrived or stalled(state, p)) and rolls.roll_ready(m, ccw):
         return Decision.move(replace(state, rolls=state.rolls + 1), rolls.roll_motion(m, ccw))
     if stalled(state, p):
-        if p.roll_at == "extreme" and not abandoned:
+        if p.roll_at == "extreme" and not abandoned and not p.paper:
             # the extreme position is out of reach from here (the approach stalled where the
             # roll does not fit): roll at the nearest place where it fits instead
             return _toward_roll(core, rolls, replace(state, extreme_abandoned=(ccw, m.quarter_turns)), m, ccw)
@@ -234,7 +246,7 @@ def _toward_roll(core: ServoCore, rolls: RollStaging, state: ServoState, m: Meas
     state = replace(state, next_mode=None)
     if choice is None:
         choice = core.slide_toward(m, target, jump_bias=state.jump_bias)
-    if dead_end(core, m, choice, state.jump_bias):
+    if not p.paper and dead_end(core, m, choice, state.jump_bias):
         escape = escape_motion(core, m)
         if escape is not None:
             other = Mode.SLIDE_LEFT if m.seat is Mode.SLIDE_RIGHT else Mode.SLIDE_RIGHT

@@ -16,12 +16,13 @@ marker (:meth:`Servo.poll`), and makes the motion the controller decided
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 from vfopt.backends import Observation
-from vfopt.control.base import ControlOutput, Feedback, Verdict
+from vfopt.control.base import ControlOutput, Feedback, StepNote, Verdict
 from vfopt.control.law import position_step
 from vfopt.control.motion import Motion, MotionSettings, advance, begin, hold
 from vfopt.control.orientation import RollStaging, orientation_step
@@ -32,6 +33,7 @@ from vfopt.control.servo_state import (
     Decision,
     Measurement,
     Phase,
+    Seen,
     ServoState,
     Target,
     count_iteration,
@@ -41,12 +43,14 @@ from vfopt.control.servo_state import (
     track_progress,
 )
 from vfopt.control.slides import SlideChoice
+from vfopt.errors import InfeasibleStateError
 from vfopt.model import SLIDING_MODES, FingerState, KinematicModel, Mode
 from vfopt.model.state import ObjectPose
 
 if TYPE_CHECKING:
     from vfopt.problem import Problem
     from vfopt.vision.camera import Camera
+    from vfopt.vision.detect import MarkerObservation
     from vfopt.vision.markers import MarkerLayout
 
 Decide = Callable[[ServoState, Measurement], Decision]
@@ -60,6 +64,7 @@ class Fresh:
     state: ServoState
     measurement: Measurement
     observation: Observation
+    marker: MarkerObservation | None = None  # what it was measured from (None: predicted)
 
 
 @dataclass(frozen=True, slots=True)
@@ -141,43 +146,98 @@ class Servo:
             return ControlOutput(waiting, state)
         state = replace(state, seen_frame_s=frame_t, last_frame_s=obs.t_s)
         if feedback.marker is None:
+            if state.missing_since_s is None:
+                state = replace(state, missing_since_s=obs.t_s)
+            predicted = self.predict(state, obs)
+            if predicted is not None:  # the next prediction starts from this one (one motion at a time)
+                return Fresh(self._seen(state, predicted, obs), predicted, obs, None)
             state = replace(state, missed=state.missed + 1)
             if state.missed >= p.max_missed_frames:
                 why = "the frame was lost" if obs.frame is None else "the marker was not detected"
                 return ControlOutput(waiting, state, Verdict.LOST_MARKER,
                                      f"no marker in {state.missed} consecutive frames (last: {why})")
             return ControlOutput(waiting, state)
-        state = replace(state, missed=0)
+        state = replace(state, missed=0, missing_since_s=None)
         if state.iteration == 0 and state.last_motion is None:  # nothing moved yet: which pad is the object on?
             state = replace(state, seat=core.infer_seat(feedback.marker, obs))
         measurement = core.measure(feedback.marker, obs, state.seat)
-        state = learn_slip(learn_jump(state, measurement), measurement)
-        measurement = replace(measurement, creep=state.slip.kappa, creep_budget=state.slip.budget)
-        return Fresh(state, measurement, obs)
+        if not p.paper:  # what vfopt's servo learns: the re-seat jump's error, the slip
+            state = learn_slip(learn_jump(state, measurement), measurement)
+            measurement = replace(measurement, creep=state.slip.kappa, creep_budget=state.slip.budget)
+        return Fresh(self._seen(state, measurement, obs), measurement, obs, feedback.marker)
+
+    def _seen(self, state: ServoState, m: Measurement, obs: Observation) -> ServoState:
+        """``state`` with ``m`` as the last frame the marker was seen in."""
+        return replace(state, seen=Seen(obs.t_s, m.pose, m.quarter_turns, m.seat, obs.theta_left_rad,
+                                        obs.theta_right_rad))
+
+    def predict(self, state: ServoState, obs: Observation) -> Measurement | None:
+        """The measurement the encoders give while the marker is hidden, or None where there is none.
+
+        For ``IbvsParams.predict_s`` from the first frame the servo wanted and found no
+        marker in (and with no roll since the last frame it was seen in: a roll's end is
+        the model's least certain prediction), the finger
+        state is the one slid along the object's chain from the last frame's (seen, or
+        predicted: one motion at a time) whose model angles, plus the encoder offsets of
+        that frame (encoders minus the model's angles at the state its pose gave), best
+        match the encoders now (:func:`state_from_angles`).
+        """
+        p = self.params
+        seen = state.seen
+        missing = state.missing_since_s
+        if (p.paper or seen is None or missing is None or obs.t_s - missing > p.predict_s + 1e-9
+                or state.rolled_last):
+            return None
+        model = self.core.model
+        try:
+            then = model.state_from_position(seen.pose.x_m, seen.pose.y_m, seen.quarter_turns, seen.seat)
+        except InfeasibleStateError:
+            return None
+        believed = model.chain(then, seen.seat)
+        wanted = (obs.theta_left_rad - (seen.theta_left_rad - float(believed.theta_left)),
+                  obs.theta_right_rad - (seen.theta_right_rad - float(believed.theta_right)))
+        estimate = state_from_angles(model, state.seat, then, wanted, state.slip.kappa)
+        if estimate is None:
+            return None
+        pose = self.core.model.configuration(estimate, state.seat).object
+        return Measurement(obs.t_s, pose, self.core.features_of(pose), estimate.quarter_turns % 4, state.seat,
+                           estimate, obs.theta_left_rad, obs.theta_right_rad, state.slip.kappa, state.slip.budget,
+                           predicted=True)
 
     def act(self, decision: Decision, fresh: Fresh) -> ControlOutput[ServoState]:
         """Carry out ``decision`` taken on ``fresh``: end the run with its verdict, or begin its motion."""
         state = decision.state
         if decision.verdict is not None:
-            return ControlOutput(hold(state.commanded), state, decision.verdict, decision.message)
+            note = StepNote(object_predicted=fresh.measurement.pose) if fresh.measurement.predicted else None
+            return ControlOutput(hold(state.commanded), state, decision.verdict, decision.message, note)
         motion = decision.motion
         assert motion is not None
         progress = begin(motion, state.commanded, state.seat)
         m = fresh.measurement
         slide_from = None
-        if motion.driver is not None and not motion.is_roll and motion.mode is state.seat and m.estimate is not None:
+        if (motion.driver is not None and not motion.is_roll and motion.mode is state.seat and m.estimate is not None
+                and not m.predicted):
             slide_from = (m.estimate, motion.mode)  # a slide on the seat's chain: it will teach the slip
         state = replace(state, phase=Phase.MOVE, progress=progress, last_motion=motion, slide_from=slide_from)
         command, progress = advance(progress, fresh.observation, self.core.model.hand, self.core.settings)
-        return ControlOutput(command, replace(state, progress=progress, commanded=progress.commanded))
+        note = StepNote(object_predicted=m.pose) if m.predicted else None
+        return ControlOutput(command, replace(state, progress=progress, commanded=progress.commanded), note=note)
+
+    def remeasure(self, fresh: Fresh) -> Measurement:
+        """``fresh``'s frame measured through this servo's model (another servo measured it), slip kept."""
+        m = fresh.measurement
+        if fresh.marker is None:
+            return m
+        again = self.core.measure(fresh.marker, fresh.observation, m.seat)
+        return replace(again, creep=m.creep, creep_budget=m.creep_budget)
 
     # -- what a decision may ask ----------------------------------------------------
     def at_goal(self, m: Measurement) -> float | None:
         """The measured distance to the goal when it is within the servo's tolerance with the goal's label."""
         goal = self.goal
         final = self.core.final_pose(goal, m.seat)
-        if goal.state.quarter_turns % 4 != m.quarter_turns % 4 or final is None:
-            return None
+        if goal.state.quarter_turns % 4 != m.quarter_turns % 4 or final is None or m.predicted:
+            return None  # (a predicted pose never says the goal is reached)
         distance = m.pose.distance_to(final)
         return distance if distance <= goal.tolerance_m else None
 
@@ -224,3 +284,53 @@ class Servo:
     def roll_start(self, state: FingerState, ccw: bool) -> FingerState | None:
         """``state`` if a roll starts robustly there, else the nearest state where it does."""
         return self.rolls.robust_roll_start(state, ccw)
+
+
+PREDICT_STEP_M = 1e-5
+"""Finite-difference step of :func:`state_from_angles`."""
+
+
+def state_from_angles(model: KinematicModel, chain: Mode, start: FingerState, angles: tuple[float, float],
+                      creep: float = 0.0, iterations: int = 8) -> FingerState | None:
+    r"""The finger state slid along ``chain`` from ``start`` whose believed angles best match ``angles``.
+
+    The angles alone do not locate the object (with the fingers near parallel, the object
+    slides along both pads without turning either), but a motion slides one contact: the
+    state is start + delta (e_slide + kappa e_stick), kappa the learnt ``creep``
+    (:mod:`vfopt.control.slip`), and delta minimises |theta(delta) - angles|^2 (Gauss-Newton
+    on the closed chain, derivatives by central differences). None if the chain does not
+    close on the way or the angles are not matched to 0.05 deg.
+    """
+    import numpy as np
+
+    from vfopt.model import kinematics
+
+    h = PREDICT_STEP_M
+    if chain is Mode.SLIDE_RIGHT:
+        direction = np.array([creep, 1.0])
+    else:
+        direction = np.array([1.0, creep])
+    origin = np.array([start.d_left_m, start.d_right_m])
+    target = np.array(angles)
+    delta = 0.0
+    for _ in range(iterations):
+        d = origin[:, None] + direction[:, None] * (delta + np.array([0.0, h, -h]))[None, :]
+        sol = kinematics.chain(model.hand, model.obj, chain, d[0], d[1], start.quarter_turns)
+        if not bool(np.all(sol.closes)):
+            return None
+        theta = np.stack([sol.theta_left, sol.theta_right])  # (2, 3)
+        error = theta[:, 0] - target
+        slope = (theta[:, 1] - theta[:, 2]) / (2 * h)
+        norm = float(slope @ slope)
+        if norm < 1e-12:
+            return None
+        step = float(slope @ error) / norm
+        delta -= step
+        if abs(step) < 1e-7:
+            break
+    d = origin + direction * delta
+    sol = kinematics.chain(model.hand, model.obj, chain, d[0], d[1], start.quarter_turns)
+    theta = np.array([float(sol.theta_left), float(sol.theta_right)])
+    if not bool(sol.closes) or float(np.max(np.abs(theta - target))) > math.radians(0.05):
+        return None
+    return FingerState(float(d[0]), float(d[1]), start.quarter_turns)

@@ -2,10 +2,27 @@
 
 from __future__ import annotations
 
+import enum
 import math
 from dataclasses import dataclass
 
 from vfopt.errors import ConfigError
+
+
+class ServoKind(enum.Enum):
+    """Which servo: vfopt's, or the paper's alone (``vfopt run --servo``).
+
+    ``FULL``: the law, the slide selection and the orientation strategy, with what vfopt
+    adds: routes and escapes out of dead ends (:mod:`vfopt.control.recovery`), rolling at
+    the nearest fit where the extreme position proves out of reach, the learnt re-seat
+    jump, and the pose predicted from the encoders while the marker is hidden. ``PAPER``:
+    the law, the slide selection and the paper's orientation rule only (section V-A), the
+    baseline the paper's "visual servoing" row is.
+    """
+
+    FULL = "full"
+    PAPER = "paper"
+
 
 ROLL_RULES = ("extreme", "first-fit", "nearest")
 """Where IBVS rolls to fix a label error (:attr:`IbvsParams.roll_at`)."""
@@ -32,7 +49,8 @@ class IbvsParams:
     settle_s
         A measurement frame must be exposed this long after a move ended.
     max_missed_frames
-        Consecutive frames without the marker that end the run (lost_marker).
+        Consecutive frames without the marker that end the run (lost_marker): 3 s at 30
+        frames/s, longer than most occlusions (a finger edge, a glare spot) last.
     frame_timeout_s
         Time without any new frame that ends the run (lost_marker).
     switch_penalty
@@ -62,6 +80,13 @@ class IbvsParams:
         CCW, the rightmost for CW), then roll. ``"first-fit"``: head the same way, but roll
         as soon as the roll fits on the way (shorter paths, fewer switches).
         ``"nearest"``: head for the nearest state where the roll fits.
+    servo
+        :class:`ServoKind` (or its value): vfopt's servo, or the paper's alone.
+    predict_s
+        While the object marker is not seen, the servo decides on the pose predicted from
+        the encoders through its model for up to this long after it was last seen
+        (0: never; the paper's servo never does); after that, missed frames count
+        toward ``max_missed_frames``.
     extreme_tolerance_m
         With ``"extreme"``, the roll starts within this distance of the extreme position.
         Where the approach stalls short of it, the servo rolls if the roll fits there,
@@ -78,7 +103,7 @@ class IbvsParams:
     max_step_m: float = 0.02
     min_step_m: float = 0.0002
     settle_s: float = 0.1
-    max_missed_frames: int = 15
+    max_missed_frames: int = 90
     frame_timeout_s: float = 2.0
     switch_penalty: float = 0.0
     near_m: float = 0.003
@@ -89,8 +114,16 @@ class IbvsParams:
     roll_at: str = "extreme"
     extreme_tolerance_m: float = 0.002
     step_rule: str = "paper"
+    servo: ServoKind = ServoKind.FULL
+    predict_s: float = 1.0
 
     def __post_init__(self) -> None:
+        if not isinstance(self.servo, ServoKind):
+            try:
+                object.__setattr__(self, "servo", ServoKind(self.servo))
+            except ValueError:
+                names = ", ".join(k.value for k in ServoKind)
+                raise ConfigError(f"expected servo among {names}, found {self.servo!r}", key="ibvs.servo") from None
         if self.step_rule not in ("paper", "decompose"):
             raise ConfigError(f"expected step_rule 'paper' or 'decompose', found {self.step_rule!r}",
                               key="ibvs.step_rule")
@@ -104,7 +137,7 @@ class IbvsParams:
             if not (math.isfinite(value) and value > 0):
                 raise ConfigError(f"expected a number > 0, found {value!r}", key=f"ibvs.{name}")
         for name in ("settle_s", "switch_penalty", "near_m", "near_switch_penalty", "roll_margin_rad",
-                     "roll_clearance_m"):
+                     "roll_clearance_m", "predict_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise ConfigError(f"expected a number >= 0, found {value!r}", key=f"ibvs.{name}")
@@ -119,3 +152,7 @@ class IbvsParams:
         if self.tolerance_m is not None and not (math.isfinite(self.tolerance_m) and self.tolerance_m > 0):
             raise ConfigError(f"expected a tolerance > 0 m or None, found {self.tolerance_m!r}", key="ibvs.tolerance_m")
 
+    @property
+    def paper(self) -> bool:
+        """Whether this is the paper's servo alone (no recoveries, no learnt jump, no prediction)."""
+        return self.servo is ServoKind.PAPER

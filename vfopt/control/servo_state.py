@@ -52,7 +52,9 @@ class Measurement:
 
     ``creep`` is the servo's learnt slip (kappa, :mod:`vfopt.control.slip`) when it was taken:
     what every slide decided on this measurement predicts; slides stay clear of the limits
-    also with kappa up to ``creep + creep_budget``.
+    also with kappa up to ``creep + creep_budget``. ``predicted``: no marker was seen in the
+    frame, and the pose is the one the encoders give through the model
+    (:meth:`vfopt.control.servo.Servo.poll`).
     """
 
     t_s: float
@@ -65,11 +67,24 @@ class Measurement:
     theta_right_rad: float
     creep: float = 0.0
     creep_budget: float = 0.0
+    predicted: bool = False  # the marker was not seen: the pose is predicted from the encoders
 
 
 class Phase(enum.Enum):
     MEASURE = "measure"
     MOVE = "move"
+
+
+@dataclass(frozen=True, slots=True)
+class Seen:
+    """The last frame the marker was seen in: when, the measured pose and label, the seat, the encoders then."""
+
+    t_s: float
+    pose: ObjectPose
+    quarter_turns: int
+    seat: Mode
+    theta_left_rad: float
+    theta_right_rad: float
 
 
 @dataclass(frozen=True, slots=True)
@@ -115,6 +130,8 @@ class ServoState:
     extreme_abandoned: tuple[bool, int] | None = None  # (ccw, label) whose extreme position proved out of reach
     slip: SlipEstimate = field(default_factory=SlipEstimate)  # the learnt creep of the sticking contact
     slide_from: tuple[FingerState, Mode] | None = None  # where the slide under way started, on its chain
+    seen: Seen | None = None  # the last frame the marker was seen in
+    missing_since_s: float | None = None  # the first frame the servo wanted and found no marker in, since
 
 
     @property

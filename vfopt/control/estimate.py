@@ -1,0 +1,188 @@
+r"""The object's size, estimated online from where the camera, the encoders and the closed chain disagree.
+
+Flush on a pad, the object's centre c lies at a fixed distance from the sticking finger's
+line: with the object flush on the left pad (the slide-on-right chain, the left finger at
+theta_s), c = R(theta_s) (d - h/2, -(f_w + w/2)) (:mod:`vfopt.model.kinematics`), so
+
+.. math::
+
+    w = 2 \left( |m_s \cdot c| - f_w \right), \qquad m_s = (-\sin\theta_s, \cos\theta_s),
+
+where w is the object's extent across the grasp and theta_s is read off the measured yaw
+(psi = theta_s - 90 deg + k 90 deg on a pad): the camera alone. The far side touches the
+other pad, whose surface lies f_w from the other finger's line (through P = (w_p, 0), at
+the encoder angle theta_o less that encoder's offset, learnt from the yaw while that
+finger was the sticking one): with n_o the other finger's normal and e_s, m_s the axes of
+the pad the object is flush on,
+
+.. math::
+
+    |n_o \cdot (c - P)| - f_w = \tfrac{h}{2} |n_o \cdot e_s| + \tfrac{w}{2} |n_o \cdot m_s|,
+
+the closed chain through the encoders. Both are linear in a common scale lambda of the
+object (w = lambda w_0, h = lambda h_0 for the believed extents), so each measured frame
+gives up to two samples lambda_i with a standard deviation sigma_i, and
+
+.. math::
+
+    \hat\lambda = \frac{\lambda_0 / \sigma_0^2 + \sum_i \gamma^{n-i} \lambda_i / \sigma_i^2}
+                       {1 / \sigma_0^2 + \sum_i \gamma^{n-i} / \sigma_i^2}
+
+is the least-squares estimate over the recent samples (older ones forgotten by gamma per
+frame) with the prior lambda_0 = 1 (the believed object) of standard deviation sigma_0.
+A sample further than :data:`GATE` standard deviations from the estimate is ignored once
+there are a few. Its uncertainty is that of the weighted mean, plus a floor for what the
+samples share (the camera's calibration, the contact model).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+from vfopt.model import HandGeometry, Mode, Rectangle
+
+PRIOR_STD = 0.25
+"""Standard deviation of the prior scale (the believed object is 1): a quarter of its size."""
+CAMERA_STD_M = 0.0004
+"""One frame's error in w from the camera alone (position and yaw noise)."""
+CHAIN_STD_M = 0.0006
+"""One frame's error in the closed-chain sample, with the other encoder's offset learnt ..."""
+CHAIN_UNCALIBRATED_STD_M = 0.003
+"""... and before it is (an encoder may be half a degree off: about 1 mm at the contact)."""
+FLOOR_M = 0.0002
+"""What every sample shares (camera calibration, the contact model): the estimate is never surer."""
+FORGETTING = 0.93
+"""Each frame weighs the older samples down by this factor."""
+OFFSET_FORGETTING = 0.8
+"""The same for the encoder offsets (they drift)."""
+GATE = 5.0
+"""Samples further than this many standard deviations from the estimate are ignored ..."""
+GATE_AFTER = 3.0
+"""... once the samples weigh this many frames' worth."""
+SCALE_BOUNDS = (0.5, 2.0)
+"""The estimate is kept within these scales of the believed object."""
+
+
+@dataclass(frozen=True, slots=True)
+class SizeSample:
+    """One frame's evidence: the scale from the camera alone and from the closed chain (None: not usable)."""
+
+    camera: float | None
+    chain: float | None
+    chain_std: float  # of ``chain``, in scale units
+
+
+@dataclass(frozen=True, slots=True)
+class SizeEstimate:
+    """The object's scale relative to the believed one, and what it was learnt from (see the module).
+
+    ``believed`` is the model's object; :attr:`obj` the object as estimated.
+    """
+
+    believed: Rectangle
+    sum_w: float = 0.0
+    sum_wx: float = 0.0
+    frames: int = 0
+    offsets: tuple[float | None, float | None] = (None, None)  # encoder minus true angle, left and right
+
+    @property
+    def scale(self) -> float:
+        w0 = 1.0 / PRIOR_STD**2
+        value = (w0 + self.sum_wx) / (w0 + self.sum_w)
+        return min(max(value, SCALE_BOUNDS[0]), SCALE_BOUNDS[1])
+
+    @property
+    def scale_std(self) -> float:
+        floor = FLOOR_M / self.reference_m
+        return math.sqrt(1.0 / (1.0 / PRIOR_STD**2 + self.sum_w) + floor**2)
+
+    @property
+    def reference_m(self) -> float:
+        """The believed object's width: the length the scale multiplies."""
+        return self.believed.width_m
+
+    @property
+    def width_m(self) -> float:
+        return self.scale * self.believed.width_m
+
+    @property
+    def width_std_m(self) -> float:
+        return self.scale_std * self.believed.width_m
+
+    @property
+    def obj(self) -> Rectangle:
+        """The object as estimated."""
+        return Rectangle(self.believed.width_m * self.scale, self.believed.height_m * self.scale)
+
+    def update(self, hand: HandGeometry, seat: Mode, x_m: float, y_m: float, yaw_rad: float, quarter_turns: int,
+               theta_left_rad: float, theta_right_rad: float) -> SizeEstimate:
+        """With one measured frame: the object at (x, y, yaw) flush on ``seat``'s pad, the encoder angles."""
+        est = self._learn_offset(seat, yaw_rad, quarter_turns, theta_left_rad, theta_right_rad)
+        sample = size_sample(hand, self.believed, seat, x_m, y_m, yaw_rad, quarter_turns, theta_left_rad,
+                             theta_right_rad, est.offsets)
+        sum_w, sum_wx = FORGETTING * est.sum_w, FORGETTING * est.sum_wx
+        gate = est.sum_w >= GATE_AFTER / (CAMERA_STD_M / est.reference_m) ** 2
+        for value, std in ((sample.camera, CAMERA_STD_M / est.reference_m), (sample.chain, sample.chain_std)):
+            if value is None or not math.isfinite(value):
+                continue
+            if gate and abs(value - est.scale) > GATE * math.hypot(std, est.scale_std):
+                continue
+            w = 1.0 / std**2
+            sum_w += w
+            sum_wx += w * value
+        return replace(est, sum_w=sum_w, sum_wx=sum_wx, frames=est.frames + 1)
+
+    def _learn_offset(self, seat: Mode, yaw_rad: float, quarter_turns: int, theta_left_rad: float,
+                      theta_right_rad: float) -> SizeEstimate:
+        """The sticking finger's encoder offset, from the yaw the camera measures (flush on its pad)."""
+        left = seat is Mode.SLIDE_RIGHT  # flush on the left pad: the left finger sticks
+        encoder = theta_left_rad if left else theta_right_rad
+        offset = _wrap(encoder - sticking_angle(yaw_rad, quarter_turns, encoder))
+        i = 0 if left else 1
+        old = self.offsets[i]
+        new = offset if old is None else OFFSET_FORGETTING * old + (1.0 - OFFSET_FORGETTING) * offset
+        offsets = (new, self.offsets[1]) if i == 0 else (self.offsets[0], new)
+        return replace(self, offsets=offsets)
+
+
+def sticking_angle(yaw_rad: float, quarter_turns: int, near_rad: float) -> float:
+    """The sticking finger's angle the yaw says (psi = theta - 90 deg + k 90 deg), the branch nearest ``near_rad``."""
+    theta = yaw_rad + math.pi / 2.0 - quarter_turns * math.pi / 2.0
+    return near_rad + _wrap(theta - near_rad)
+
+
+def size_sample(hand: HandGeometry, believed: Rectangle, seat: Mode, x_m: float, y_m: float, yaw_rad: float,
+                quarter_turns: int, theta_left_rad: float, theta_right_rad: float,
+                offsets: tuple[float | None, float | None] = (None, None)) -> SizeSample:
+    """The scale of the object that one frame gives, from the camera alone and through the closed chain.
+
+    Slide-on-left frames are mirrored (x -> w_p - x, angles -> pi - angle, left and right
+    swapped) onto the slide-on-right formulas of the module docstring.
+    """
+    w_p, f_w = hand.palm_width_m, hand.finger_width_m
+    along0, across0 = believed.extents(quarter_turns)
+    if seat is Mode.SLIDE_RIGHT:
+        cx, cy, psi, k = x_m, y_m, yaw_rad, quarter_turns
+        stick_enc, other_enc, other_offset = theta_left_rad, theta_right_rad, offsets[1]
+    else:
+        cx, cy, psi, k = w_p - x_m, y_m, -yaw_rad, -quarter_turns
+        stick_enc, other_enc = math.pi - theta_right_rad, math.pi - theta_left_rad
+        other_offset = None if offsets[0] is None else -offsets[0]
+        along0, across0 = believed.extents(quarter_turns)
+    theta_s = sticking_angle(psi, k, stick_enc)
+    m_s = (-math.sin(theta_s), math.cos(theta_s))
+    e_s = (math.cos(theta_s), math.sin(theta_s))
+    camera = 2.0 * (abs(m_s[0] * cx + m_s[1] * cy) - f_w) / across0
+    theta_o = other_enc - (other_offset or 0.0)
+    n_o = (-math.sin(theta_o), math.cos(theta_o))
+    gap = abs(n_o[0] * (cx - w_p) + n_o[1] * cy) - f_w
+    reach = along0 * abs(n_o[0] * e_s[0] + n_o[1] * e_s[1]) + across0 * abs(n_o[0] * m_s[0] + n_o[1] * m_s[1])
+    chain = 2.0 * gap / reach if reach > 1e-9 else None
+    std = (CHAIN_STD_M if other_offset is not None else CHAIN_UNCALIBRATED_STD_M) / believed.width_m
+    return SizeSample(camera, chain, std)
+
+
+def _wrap(angle: float) -> float:
+    """``angle`` in [-pi, pi)."""
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi

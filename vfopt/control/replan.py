@@ -1,0 +1,326 @@
+"""Replanning: the planner in the loop, on a model adapted online (the paper's future work, section VII).
+
+Hybrid (:mod:`vfopt.control.hybrid`) follows the offline plan's segments with the visual
+servo; its plan was made once, on the believed model, before the hand moved. ``replan``
+plans again, from the measured state, with the fast lattice planner (through the same
+:func:`vfopt.plan` a user calls: its lattices are cached per model and grid for the whole
+process, so a replan costs milliseconds), whenever what it planned no longer holds:
+
+- after each segment (the next one starts from where the object really went);
+- when the measured state leaves a tube around the plan's prediction (the segment under
+  way, in finger space: :attr:`ReplanParams.tube_m`), or shows another label;
+- when the model changes: the object's size is estimated online from where the camera,
+  the encoders and the closed chain disagree (:mod:`vfopt.control.estimate`), and once
+  the estimate is sure enough (:attr:`ReplanParams.adapt_std_m`) the servo, its
+  measurements and the planner use the object as estimated (widths rounded to
+  :attr:`ReplanParams.width_step_m`, each one lattice).
+
+Between replans it follows the current plan's segments exactly as hybrid does
+(:func:`vfopt.control.hybrid.follow_segments`). Every replan is a sample event (its
+reason, the planner's status, its planning time, the model's width); every decided
+sample carries the size estimate and its uncertainty. A replan that fails (no plan from
+here) leaves the current plan in force; :attr:`ReplanParams.max_failures` failures in a
+row end the run as stalled, with the last planner status in the message.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+import time
+from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING
+
+from vfopt.control.base import ControlEvent, ControlOutput, EventKind, Feedback, StepNote, Verdict
+from vfopt.control.estimate import SizeEstimate
+from vfopt.control.hybrid import HYBRID_SERVO, HybridParams, follow_segments
+from vfopt.control.motion import MotionSettings
+from vfopt.control.segments import Segment, plan_segments
+from vfopt.control.servo import Fresh, Servo
+from vfopt.control.servo_params import IbvsParams
+from vfopt.control.servo_state import Decision, Measurement, ServoState
+from vfopt.errors import ConfigError, InfeasibleStateError
+from vfopt.model import FingerState, KinematicModel, Rectangle
+from vfopt.planning.base import Budget, PlanResult
+
+if TYPE_CHECKING:
+    from vfopt.problem import Problem
+    from vfopt.vision.camera import Camera
+    from vfopt.vision.markers import MarkerLayout
+
+
+class Reason(enum.Enum):
+    """Why the controller planned again."""
+
+    MODEL = "model"  # the object's size estimate moved the model
+    SEGMENT = "segment"  # a segment was passed
+    TUBE = "tube"  # the measured state left the plan's tube (or showed another label)
+
+
+@dataclass(frozen=True, slots=True)
+class ReplanParams:
+    """How and when the controller plans again.
+
+    Parameters
+    ----------
+    solver, solver_params
+        The planner (a registered name) and its parameters: the paper's weighted A*
+        with the smoothness term, the start snapped to the lattice (so that every replan
+        on one model shares one lattice).
+    max_expansions
+        Node expansions a replan may take (a budget in work, so runs are reproducible).
+    tube_m
+        A replan when the measured finger state is further than this from the segment
+        under way (|dd_L| + |dd_R| to the segment's line in finger space).
+    max_failures
+        Failed replans in a row that end the run (stalled).
+    adapt_std_m
+        The model takes the estimated object size once its standard deviation is below this,
+        and moves again when the estimate is two standard deviations (and at least one
+        ``width_step_m``) from the model's width ...
+    width_step_m
+        ... rounded to this (each width is one lattice; the cache keeps the recent ones).
+    """
+
+    solver: str = "wastar-smooth"
+    solver_params: tuple[tuple[str, object], ...] = (("epsilon", 2.0), ("beta", 0.1), ("snap_start", True))
+    max_expansions: int = 20000
+    tube_m: float = 0.004
+    max_failures: int = 3
+    adapt_std_m: float = 0.0008
+    width_step_m: float = 0.0002
+
+    def __post_init__(self) -> None:
+        for name in ("tube_m", "adapt_std_m", "width_step_m"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ConfigError(f"expected a number > 0, found {value!r}", key=f"replan.{name}")
+        for name in ("max_expansions", "max_failures"):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"expected an integer >= 1, found {getattr(self, name)!r}", key=f"replan.{name}")
+
+
+@dataclass(frozen=True, slots=True)
+class Planned:
+    """The plan in force: its segments, the object width it was made for, and how it came."""
+
+    segments: tuple[Segment, ...]
+    width_m: float
+    path_length_m: float = math.nan
+    switches: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class ReplanState:
+    """The servo's state, the plan in force, the size estimate and the replanning record."""
+
+    servo: ServoState
+    plan: Planned
+    estimate: SizeEstimate
+    model_width_m: float
+    failures: int = 0
+    last_status: str = ""
+    replans: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class Replan:
+    """The planner in the loop (build with :meth:`from_plan`)."""
+
+    problem: Problem
+    initial: PlanResult
+    params: IbvsParams = field(default_factory=lambda: HYBRID_SERVO)
+    replan: ReplanParams = field(default_factory=ReplanParams)
+    hybrid: HybridParams = field(default_factory=HybridParams)
+    camera: Camera | None = None
+    layout: MarkerLayout | None = None
+    settings: MotionSettings | None = None
+    name: str = "replan"
+    _servos: dict[float, Servo] = field(default_factory=dict, init=False, repr=False, compare=False)
+
+    @classmethod
+    def from_plan(
+        cls,
+        plan: PlanResult,
+        problem: Problem,
+        params: IbvsParams | None = None,
+        replan: ReplanParams | None = None,
+        hybrid: HybridParams | None = None,
+        camera: Camera | None = None,
+        layout: MarkerLayout | None = None,
+        settings: MotionSettings | None = None,
+    ) -> Replan:
+        """Start from the offline ``plan`` (made on ``problem.model``) and plan again as the run goes."""
+        return cls(problem, plan, params or HYBRID_SERVO, replan or ReplanParams(), hybrid or HybridParams(),
+                   camera, layout, settings)
+
+    # -- the servo per model ---------------------------------------------------------
+    def servo_for(self, width_m: float) -> Servo:
+        """The servo on the object ``width_m`` wide (the believed one scaled; memoised per width)."""
+        found = self._servos.get(width_m)
+        if found is None:
+            found = Servo.for_problem(self._problem_for(width_m), self.params, self.camera, self.layout,
+                                      self.settings)
+            if len(self._servos) > 16:
+                self._servos.clear()
+            self._servos[width_m] = found
+        return found
+
+    def _problem_for(self, width_m: float) -> Problem:
+        """``problem`` with the object ``width_m`` wide, and the goal pose's state in that model."""
+        from vfopt.control.base import goal_configuration
+
+        believed = self.problem.model
+        if width_m == believed.obj.width_m:
+            return self.problem
+        scale = width_m / believed.obj.width_m
+        model = KinematicModel(believed.hand, Rectangle(believed.obj.width_m * scale, believed.obj.height_m * scale))
+        goal = goal_configuration(self.problem)
+        try:
+            state = model.state_from_position(goal.object.x_m, goal.object.y_m, goal.state.quarter_turns, goal.mode)
+        except InfeasibleStateError:
+            state = self.problem.goal
+        return replace(self.problem, model=model, goal=state, start=self.problem.start)
+
+    # -- the controller --------------------------------------------------------------
+    def start(self, feedback: Feedback) -> ReplanState:
+        believed = self.problem.model.obj
+        servo = self.servo_for(believed.width_m)
+        plan = Planned(plan_segments(self.initial, self.problem.model), believed.width_m,
+                       self.initial.metrics.path_length_m, self.initial.metrics.switches)
+        return ReplanState(servo.start(feedback), plan, SizeEstimate(believed), believed.width_m)
+
+    def step(self, state: ReplanState, feedback: Feedback) -> ControlOutput[ReplanState]:
+        servo = self.servo_for(state.model_width_m)
+        polled = servo.poll(state.servo, feedback)
+        if isinstance(polled, ControlOutput):
+            return ControlOutput(polled.command, replace(state, servo=polled.state), polled.verdict, polled.message)
+        state, servo, m, events = self._update(replace(state, servo=polled.state), polled)
+        decision, state, more = self._decide(state, servo, m)
+        out = servo.act(decision, replace(polled, measurement=m))
+        estimate = state.estimate
+        predicted = None if out.note is None else out.note.object_predicted
+        note = StepNote(events + more, predicted, estimate.width_m, estimate.width_std_m)
+        return ControlOutput(out.command, replace(state, servo=out.state), out.verdict, out.message, note)
+
+    def _update(self, state: ReplanState, fresh: Fresh) -> tuple[ReplanState, Servo, Measurement,
+                                                                tuple[ControlEvent, ...]]:
+        """The size estimate with this frame, the model it allows, and the frame measured through it."""
+        m = fresh.measurement
+        estimate = state.estimate
+        if fresh.marker is not None:
+            pose = m.pose
+            estimate = estimate.update(self.problem.model.hand, m.seat, pose.x_m, pose.y_m, pose.yaw_rad,
+                                       m.quarter_turns, m.theta_left_rad, m.theta_right_rad)
+        state = replace(state, estimate=estimate)
+        width = state.model_width_m
+        p = self.replan
+        if estimate.width_std_m <= p.adapt_std_m and abs(estimate.width_m - width) >= max(
+                p.width_step_m, 2.0 * estimate.width_std_m):  # (a margin against flapping between widths)
+            width = round(estimate.width_m / p.width_step_m) * p.width_step_m
+        servo = self.servo_for(width)
+        events: tuple[ControlEvent, ...] = ()
+        if width != state.model_width_m:
+            # the adapted model predicts the re-seat jump itself: forget what was learnt on the old one
+            state = replace(state, model_width_m=width, servo=replace(state.servo, jump_bias=(0.0, 0.0)))
+            m = servo.remeasure(fresh)
+            state, event = self._plan(state, servo, m, Reason.MODEL)
+            events = (event,)
+        else:
+            m = servo.remeasure(fresh) if fresh.marker is not None else m
+        return state, servo, m, events
+
+    def _decide(self, state: ReplanState, servo: Servo,
+                m: Measurement) -> tuple[Decision, ReplanState, tuple[ControlEvent, ...]]:
+        ss = state.servo
+        distance = servo.at_goal(m)
+        if distance is not None:
+            why = (f"measured {distance * 100:.3f} cm from the goal after {ss.iteration} iterations "
+                   f"and {state.replans} replans")
+            return Decision.end(Verdict.REACHED, ss, why), state, ()
+        ss, capped = servo.count(ss)
+        if capped is not None:
+            return capped, state, ()
+        state = replace(state, servo=ss)
+        events: tuple[ControlEvent, ...] = ()
+        if self._off_plan(state, m):
+            state, event = self._plan(state, servo, m, Reason.TUBE)
+            events += (event,)
+        if state.failures >= self.replan.max_failures:
+            return Decision.end(Verdict.STALLED, state.servo, (
+                f"{state.failures} replans in a row found no plan from the measured state; "
+                f"last planner status: {state.last_status}")), state, events
+        decision = follow_segments(servo, self.hybrid, state.plan.segments, state.servo, m)
+        if decision.verdict is None and decision.state.goal_index > state.servo.goal_index:
+            # a segment was passed: plan the rest from here, and follow the new plan
+            passed = replace(state, servo=replace(decision.state, goal_index=state.servo.goal_index))
+            state, event = self._plan(passed, servo, m, Reason.SEGMENT)
+            events += (event,)
+            if state.failures == 0:
+                decision = follow_segments(servo, self.hybrid, state.plan.segments, state.servo, m)
+        return decision, replace(state, servo=decision.state), events
+
+    def _off_plan(self, state: ReplanState, m: Measurement) -> bool:
+        """Whether the measured state left the tube around the segment under way (or has another label)."""
+        segments = state.plan.segments
+        index = state.servo.goal_index
+        if m.estimate is None or index >= len(segments):
+            return False
+        segment = segments[index]
+        start, end = segment.start.state, segment.end.state
+        if segment.is_roll:
+            return m.quarter_turns not in (start.quarter_turns % 4, end.quarter_turns % 4)
+        if m.quarter_turns != end.quarter_turns % 4:
+            return True
+        return _distance_to_segment(m.estimate, start, end) > self.replan.tube_m
+
+    def _plan(self, state: ReplanState, servo: Servo, m: Measurement,
+              reason: Reason) -> tuple[ReplanState, ControlEvent]:
+        """Plan from the measured state on the servo's model: the new plan in force, or a failure counted."""
+        import vfopt
+
+        p = self.replan
+        problem = servo_problem = self._problem_for(state.model_width_m)
+        started = time.perf_counter()
+        status, message = "invalid_start", "the marker gives no finger state on the object's chain"
+        result: PlanResult | None = None
+        if m.estimate is not None:
+            hand = servo.model.hand
+            start = FingerState(min(max(m.estimate.d_left_m, hand.travel_min_m), hand.travel_max_m),
+                                min(max(m.estimate.d_right_m, hand.travel_min_m), hand.travel_max_m),
+                                m.quarter_turns)
+            problem = replace(servo_problem, start=start, true_model=servo_problem.model)
+            result = vfopt.plan(problem, p.solver, Budget(time_s=None, max_expansions=p.max_expansions),
+                                **dict(p.solver_params))
+            status, message = result.status.value, result.message
+        elapsed = time.perf_counter() - started
+        if result is not None and result.success and len(result.waypoints) > 0:
+            plan = Planned(plan_segments(result, servo.model), state.model_width_m,
+                           result.metrics.path_length_m, result.metrics.switches)
+            state = replace(state, plan=plan, failures=0, last_status=f"{status}: {message}",
+                            replans=state.replans + 1,
+                            servo=replace(state.servo, goal_index=0, goal_iterations=0, roll_attempts=0))
+        else:
+            state = replace(state, failures=state.failures + 1, last_status=f"{status}: {message}",
+                            replans=state.replans + 1)
+        event = ControlEvent(EventKind.REPLAN, f"{reason.value}: {status}", (
+            ("reason", reason.value),
+            ("status", status),
+            ("planning_time_s", elapsed),
+            ("object_width_m", state.model_width_m),
+            ("segments", len(state.plan.segments)),
+            ("path_length_m", result.metrics.path_length_m if result is not None and result.success else None),
+            ("switches", result.metrics.switches if result is not None and result.success else None),
+        ))
+        return state, event
+
+
+def _distance_to_segment(state: FingerState, start: FingerState, end: FingerState) -> float:
+    """|dd_L| + |dd_R| from ``state`` to the nearest point of the straight segment ``start``-``end`` (finger space)."""
+    ax, ay = start.d_left_m, start.d_right_m
+    bx, by = end.d_left_m, end.d_right_m
+    px, py = state.d_left_m, state.d_right_m
+    dx, dy = bx - ax, by - ay
+    length = dx * dx + dy * dy
+    t = 0.0 if length == 0.0 else min(max(((px - ax) * dx + (py - ay) * dy) / length, 0.0), 1.0)
+    return abs(px - (ax + t * dx)) + abs(py - (ay + t * dy))
