@@ -29,7 +29,8 @@ if TYPE_CHECKING:
     from vfopt.planning.base import PlanResult
     from vfopt.problem import Problem
 
-CONTROLLERS = ("feedforward", "ibvs", "hybrid")
+CONTROLLERS = ("feedforward", "ibvs", "hybrid", "replan")
+SERVOS = ("full", "paper")  # vfopt.control.servo_params.ServoKind, without importing it
 BACKENDS = ("sim",)
 FAULT_SETS = ("default", "none", "hardware")  # vfopt.sim.faults.FaultPreset, without importing the simulator
 ROLL_RULES = ("extreme", "first-fit", "nearest")  # vfopt.control.ibvs.ROLL_RULES, without importing it
@@ -38,7 +39,7 @@ VIDEO_EVERY_S = 0.2
 
 def register(commands: argparse._SubParsersAction) -> None:
     run = commands.add_parser("run", help="plan and execute a problem on a hand backend (the simulator)")
-    add_problem_and_planner_arguments(run, " for feedforward and hybrid")
+    add_problem_and_planner_arguments(run, " for feedforward, hybrid and replan (replans: wastar-smooth)")
     run.add_argument("--controller", choices=CONTROLLERS, default="hybrid", help="default hybrid")
     run.add_argument("--backend", choices=BACKENDS, default="sim", help="the hand: sim (the simulator; default)")
     run.add_argument("--seed", type=int, default=0, help="seed of the simulator's faults and camera (default 0)")
@@ -56,6 +57,12 @@ def register(commands: argparse._SubParsersAction) -> None:
         help="where the servo rolls to fix a label error: extreme (the paper's rule, the ibvs default), "
              "first-fit (as soon as a roll fits; the default for hybrid's label errors left after the plan), "
              "nearest",
+    )
+    run.add_argument(
+        "--servo", choices=SERVOS,
+        help="the visual servo of ibvs, hybrid and replan: full (vfopt's, the default) or paper (the law, the "
+             "slide selection and the paper's orientation rule only: no routes, escapes, learnt jump or slip, "
+             "no prediction while the marker is hidden)",
     )
     run.add_argument("--json", action="store_true", help="print the run as JSON (schema vfopt.run/1)")
     run.add_argument("--plot", metavar="FILE.png", help="write the Fig. 5-style object path to FILE.png")
@@ -95,7 +102,7 @@ def execute(args: argparse.Namespace) -> int:
                                "duration_s": trajectory.duration_s}
     servo = _servo_params(args)
     if servo is not None:
-        extra["servo"] = {"roll_at": servo.roll_at, "step_rule": servo.step_rule}
+        extra["servo"] = {"roll_at": servo.roll_at, "step_rule": servo.step_rule, "servo": servo.servo.value}
     controller = make_controller(kind, problem, plan=plan, trajectory=trajectory, ibvs=servo)
     hand = SimHand(problem, faults, CameraSettings())
     options = RunOptions(video_every_s=VIDEO_EVERY_S if args.video else None)
@@ -127,8 +134,10 @@ def _servo_params(args: argparse.Namespace) -> IbvsParams | None:
     from vfopt.control.hybrid import HYBRID_SERVO
     from vfopt.control.ibvs import IbvsParams
 
-    params = HYBRID_SERVO if args.controller == "hybrid" else IbvsParams()
-    return params if args.roll_at is None else replace(params, roll_at=args.roll_at)
+    params = HYBRID_SERVO if args.controller in ("hybrid", "replan") else IbvsParams()
+    if args.roll_at is not None:
+        params = replace(params, roll_at=args.roll_at)
+    return params if args.servo is None else replace(params, servo=args.servo)
 
 
 def _refiner(args: argparse.Namespace) -> Any:

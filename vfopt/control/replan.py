@@ -34,13 +34,15 @@ from typing import TYPE_CHECKING
 from vfopt.control.base import ControlEvent, ControlOutput, EventKind, Feedback, StepNote, Verdict
 from vfopt.control.estimate import SizeEstimate
 from vfopt.control.hybrid import HYBRID_SERVO, HybridParams, follow_segments
-from vfopt.control.motion import MotionSettings
+from vfopt.control.motion import Motion, MotionSettings
 from vfopt.control.segments import Segment, plan_segments
 from vfopt.control.servo import Fresh, Servo
 from vfopt.control.servo_params import IbvsParams
 from vfopt.control.servo_state import Decision, Measurement, ServoState
+from vfopt.control.slides import sliding_d, sticking_d, with_sliding_d
 from vfopt.errors import ConfigError, InfeasibleStateError
-from vfopt.model import FingerState, KinematicModel, Rectangle
+from vfopt.model import FingerState, KinematicModel, Mode, Rectangle
+from vfopt.model.state import ObjectPose
 from vfopt.planning.base import Budget, PlanResult
 
 if TYPE_CHECKING:
@@ -80,6 +82,10 @@ class ReplanParams:
         ``width_step_m``) from the model's width ...
     width_step_m
         ... rounded to this (each width is one lattice; the cache keeps the recent ones).
+    finish_m, finish_fraction
+        With the plan done and the object within ``finish_m`` of the goal, the last
+        approach (:meth:`Replan._finish`) slides onto the goal pose once the sticking
+        contact is within ``finish_fraction`` of the servo's tolerance of the goal's.
     """
 
     solver: str = "wastar-smooth"
@@ -89,9 +95,11 @@ class ReplanParams:
     max_failures: int = 3
     adapt_std_m: float = 0.0008
     width_step_m: float = 0.0002
+    finish_m: float = 0.008
+    finish_fraction: float = 0.8
 
     def __post_init__(self) -> None:
-        for name in ("tube_m", "adapt_std_m", "width_step_m"):
+        for name in ("tube_m", "adapt_std_m", "width_step_m", "finish_m", "finish_fraction"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ConfigError(f"expected a number > 0, found {value!r}", key=f"replan.{name}")
@@ -250,6 +258,9 @@ class Replan:
             return Decision.end(Verdict.STALLED, state.servo, (
                 f"{state.failures} replans in a row found no plan from the measured state; "
                 f"last planner status: {state.last_status}")), state, events
+        finish = self._finish(servo, state.servo, m) if state.servo.goal_index >= len(state.plan.segments) else None
+        if finish is not None:
+            return finish, replace(state, servo=finish.state), events
         decision = follow_segments(servo, self.hybrid, state.plan.segments, state.servo, m)
         if decision.verdict is None and decision.state.goal_index > state.servo.goal_index:
             # a segment was passed: plan the rest from here, and follow the new plan
@@ -259,6 +270,58 @@ class Replan:
             if state.failures == 0:
                 decision = follow_segments(servo, self.hybrid, state.plan.segments, state.servo, m)
         return decision, replace(state, servo=decision.state), events
+
+    def _finish(self, servo: Servo, ss: ServoState, m: Measurement) -> Decision | None:
+        """The last approach, with the plan done: onto the goal pose on whichever chain the object sits on.
+
+        Near the goal every re-seat lands a couple of millimetres off at random (the contacts
+        settle), and the sticking contact's error is what a slide cannot remove. So each
+        re-seat is a try: on chain x, the goal pose has a finger state G_x
+        (:meth:`_goal_on`); if the sticking coordinate is within the finish tolerance of
+        G_x's, slide to G_x; else slide so that a re-seat onto the other chain y lands its
+        sticking coordinate on G_y's (less the creep the slide to G_y will add), and
+        re-seat. None (the plain servo law decides) away from the goal, with another label,
+        or where a chain's goal state or the re-seat is not available.
+        """
+        goal = servo.goal
+        e = m.estimate
+        if e is None or m.quarter_turns != goal.state.quarter_turns % 4:
+            return None
+        if m.pose.distance_to(goal_pose(servo)) > self.replan.finish_m:
+            return None
+        x = m.seat
+        y = Mode.SLIDE_LEFT if x is Mode.SLIDE_RIGHT else Mode.SLIDE_RIGHT
+        g_x, g_y = self._goal_on(servo, x), self._goal_on(servo, y)
+        if g_x is None:
+            return None
+        tolerance = self.replan.finish_fraction * goal.tolerance_m
+        if abs(sticking_d(e, x) - sticking_d(g_x, x)) <= tolerance:
+            step = servo.slide_to(m, g_x, x, goal=True)
+            if step is not None and abs(step[1]) >= servo.params.min_step_m:
+                return Decision.move(replace(ss, prediction=None), step[0])
+            return None  # slid as far as it goes: the law takes the rest
+        if g_y is None:
+            return None
+        # y's sticking coordinate is x's sliding one; the slide along y to G_y will creep it by kappa
+        aim = sticking_d(g_y, y) - m.creep * (sliding_d(g_y, y) - sliding_d(e, y))
+        if abs(sliding_d(e, x) - aim) >= servo.params.min_step_m:
+            step = servo.slide_to(m, with_sliding_d(e, x, aim), x, goal=True)
+            if step is None:
+                return None
+            return Decision.move(replace(ss, prediction=None), step[0])
+        if not servo.can_reseat(m, y):
+            return None
+        return Decision.move(replace(ss, prediction=None), Motion(y, None))
+
+    def _goal_on(self, servo: Servo, chain: Mode) -> FingerState | None:
+        """The finger state that puts the object at the goal pose on ``chain`` (servo's model), if feasible."""
+        goal = servo.goal
+        pose = goal_pose(servo)
+        try:
+            state = servo.model.state_from_position(pose.x_m, pose.y_m, goal.state.quarter_turns, chain)
+        except InfeasibleStateError:
+            return None
+        return state if servo.model.is_feasible(state, chain) else None
 
     def _off_plan(self, state: ReplanState, m: Measurement) -> bool:
         """Whether the measured state left the tube around the segment under way (or has another label)."""
@@ -313,6 +376,14 @@ class Replan:
             ("switches", result.metrics.switches if result is not None and result.success else None),
         ))
         return state, event
+
+
+def goal_pose(servo: Servo) -> ObjectPose:
+    """The goal pose (the goal state on its chain, in the servo's model)."""
+    goal = servo.goal
+    pose = servo.core.final_pose(goal, goal.chain or Mode.SLIDE_RIGHT)
+    assert pose is not None
+    return pose
 
 
 def _distance_to_segment(state: FingerState, start: FingerState, end: FingerState) -> float:

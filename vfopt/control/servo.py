@@ -42,7 +42,7 @@ from vfopt.control.servo_state import (
     learn_slip,
     track_progress,
 )
-from vfopt.control.slides import SlideChoice
+from vfopt.control.slides import SlideChoice, chains_at
 from vfopt.errors import InfeasibleStateError
 from vfopt.model import SLIDING_MODES, FingerState, KinematicModel, Mode
 from vfopt.model.state import ObjectPose
@@ -274,6 +274,14 @@ class Servo:
     def escape(self, m: Measurement) -> Motion | None:
         """Along the current chain to the nearest state where re-seating is safe (:mod:`vfopt.control.recovery`)."""
         return escape_motion(self.core, m)
+
+    def can_reseat(self, m: Measurement, chain: Mode) -> bool:
+        """Whether re-seating onto ``chain`` here keeps the fingers inside their limits (see :func:`chains_at`)."""
+        if m.estimate is None:
+            return False
+        chains = chains_at(self.model, m.estimate, m.seat, (m.theta_left_rad, m.theta_right_rad), (0.0, 0.0),
+                           m.creep)
+        return chain in chains and chains[chain].reachable
 
     def roll_ready(self, m: Measurement, ccw: bool) -> bool:
         return self.rolls.roll_ready(m, ccw)
