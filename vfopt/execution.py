@@ -34,13 +34,13 @@ import enum
 import logging
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from vfopt.backends import SAFE_FRICTION, Command, GroundTruth, Hand, Observation
+from vfopt.backends import SAFE_FRICTION, Command, Counting, Fault, GroundTruth, Hand, Observation
 from vfopt.control.base import Controller, Feedback, StepNote, Verdict, goal_configuration
 from vfopt.errors import VfoptError
 from vfopt.model.state import Friction, ObjectPose
@@ -106,7 +106,9 @@ class RunStats:
 
     ``decision_p95_s`` is the 95th percentile, over the periods that brought a camera
     frame, of detecting the markers in it plus the controller's step: the perception-to-
-    command latency the loop adds.
+    command latency the loop adds. ``counters``: the backend's own
+    (:class:`~vfopt.backends.Counting`: packets that crossed the bus, retries, timeouts,
+    ...); empty for a backend that counts nothing.
     """
 
     steps: int = 0
@@ -116,6 +118,7 @@ class RunStats:
     control_mean_s: float = 0.0
     detect_mean_s: float = 0.0
     decision_p95_s: float = 0.0
+    counters: Mapping[str, int] = field(default_factory=dict)
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -142,6 +145,8 @@ class RunResult:
     stats: RunStats = field(default_factory=RunStats)
     tolerance_m: float = math.nan
     video: tuple[VideoFrame, ...] = ()
+    fault: Fault | None = None
+    """The backend's fault that ended the run (status ``limit`` or ``fault``), if one did."""
 
     @property
     def success(self) -> bool:
@@ -202,6 +207,7 @@ def run(
     status = RunStatus.NOT_REACHED
     message = ""
     verdict: Verdict | None = None
+    fault: Fault | None = None
     end_time = 0.0
     with hand:
         obs = hand.reset(seed)
@@ -226,6 +232,7 @@ def run(
                 if obs.fault is not None:
                     status = RunStatus.LIMIT if obs.fault.is_limit else RunStatus.FAULT
                     message = f"{obs.fault.value}: {obs.message}"
+                    fault = obs.fault
                     break
                 state = out.state
         except VfoptError as exc:
@@ -234,7 +241,9 @@ def run(
         finally:
             end_time = obs.t_s
             obs = _make_safe(hand, recorder, detect, options, obs)
-    return recorder.result(controller.name, hand.name, seed, problem, goal, verdict, status, message, end_time)
+    result = recorder.result(controller.name, hand.name, seed, problem, goal, verdict, status, message, end_time)
+    counters = dict(hand.counters()) if isinstance(hand, Counting) else {}
+    return replace(result, stats=replace(result.stats, counters=counters), fault=fault)
 
 
 def _with_capture(command: Command) -> Command:
@@ -261,7 +270,8 @@ def _make_safe(hand: Hand, recorder: _Recorder, detect: Perceive, options: RunOp
 
 
 class _Detector:
-    """The default perception: ArUco detection, the detector built on first use."""
+    """The default perception: ArUco detection searching around the last detection first
+    (:class:`vfopt.vision.track.MarkerTracker`), built on first use."""
 
     def __init__(self, camera: Camera | None, layout: MarkerLayout | None) -> None:
         self.camera = camera
@@ -275,8 +285,9 @@ class _Detector:
             from vfopt.vision.camera import Camera
             from vfopt.vision.detect import MarkerDetector
             from vfopt.vision.markers import MarkerLayout
+            from vfopt.vision.track import MarkerTracker
 
-            self._detector = MarkerDetector(self.camera or Camera(), self.layout or MarkerLayout())
+            self._detector = MarkerTracker(MarkerDetector(self.camera or Camera(), self.layout or MarkerLayout()))
         result: MarkerObservation | None = self._detector.detect(obs.frame)
         return result
 

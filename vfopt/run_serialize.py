@@ -90,6 +90,10 @@ def run_to_json(result: RunResult, problem_name: str, extra: Mapping[str, Any] |
             "decision_p95_s": s.decision_p95_s,
         },
     }
+    if s.counters:
+        data["stats"]["counters"] = dict(s.counters)
+    if result.fault is not None:
+        data["fault"] = result.fault.value
     estimate = estimate_json(result)
     if estimate is not None:
         data["estimate"] = estimate

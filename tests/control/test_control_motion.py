@@ -69,7 +69,7 @@ def test_a_switch_onto_the_other_pad_is_confirmed_by_the_re_seat_the_encoders_sh
     assert command.right.drive is Drive.HOLD  # reported, the encoders still where they were
     command, progress = advance(progress, obs(0.6, LH, left=1.5 + math.radians(3.0)), HAND, SETTINGS)
     assert progress.stage is Stage.MOVE and command.right.drive is Drive.POSITION
-    assert 0.6 < slowest
+    assert slowest > 0.6
     # the same switch with the object already on the right pad: no re-seat to see, the slowest time
     progress = begin(Motion(Mode.SLIDE_LEFT, Finger.RIGHT, delta_rad=-0.1), HH, seat=Mode.SLIDE_LEFT)
     command, progress = advance(progress, obs(0.0, HH), HAND, SETTINGS)
