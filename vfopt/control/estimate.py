@@ -60,6 +60,8 @@ GATE = 5.0
 """Samples further than this many standard deviations from the estimate are ignored ..."""
 GATE_AFTER = 3.0
 """... once the samples weigh this many frames' worth."""
+FLUSH_TOLERANCE_RAD = math.radians(1.5)
+"""A frame teaches only if the yaw agrees this well with one finger's encoder (the object flush on its pad)."""
 SCALE_BOUNDS = (0.5, 2.0)
 """The estimate is kept within these scales of the believed object."""
 
@@ -117,7 +119,17 @@ class SizeEstimate:
 
     def update(self, hand: HandGeometry, seat: Mode, x_m: float, y_m: float, yaw_rad: float, quarter_turns: int,
                theta_left_rad: float, theta_right_rad: float) -> SizeEstimate:
-        """With one measured frame: the object at (x, y, yaw) flush on ``seat``'s pad, the encoder angles."""
+        """With one measured frame: the object at (x, y, yaw), the encoder angles.
+
+        ``seat`` (the chain the controller believes the object on) and ``quarter_turns``
+        are only a guess: the pad the object is flush on is the one whose finger's encoder
+        the yaw agrees with (psi = theta - 90 deg + k 90 deg), and a frame where neither
+        agrees within :data:`FLUSH_TOLERANCE_RAD` (mid-roll, a wrong label) teaches nothing.
+        """
+        flush = flush_seat(yaw_rad, theta_left_rad, theta_right_rad, self.offsets)
+        if flush is None:
+            return replace(self, frames=self.frames + 1)
+        seat, quarter_turns = flush
         est = self._learn_offset(seat, yaw_rad, quarter_turns, theta_left_rad, theta_right_rad)
         sample = size_sample(hand, self.believed, seat, x_m, y_m, yaw_rad, quarter_turns, theta_left_rad,
                              theta_right_rad, est.offsets)
@@ -144,6 +156,25 @@ class SizeEstimate:
         new = offset if old is None else OFFSET_FORGETTING * old + (1.0 - OFFSET_FORGETTING) * offset
         offsets = (new, self.offsets[1]) if i == 0 else (self.offsets[0], new)
         return replace(self, offsets=offsets)
+
+
+def flush_seat(yaw_rad: float, theta_left_rad: float, theta_right_rad: float,
+               offsets: tuple[float | None, float | None] = (None, None)) -> tuple[Mode, int] | None:
+    """(the chain, the label) of the pad whose finger's encoder (less its learnt offset) the yaw agrees with.
+
+    Flush on a pad the yaw is the pad finger's angle - 90 deg + k 90 deg: the residual of
+    each finger modulo 90 deg says which pad it is (the other differs by the re-seat's
+    turn, a few degrees). None when neither is within :data:`FLUSH_TOLERANCE_RAD`.
+    """
+    best: tuple[float, Mode, int] | None = None
+    for chain, encoder, offset in ((Mode.SLIDE_RIGHT, theta_left_rad, offsets[0]),
+                                   (Mode.SLIDE_LEFT, theta_right_rad, offsets[1])):
+        theta = encoder - (offset or 0.0)
+        k = round((yaw_rad - theta + math.pi / 2.0) / (math.pi / 2.0))
+        residual = abs(yaw_rad - (theta - math.pi / 2.0 + k * math.pi / 2.0))
+        if residual <= FLUSH_TOLERANCE_RAD and (best is None or residual < best[0]):
+            best = (residual, chain, k % 4)
+    return None if best is None else (best[1], best[2])
 
 
 def sticking_angle(yaw_rad: float, quarter_turns: int, near_rad: float) -> float:

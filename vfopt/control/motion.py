@@ -158,6 +158,7 @@ class MotionProgress:
     seat: Mode | None = None  # the chain the object sits on, when known
     pending_s: float | None = None  # when the friction switch under way was commanded (None: none)
     pending_encoders: tuple[float, float] = (math.nan, math.nan)  # the encoders then
+    reseat_jump: tuple[float, float] | None = None  # the encoders' change at this motion's re-seat
 
     @property
     def done(self) -> bool:
@@ -201,6 +202,10 @@ def advance(
         if progress.pending_s is not None:
             if not switch_confirmed(progress, obs, settings, wanted_mode):
                 return hold(progress.commanded, capture), progress
+            if _reseats(progress, wanted_mode):  # what the re-seat did to the fingers, no finger driven
+                jump = (obs.theta_left_rad - progress.pending_encoders[0],
+                        obs.theta_right_rad - progress.pending_encoders[1])
+                progress = replace(progress, reseat_jump=jump)
             progress = replace(progress, pending_s=None)
         if obs.friction == wanted:
             if wanted_mode in SLIDING_MODES:
@@ -258,13 +263,17 @@ def switch_confirmed(progress: MotionProgress, obs: Observation, settings: Motio
         return False
     if obs.t_s - progress.pending_s >= settings.switch_max_s - 1e-9:
         return True
-    reseat = (progress.commanded == wanted.friction and wanted in SLIDING_MODES
-              and progress.seat is not None and progress.seat is not wanted)
-    if not reseat:
+    if not _reseats(progress, wanted):
         return False
     jump = max(abs(obs.theta_left_rad - progress.pending_encoders[0]),
                abs(obs.theta_right_rad - progress.pending_encoders[1]))
     return jump >= settings.reseat_evidence_rad
+
+
+def _reseats(progress: MotionProgress, wanted: Mode) -> bool:
+    """Whether the switch under way is the last one toward ``wanted`` and moves the object onto another pad."""
+    return (progress.commanded == wanted.friction and wanted in SLIDING_MODES
+            and progress.seat is not None and progress.seat is not wanted)
 
 
 def _drive(progress: MotionProgress, target: float, capture: bool, settings: MotionSettings) -> Command:

@@ -68,7 +68,7 @@ def escape_motion(core: ServoCore, m: Measurement) -> Motion | None:
     offset = (m.theta_left_rad - float(here.theta_left), m.theta_right_rad - float(here.theta_right))
     ok = (kinematics.feasible(hand, on_seat, dl, dr) & kinematics.feasible(hand, on_other, dl, dr)
           & reseat_safe(hand, on_seat.theta_left, on_seat.theta_right, on_other.theta_left, on_other.theta_right,
-                        offset))
+                        offset, m.reseat_spread_rad))
     hits = np.flatnonzero(ok)
     if len(hits) == 0:
         return None
@@ -130,7 +130,7 @@ def _route(core: ServoCore, m: Measurement, target: Target, creep: float) -> Mot
     def reseat_ok(frm: ChainArrays, to: ChainArrays, at: slice) -> np.ndarray:
         """Where re-seating from chain ``frm`` onto ``to`` is safe, at the states ``at`` of both."""
         return reseat_safe(hand, frm.theta_left[at], frm.theta_right[at], to.theta_left[at], to.theta_right[at],
-                           offset)
+                           offset, m.reseat_spread_rad)
 
     best: tuple[float, Motion] | None = None
     for last in (target.chain,) if target.chain in SLIDING_MODES else SLIDING_MODES:
@@ -183,5 +183,6 @@ def dead_end(core: ServoCore, m: Measurement, choice: SlideChoice | None, jump_b
     """The best slide stays on the seat's chain, leaving much undone for a chain out of reach."""
     if m.estimate is None or (choice is not None and (choice.mode is not m.seat or choice.residual <= ESCAPE_RESIDUAL)):
         return False
-    chains = chains_at(core.model, m.estimate, m.seat, (m.theta_left_rad, m.theta_right_rad), jump_bias, m.creep)
+    chains = chains_at(core.model, m.estimate, m.seat, (m.theta_left_rad, m.theta_right_rad), jump_bias, m.creep,
+                       m.reseat_spread_rad)
     return any(not c.reachable for c in chains.values())

@@ -57,6 +57,7 @@ class Reason(enum.Enum):
     MODEL = "model"  # the object's size estimate moved the model
     SEGMENT = "segment"  # a segment was passed
     TUBE = "tube"  # the measured state left the plan's tube (or showed another label)
+    STUCK = "stuck"  # following the plan stalled (a roll start out of reach, no progress)
 
 
 @dataclass(frozen=True, slots=True)
@@ -129,6 +130,8 @@ class ReplanState:
     failures: int = 0
     last_status: str = ""
     replans: int = 0
+    stuck: int = 0  # replans in a row because following the plan stalled
+    pending: tuple[ControlEvent, ...] = ()  # events of the start, for the first decided sample
 
 
 @dataclass(frozen=True, slots=True)
@@ -192,18 +195,32 @@ class Replan:
 
     # -- the controller --------------------------------------------------------------
     def start(self, feedback: Feedback) -> ReplanState:
+        """The offline plan in force; with the marker in the first frame, already the model it shows and a plan on it.
+
+        Adapting here, before the loop's first period, keeps the costly first build of a
+        model (its lattice, its roll-staging grids) out of the 30 frames/s loop.
+        """
         believed = self.problem.model.obj
         servo = self.servo_for(believed.width_m)
         plan = Planned(plan_segments(self.initial, self.problem.model), believed.width_m,
                        self.initial.metrics.path_length_m, self.initial.metrics.switches)
-        return ReplanState(servo.start(feedback), plan, SizeEstimate(believed), believed.width_m)
+        state = ReplanState(servo.start(feedback), plan, SizeEstimate(believed), believed.width_m)
+        marker, obs = feedback.marker, feedback.observation
+        if marker is None:
+            return state
+        seat = servo.core.infer_seat(marker, obs)
+        first = Fresh(replace(state.servo, seat=seat), servo.core.measure(marker, obs, seat), obs, marker)
+        state, _, _, events = self._update(replace(state, servo=first.state), first)
+        return replace(state, pending=events)
 
     def step(self, state: ReplanState, feedback: Feedback) -> ControlOutput[ReplanState]:
         servo = self.servo_for(state.model_width_m)
         polled = servo.poll(state.servo, feedback)
         if isinstance(polled, ControlOutput):
             return ControlOutput(polled.command, replace(state, servo=polled.state), polled.verdict, polled.message)
+        early, state = state.pending, replace(state, pending=())
         state, servo, m, events = self._update(replace(state, servo=polled.state), polled)
+        events = early + events
         decision, state, more = self._decide(state, servo, m)
         out = servo.act(decision, replace(polled, measurement=m))
         estimate = state.estimate
@@ -269,6 +286,14 @@ class Replan:
             events += (event,)
             if state.failures == 0:
                 decision = follow_segments(servo, self.hybrid, state.plan.segments, state.servo, m)
+        if decision.verdict in (Verdict.STALLED, Verdict.NOT_REACHED) and state.stuck < self.replan.max_failures:
+            # the plan leads nowhere from here (a roll start out of reach, a stall): plan again, a fresh window
+            fresh = replace(state, stuck=state.stuck + 1, servo=replace(decision.state, target_key=()))
+            state, event = self._plan(fresh, servo, m, Reason.STUCK)
+            events += (event,)
+            decision = follow_segments(servo, self.hybrid, state.plan.segments, state.servo, m)
+        elif decision.verdict is None:
+            state = replace(state, stuck=0)
         return decision, replace(state, servo=decision.state), events
 
     def _finish(self, servo: Servo, ss: ServoState, m: Measurement) -> Decision | None:

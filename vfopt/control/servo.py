@@ -39,6 +39,7 @@ from vfopt.control.servo_state import (
     count_iteration,
     initial_state,
     learn_jump,
+    learn_reseat,
     learn_slip,
     track_progress,
 )
@@ -133,6 +134,7 @@ class Servo:
                 seat = motion.seat  # a roll ends flush on the pad it started on
             state = replace(state, phase=Phase.MEASURE, progress=None, commanded=progress.commanded, seat=seat,
                             fresh_after_s=obs.t_s + p.settle_s, missed=0, last_frame_s=obs.t_s)
+            state = learn_reseat(state, progress.reseat_jump)
             return ControlOutput(hold(state.commanded, capture=True), state)
         waiting = hold(state.commanded, capture=True)
         if obs.t_s - state.started_s > p.max_time_s:
@@ -161,9 +163,10 @@ class Servo:
         if state.iteration == 0 and state.last_motion is None:  # nothing moved yet: which pad is the object on?
             state = replace(state, seat=core.infer_seat(feedback.marker, obs))
         measurement = core.measure(feedback.marker, obs, state.seat)
-        if not p.paper:  # what vfopt's servo learns: the re-seat jump's error, the slip
+        if not p.paper:  # what vfopt's servo learns: the re-seat jump's error, the slip, the re-seats' spread
             state = learn_slip(learn_jump(state, measurement), measurement)
-            measurement = replace(measurement, creep=state.slip.kappa, creep_budget=state.slip.budget)
+            measurement = replace(measurement, creep=state.slip.kappa, creep_budget=state.slip.budget,
+                                  reseat_spread_rad=_quantized(state.reseat_spread_rad))
         return Fresh(self._seen(state, measurement, obs), measurement, obs, feedback.marker)
 
     def _seen(self, state: ServoState, m: Measurement, obs: Observation) -> ServoState:
@@ -202,7 +205,7 @@ class Servo:
         pose = self.core.model.configuration(estimate, state.seat).object
         return Measurement(obs.t_s, pose, self.core.features_of(pose), estimate.quarter_turns % 4, state.seat,
                            estimate, obs.theta_left_rad, obs.theta_right_rad, state.slip.kappa, state.slip.budget,
-                           predicted=True)
+                           predicted=True, reseat_spread_rad=_quantized(state.reseat_spread_rad))
 
     def act(self, decision: Decision, fresh: Fresh) -> ControlOutput[ServoState]:
         """Carry out ``decision`` taken on ``fresh``: end the run with its verdict, or begin its motion."""
@@ -218,7 +221,15 @@ class Servo:
         if (motion.driver is not None and not motion.is_roll and motion.mode is state.seat and m.estimate is not None
                 and not m.predicted):
             slide_from = (m.estimate, motion.mode)  # a slide on the seat's chain: it will teach the slip
-        state = replace(state, phase=Phase.MOVE, progress=progress, last_motion=motion, slide_from=slide_from)
+        expected = None
+        if motion.mode in SLIDING_MODES and motion.mode is not state.seat and m.estimate is not None:
+            chains = chains_at(self.model, m.estimate, m.seat, (m.theta_left_rad, m.theta_right_rad), state.jump_bias,
+                               m.creep, m.reseat_spread_rad)
+            here, there = chains.get(m.seat), chains.get(motion.mode)
+            if here is not None and there is not None:  # what the re-seat should do to the fingers
+                expected = (there.theta_left_rad - here.theta_left_rad, there.theta_right_rad - here.theta_right_rad)
+        state = replace(state, phase=Phase.MOVE, progress=progress, last_motion=motion, slide_from=slide_from,
+                        reseat_expected=expected)
         command, progress = advance(progress, fresh.observation, self.core.model.hand, self.core.settings)
         note = StepNote(object_predicted=m.pose) if m.predicted else None
         return ControlOutput(command, replace(state, progress=progress, commanded=progress.commanded), note=note)
@@ -229,7 +240,7 @@ class Servo:
         if fresh.marker is None:
             return m
         again = self.core.measure(fresh.marker, fresh.observation, m.seat)
-        return replace(again, creep=m.creep, creep_budget=m.creep_budget)
+        return replace(again, creep=m.creep, creep_budget=m.creep_budget, reseat_spread_rad=m.reseat_spread_rad)
 
     # -- what a decision may ask ----------------------------------------------------
     def at_goal(self, m: Measurement) -> float | None:
@@ -280,7 +291,7 @@ class Servo:
         if m.estimate is None:
             return False
         chains = chains_at(self.model, m.estimate, m.seat, (m.theta_left_rad, m.theta_right_rad), (0.0, 0.0),
-                           m.creep)
+                           m.creep, m.reseat_spread_rad)
         return chain in chains and chains[chain].reachable
 
     def roll_ready(self, m: Measurement, ccw: bool) -> bool:
@@ -342,3 +353,9 @@ def state_from_angles(model: KinematicModel, chain: Mode, start: FingerState, an
     if not bool(sol.closes) or float(np.max(np.abs(theta - target))) > math.radians(0.05):
         return None
     return FingerState(float(d[0]), float(d[1]), start.quarter_turns)
+
+
+def _quantized(spread_rad: float) -> float:
+    """The re-seat spread in steps of 0.1 deg (it keys the memo of :func:`chains_at`)."""
+    step = math.radians(0.1)
+    return round(spread_rad / step) * step

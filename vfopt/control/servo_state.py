@@ -68,11 +68,18 @@ class Measurement:
     creep: float = 0.0
     creep_budget: float = 0.0
     predicted: bool = False  # the marker was not seen: the pose is predicted from the encoders
+    reseat_spread_rad: float = 0.0  # how far re-seats have turned the fingers from their prediction (rms)
 
 
 class Phase(enum.Enum):
     MEASURE = "measure"
     MOVE = "move"
+
+
+RESEAT_SPREAD_PRIOR_RAD = math.radians(0.3)
+"""The spread of re-seats about their prediction before one was seen (rms, per finger) ..."""
+RESEAT_SPREAD_RATE = 0.3
+"""... and the weight of each re-seat seen in it (an exponential average of the squares)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -132,6 +139,8 @@ class ServoState:
     slide_from: tuple[FingerState, Mode] | None = None  # where the slide under way started, on its chain
     seen: Seen | None = None  # the last frame the marker was seen in
     missing_since_s: float | None = None  # the first frame the servo wanted and found no marker in, since
+    reseat_expected: tuple[float, float] | None = None  # the believed finger change of the re-seat under way
+    reseat_spread_rad: float = RESEAT_SPREAD_PRIOR_RAD  # rms of re-seats' finger change less the belief
 
 
     @property
@@ -262,3 +271,13 @@ def learn_slip(state: ServoState, m: Measurement) -> ServoState:
     if m.estimate is not None and m.seat is chain:
         slip = slip.learn(before, m.estimate, chain)
     return replace(state, slip=slip, slide_from=None)
+
+
+def learn_reseat(state: ServoState, jump: tuple[float, float] | None) -> ServoState:
+    """Fold how far the re-seat just made turned the fingers from its prediction into the spread."""
+    expected = state.reseat_expected
+    if jump is None or expected is None:
+        return replace(state, reseat_expected=None)
+    error = max(abs(jump[0] - expected[0]), abs(jump[1] - expected[1]))
+    spread2 = (1.0 - RESEAT_SPREAD_RATE) * state.reseat_spread_rad**2 + RESEAT_SPREAD_RATE * error**2
+    return replace(state, reseat_spread_rad=math.sqrt(spread2), reseat_expected=None)

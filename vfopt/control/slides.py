@@ -84,6 +84,9 @@ make the true change several times the believed one near the ends of the workspa
 task 3 (2.0 cm believed, 2.5 cm true, pair 2) a re-seat near the extreme position turned the
 left finger 7.6 deg where the believed model said 1.9 deg, so 1.5 x (a 4.3 deg margin) let it
 run into the joint limit; 2.5 x (6.2 deg) refuses it."""
+RESEAT_SPREAD_SIGMAS = 2.0
+"""... plus this many times the spread of the re-seats seen so far about their prediction (the
+contacts settle differently each time; :attr:`vfopt.control.servo_state.ServoState.reseat_spread_rad`)."""
 JOINT_MARGIN_RAD = math.radians(1.0)
 """A slide's end must leave both fingers this far inside their joint limits ..."""
 JOINT_EDGE_RAD = math.radians(0.25)
@@ -183,6 +186,7 @@ def chains_at(
     encoder: tuple[float, float] | None = None,
     jump_bias: tuple[float, float] = (0.0, 0.0),
     creep: float = 0.0,
+    reseat_spread_rad: float = 0.0,
 ) -> Mapping[Mode, ChainAt]:
     """Each sliding chain that closes at ``estimate`` (the object sitting on ``seat``'s chain).
 
@@ -230,7 +234,7 @@ def chains_at(
             offset = (0.0, 0.0) if encoder is None else (encoder[0] - float(here.theta_left),
                                                           encoder[1] - float(here.theta_right))
             reachable = bool(reseat_safe(hand, np.array([float(here.theta_left)]), np.array([float(here.theta_right)]),
-                                         np.array([tl]), np.array([tr]), offset)[0])
+                                         np.array([tl]), np.array([tr]), offset, reseat_spread_rad)[0])
             sign = 1.0 if mode is Mode.SLIDE_LEFT else -1.0
             jump = np.array([float(sol.x[0] - here.x) + sign * jump_bias[0],
                              float(sol.y[0] - here.y) + sign * jump_bias[1]])
@@ -371,10 +375,12 @@ def inside_limits(hand: HandGeometry, theta_left: np.ndarray, theta_right: np.nd
 
 
 def reseat_safe(hand: HandGeometry, from_left: np.ndarray, from_right: np.ndarray, to_left: np.ndarray,
-                to_right: np.ndarray, offset: tuple[float, float]) -> np.ndarray:
+                to_right: np.ndarray, offset: tuple[float, float], spread_rad: float = 0.0) -> np.ndarray:
     """Where re-seating from the believed angles ``from_*`` to ``to_*`` keeps the fingers inside their
-    joint limits by RESEAT_MARGIN_RAD plus RESEAT_UNCERTAINTY times each finger's believed change,
-    the fingers after it predicted as ``to_*`` plus ``offset`` (encoders minus believed, here)."""
-    margin_l = RESEAT_MARGIN_RAD + RESEAT_UNCERTAINTY * np.abs(to_left - from_left)
-    margin_r = RESEAT_MARGIN_RAD + RESEAT_UNCERTAINTY * np.abs(to_right - from_right)
+    joint limits by RESEAT_MARGIN_RAD plus RESEAT_UNCERTAINTY times each finger's believed change plus
+    RESEAT_SPREAD_SIGMAS times the ``spread_rad`` the servo has seen between re-seats and their
+    prediction, the fingers after it predicted as ``to_*`` plus ``offset`` (encoders minus believed, here)."""
+    spread = RESEAT_SPREAD_SIGMAS * spread_rad
+    margin_l = RESEAT_MARGIN_RAD + RESEAT_UNCERTAINTY * np.abs(to_left - from_left) + spread
+    margin_r = RESEAT_MARGIN_RAD + RESEAT_UNCERTAINTY * np.abs(to_right - from_right) + spread
     return inside_limits(hand, to_left + offset[0], to_right + offset[1], margin_l, margin_r)
