@@ -31,7 +31,7 @@ def test_fig5_hybrid_on_the_simulator_reaches_the_goal_within_a_millimetre(capsy
     assert metrics["position_error_m"] <= 0.001
     assert metrics["time_s"] > 0 and metrics["path_length_m"] > 0.1 and metrics["switches"] >= 2
     assert data["plan"]["status"] == "exact"
-    assert data["servo"] == {"roll_at": "first-fit", "step_rule": "decompose"}
+    assert data["servo"] == {"roll_at": "first-fit", "step_rule": "decompose", "servo": "full"}
     samples = data["samples"]
     assert len(samples) > 100
     assert all(s["object_true"] is not None for s in samples)

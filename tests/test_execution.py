@@ -133,3 +133,39 @@ def test_an_ibvs_run_records_samples_and_writes_the_run_json(monkeypatch: pytest
     assert sum(1 for s in data["samples"] if s["object_measured"] is not None) > 5
     times = [s["t_s"] for s in data["samples"]]
     assert times == sorted(times)
+
+
+@dataclass(frozen=True)
+class Noting:
+    """A controller that notes an event and a predicted pose on every third step, and times out at 2 s."""
+
+    name: str = "noting"
+
+    def start(self, feedback: Feedback) -> int:
+        return 0
+
+    def step(self, state: int, feedback: Feedback) -> ControlOutput[int]:
+        from vfopt.control.base import ControlEvent, EventKind, StepNote, Verdict
+
+        verdict = Verdict.NOT_REACHED if feedback.t_s >= 2.0 else Verdict.CONTINUE
+        note = None
+        if state % 3 == 0:
+            event = ControlEvent(EventKind.REPLAN, "segment: exact", (("planning_time_s", 0.002), ("status", "exact")))
+            note = StepNote((event,), ObjectPose(0.01, 0.1, 0.0), 0.025, 0.0003)
+        return ControlOutput(Command(capture=True), state + 1, verdict, "done" if verdict.final else "", note)
+
+
+def test_a_controllers_notes_land_on_the_sample_of_their_step_and_in_the_json(monkeypatch: pytest.MonkeyPatch) -> None:
+    no_render(monkeypatch)
+    hand = SimHand(FIG5, Faults(), CameraSettings())
+    result = run(Noting(), hand, FIG5, perceive=truth(hand))
+    noted = [s for s in result.samples if s.note is not None]
+    assert len(noted) == math.ceil(result.stats.steps / 3)
+    assert result.stats.decision_p95_s > 0.0
+    data = json.loads(json.dumps(run_to_json(result, FIG5.name)))
+    events = [e for s in data["samples"] for e in s.get("events", [])]
+    assert len(events) == len(noted) and events[0] == {"kind": "replan", "message": "segment: exact",
+                                                      "planning_time_s": 0.002, "status": "exact"}
+    assert sum(1 for s in data["samples"] if s["object_predicted"] is not None) == len(noted)
+    assert data["estimate"] == {"object_width_m": 0.025, "object_width_std_m": 0.0003}
+    assert data["stats"]["decision_p95_s"] == result.stats.decision_p95_s

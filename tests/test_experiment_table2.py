@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.util
+import math
 import sys
 from pathlib import Path
 from types import ModuleType
@@ -37,22 +38,66 @@ def _rows(table2: ModuleType, path_cm: dict[str, float]) -> list[dict[str, Any]]
 def test_every_task_method_and_pair_is_a_job(table2: ModuleType) -> None:
     jobs = [j for j in table2.jobs() if j.task != "fig5"]
     methods = [m for m, _ in table2.METHODS + table2.VARIANTS]
+    assert {"ibvs", "ibvs-paper", "feedforward", "hybrid", "replan", "ibvs-first-fit"} <= set(methods)
     assert len(jobs) == 3 * 5 * len(methods)
     assert len({j.seed for j in jobs if j.method == "ibvs"}) == 15  # a seed per (task, pair)
+    thirty = [j for j in table2.jobs(pairs=30, faults="hardware", fig5=False)]
+    assert len(thirty) == 3 * 30 * len(methods) and {j.faults for j in thirty} == {"hardware"}
+    fresh = table2.jobs(pairs=30, pair_seed=41, run_seed=7000, fig5=False)
+    assert {j.pair_seed for j in fresh} == {41, 42, 43} and min(j.seed for j in fresh) == 7100
+    assert not {j.seed for j in fresh} & {j.seed for j in thirty}
 
 
-def test_the_table_prints_mean_and_std_next_to_the_paper(table2: ModuleType) -> None:
+def test_more_pairs_extend_the_papers_five(table2: ModuleType) -> None:
+    """The first five of 30 pairs are the paper-sized set's (one generator, one seed)."""
+    five = [table2.task_problem("problems/table2_task3.toml", i, 5, None) for i in range(5)]
+    thirty = [table2.task_problem("problems/table2_task3.toml", i, 30, None) for i in range(5)]
+    assert [(p.start, p.goal) for p in five] == [(p.start, p.goal) for p in thirty]
+    fresh = table2.task_problem("problems/table2_task3.toml", 0, 30, 41)
+    assert (fresh.start, fresh.goal) != (five[0].start, five[0].goal)
+
+
+def test_the_table_prints_mean_and_ci_next_to_the_paper(table2: ModuleType) -> None:
     text = table2.table(_rows(table2, {}), "c", "TASK 3")
-    assert "Visual servoing" in text and "VS, roll at first fit" in text
+    assert "VS (the paper's servo)" in text and "VS, roll at first fit" in text and "Replanning" in text
+    # five pairs at 0.030, 0.031, ..., 0.034 cm: mean 0.032, t(4) * s / sqrt(5) = 0.002
     assert "0.03 ± 0.00 (paper 0.2 ± 0.02)" in text.replace("  ", " ")
-    assert "reached the goal (of 5): Visual servoing 5" in text
+    assert "5/5 [57, 100 %]" in text
+
+
+def test_confidence_intervals() -> None:
+    spec = importlib.util.spec_from_file_location("table2_ci", ROOT / "experiments" / "table2.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["table2_ci"] = module
+    spec.loader.exec_module(module)
+    mean, half, n = module.mean_ci([1.0, 2.0, 3.0, 4.0, 5.0])
+    assert (mean, n) == (3.0, 5) and half == pytest.approx(2.776 * math.sqrt(2.5) / math.sqrt(5))
+    low, high = module.wilson(29, 30)
+    assert 0.82 < low < 0.84 and 0.99 < high <= 1.0
+    difference, half = module.diff_ci([1.0, 1.1, 0.9, 1.0], [2.0, 2.2, 1.8, 2.0])
+    assert difference == pytest.approx(-1.0) and 0.0 < half < 0.5
+    assert module._verdict(-1.0, 0.5, True) == "holds" and module._verdict(-0.2, 0.5, True) == "holds (within noise)"
+    assert module._verdict(0.3, 0.5, True) == "DOES NOT HOLD"
 
 
 @pytest.mark.parametrize(("hybrid_path", "holds"), [(15.0, True), (25.0, False)])
 def test_the_path_ordering_follows_the_numbers(table2: ModuleType, hybrid_path: float, holds: bool) -> None:
     lines = table2.orderings(_rows(table2, {"hybrid": hybrid_path, "ibvs": 20.0}))
-    line = next(x for x in lines if x.endswith("task 3: hybrid shorter path than IBVS"))
+    line = next(x for x in lines if "task 3: hybrid shorter path than IBVS:" in x)
     assert line.strip().startswith("holds") is holds
+
+
+@pytest.mark.parametrize(("argv", "message"), [
+    (["--pairs", "0"], "expected --pairs >= 1, found 0"),
+    (["--faults", "default,gentle"], "expected --faults among default, hardware, none, found 'default,gentle'"),
+    (["--pairs", "many"], "argument --pairs: invalid int value: 'many'"),
+])
+def test_bad_input_is_exit_2_and_one_line(table2: ModuleType, argv: list[str], message: str,
+                                          capsys: pytest.CaptureFixture[str]) -> None:
+    assert table2.main(argv) == 2
+    captured = capsys.readouterr()
+    assert captured.out == "" and captured.err.count("\n") == 1 and message in captured.err
 
 
 def test_the_table_plot_is_written(table2: ModuleType, tmp_path: Path) -> None:

@@ -133,7 +133,7 @@ def test_no_marker_ends_the_run_as_lost_marker(monkeypatch: pytest.MonkeyPatch) 
     hand = SimHand(FIG5, Faults(), CameraSettings())
     result = run(Ibvs.for_problem(FIG5), hand, FIG5, perceive=lambda obs: None)
     assert result.status is RunStatus.LOST_MARKER
-    assert "no marker in 15 consecutive frames" in result.message
+    assert f"no marker in {IbvsParams().max_missed_frames} consecutive frames" in result.message
     assert result.metrics.time_s < 5.0 and len(result.samples) > 10
 
 
@@ -257,7 +257,8 @@ def test_a_goal_near_the_joint_limits_is_reached_by_a_route(path: str, case: int
 
     monkeypatch.setattr(Ibvs, "step", recording)
     hand = SimHand(problem, Faults(), CameraSettings())
-    result = run(Ibvs.for_problem(problem), hand, problem, seed=101 + case, perceive=truth(hand))
+    law_to_the_end = IbvsParams(finish_m=0.0)  # (the last approach would take over near the goal)
+    result = run(Ibvs.for_problem(problem, law_to_the_end), hand, problem, seed=101 + case, perceive=truth(hand))
     assert result.status is RunStatus.REACHED, result.message
     assert Origin.ROUTE in origins
 
@@ -330,3 +331,30 @@ def test_the_servo_finds_the_pad_the_object_starts_flush_on(path: str, case: int
     servo = Ibvs.for_problem(problem, IbvsParams(roll_at="first-fit"))
     result = run(servo, hand, problem, seed=1, perceive=truth(hand))
     assert result.status is RunStatus.REACHED, result.message
+
+
+@pytest.mark.parametrize(("path", "case"), [("problems/table2_task1.toml", 4), ("problems/table2_task2.toml", 4),
+                                           ("problems/fig4.toml", 0)])
+def test_the_papers_servo_makes_no_route_or_escape_moves(path: str, case: int,
+                                                         monkeypatch: pytest.MonkeyPatch) -> None:
+    """``--servo paper``: the law, the slide selection and the paper's orientation rule only. On the goals
+    where vfopt's servo follows routes (tasks 1 and 2, pair 5: see the route test above) or rolls at the
+    nearest fit, the paper's makes none of those moves, whatever its ending."""
+    no_render(monkeypatch)
+    problem = load_problems(path)[case]
+    origins: list[Origin] = []
+    abandoned: list[object] = []
+    original = Ibvs.step
+
+    def recording(self: Ibvs, state: ServoState, feedback: Feedback) -> ControlOutput[ServoState]:
+        out = original(self, state, feedback)
+        if out.state.progress is not None and out.state.progress is not state.progress:
+            origins.append(out.state.progress.motion.origin)
+        if out.state.extreme_abandoned is not None:
+            abandoned.append(out.state.extreme_abandoned)
+        return out
+
+    monkeypatch.setattr(Ibvs, "step", recording)
+    hand = SimHand(problem, Faults(), CameraSettings())
+    run(Ibvs.for_problem(problem, IbvsParams(servo="paper")), hand, problem, seed=101 + case, perceive=truth(hand))
+    assert origins and set(origins) == {Origin.LAW} and not abandoned

@@ -29,6 +29,7 @@ import math
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
 
+from vfopt.control.adapt import ModelSwitch
 from vfopt.control.base import ControlOutput, Feedback, Verdict
 from vfopt.control.motion import MotionSettings
 from vfopt.control.segments import Segment, plan_segments, trajectory_segments
@@ -79,11 +80,17 @@ after the plan's rolls is fixed as soon as a roll fits (the plan chose where to 
 
 @dataclass(frozen=True, slots=True)
 class Hybrid:
-    """The plan's segments fed to IBVS (build with :meth:`from_plan` or :meth:`from_trajectory`)."""
+    """The plan's segments fed to IBVS (build with :meth:`from_plan` or :meth:`from_trajectory`).
+
+    With ``models`` (vfopt's servo) the servo moves onto the object size the frames show
+    (:mod:`vfopt.control.adapt`) and the segments' ends with it (the same poses); with None
+    (the paper's servo) everything stays on the believed model.
+    """
 
     servo: Servo
     segments: tuple[Segment, ...]
     hybrid: HybridParams = field(default_factory=HybridParams)
+    models: ModelSwitch | None = None
     name: str = "hybrid"
 
     @classmethod
@@ -97,8 +104,8 @@ class Hybrid:
         layout: MarkerLayout | None = None,
         settings: MotionSettings | None = None,
     ) -> Hybrid:
-        servo = Servo.for_problem(problem, params or HYBRID_SERVO, camera, layout, settings)
-        return cls(servo, plan_segments(plan, problem.model), hybrid or HybridParams())
+        servo, models = _servos(problem, params or HYBRID_SERVO, camera, layout, settings)
+        return cls(servo, plan_segments(plan, problem.model), hybrid or HybridParams(), models)
 
     @classmethod
     def from_trajectory(
@@ -111,28 +118,45 @@ class Hybrid:
         layout: MarkerLayout | None = None,
         settings: MotionSettings | None = None,
     ) -> Hybrid:
-        servo = Servo.for_problem(problem, params or HYBRID_SERVO, camera, layout, settings)
-        return cls(servo, trajectory_segments(trajectory, problem.model), hybrid or HybridParams())
+        servo, models = _servos(problem, params or HYBRID_SERVO, camera, layout, settings)
+        return cls(servo, trajectory_segments(trajectory, problem.model), hybrid or HybridParams(), models)
 
     def start(self, feedback: Feedback) -> ServoState:
         return self.servo.start(feedback)
 
     def step(self, state: ServoState, feedback: Feedback) -> ControlOutput[ServoState]:
-        return self.servo.tick(state, feedback, self._decide)
+        models = self.models
+        if models is None:
+            return self.servo.tick(state, feedback, lambda s, m: self._decide(self.servo, self.segments, s, m))
+        servo = models.servo_for(models.width_of(state))
+        polled = servo.poll(state, feedback)
+        if isinstance(polled, ControlOutput):
+            return polled
+        servo, polled, _ = models.follow(polled)
+        segments = models.segments_for(self.segments, models.width_of(polled.state))
+        return servo.act(self._decide(servo, segments, polled.state, polled.measurement), polled)
 
     # -- the goals -------------------------------------------------------------------
-    def _decide(self, state: ServoState, m: Measurement) -> Decision:
-        servo = self.servo
+    def _decide(self, servo: Servo, segments: tuple[Segment, ...], state: ServoState, m: Measurement) -> Decision:
         distance = servo.at_goal(m)
         if distance is not None:
             return Decision.end(Verdict.REACHED, state, (
                 f"measured {distance * 100:.3f} cm from the goal after {state.iteration} iterations "
-                f"({state.goal_index} of {len(self.segments)} segments passed)"
+                f"({state.goal_index} of {len(segments)} segments passed)"
             ))
         state, capped = servo.count(state)
         if capped is not None:
             return capped
-        return follow_segments(servo, self.hybrid, self.segments, state, m)
+        return follow_segments(servo, self.hybrid, segments, state, m)
+
+
+def _servos(problem: Problem, params: IbvsParams, camera: Camera | None, layout: MarkerLayout | None,
+            settings: MotionSettings | None) -> tuple[Servo, ModelSwitch | None]:
+    """The believed model's servo, and the model switch of vfopt's servo (None for the paper's)."""
+    if params.paper:
+        return Servo.for_problem(problem, params, camera, layout, settings), None
+    models = ModelSwitch(problem, params, camera=camera, layout=layout, settings=settings)
+    return models.servo_for(models.believed_width_m), models
 
 
 def follow_segments(servo: Servo, hp: HybridParams, segments: tuple[Segment, ...], state: ServoState,
@@ -148,12 +172,12 @@ def follow_segments(servo: Servo, hp: HybridParams, segments: tuple[Segment, ...
         if decision is not None:
             return decision
         state = replace(state, goal_index=state.goal_index + 1, goal_iterations=1, roll_attempts=0)
-    # every segment passed: pure IBVS to the goal
+    # every segment passed: the last approach, or pure IBVS to the goal
     goal = servo.goal
     k_error = (goal.state.quarter_turns - m.quarter_turns) % 4
     if k_error != 0:
         return servo.fix_label(state, m, k_error)
-    return servo.toward(state, m, goal)
+    return servo.finish(state, m) or servo.toward(state, m, goal)
 
 
 def _slide(servo: Servo, hp: HybridParams, state: ServoState, m: Measurement, segment: Segment,

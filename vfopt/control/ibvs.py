@@ -54,6 +54,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+from vfopt.control.adapt import ModelSwitch
 from vfopt.control.base import ControlOutput, Feedback, Verdict
 from vfopt.control.motion import MotionSettings
 from vfopt.control.servo import Servo
@@ -71,9 +72,15 @@ __all__ = ["ROLL_RULES", "Ibvs", "IbvsParams"]
 
 @dataclass(frozen=True, slots=True)
 class Ibvs:
-    """Pure IBVS toward the problem's goal (build with :meth:`for_problem`)."""
+    """Pure IBVS toward the problem's goal (build with :meth:`for_problem`).
+
+    ``servo`` is on the believed model; with ``models`` (vfopt's servo) the servo moves onto
+    the object size the frames show (:mod:`vfopt.control.adapt`), with None (the paper's)
+    it stays on the believed one.
+    """
 
     servo: Servo
+    models: ModelSwitch | None = None
     name: str = "ibvs"
 
     @classmethod
@@ -85,7 +92,11 @@ class Ibvs:
         layout: MarkerLayout | None = None,
         settings: MotionSettings | None = None,
     ) -> Ibvs:
-        return cls(Servo.for_problem(problem, params, camera, layout, settings))
+        params = params or IbvsParams()
+        if params.paper:
+            return cls(Servo.for_problem(problem, params, camera, layout, settings))
+        models = ModelSwitch(problem, params, camera=camera, layout=layout, settings=settings)
+        return cls(models.servo_for(models.believed_width_m), models)
 
     @property
     def core(self) -> ServoCore:
@@ -95,10 +106,17 @@ class Ibvs:
         return self.servo.start(feedback)
 
     def step(self, state: ServoState, feedback: Feedback) -> ControlOutput[ServoState]:
-        return self.servo.tick(state, feedback, self._decide)
+        models = self.models
+        if models is None:
+            return self.servo.tick(state, feedback, lambda s, m: self._decide(self.servo, s, m))
+        servo = models.servo_for(models.width_of(state))
+        polled = servo.poll(state, feedback)
+        if isinstance(polled, ControlOutput):
+            return polled
+        servo, polled, _ = models.follow(polled)
+        return servo.act(self._decide(servo, polled.state, polled.measurement), polled)
 
-    def _decide(self, state: ServoState, m: Measurement) -> Decision:
-        servo = self.servo
+    def _decide(self, servo: Servo, state: ServoState, m: Measurement) -> Decision:
         distance = servo.at_goal(m)
         if distance is not None:
             why = f"measured {distance * 100:.3f} cm from the goal after {state.iteration} iterations"
@@ -109,4 +127,4 @@ class Ibvs:
         k_error = (servo.goal.state.quarter_turns - m.quarter_turns) % 4
         if k_error != 0:
             return servo.fix_label(state, m, k_error)
-        return servo.toward(state, m, servo.goal)
+        return servo.finish(state, m) or servo.toward(state, m, servo.goal)

@@ -31,18 +31,16 @@ import time
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
 
+from vfopt.control.adapt import AdaptParams, ModelSwitch
 from vfopt.control.base import ControlEvent, ControlOutput, EventKind, Feedback, StepNote, Verdict
-from vfopt.control.estimate import SizeEstimate
 from vfopt.control.hybrid import HYBRID_SERVO, HybridParams, follow_segments
-from vfopt.control.motion import Motion, MotionSettings
+from vfopt.control.motion import MotionSettings
 from vfopt.control.segments import Segment, plan_segments
 from vfopt.control.servo import Fresh, Servo
 from vfopt.control.servo_params import IbvsParams
 from vfopt.control.servo_state import Decision, Measurement, ServoState
-from vfopt.control.slides import sliding_d, sticking_d, with_sliding_d
-from vfopt.errors import ConfigError, InfeasibleStateError
-from vfopt.model import FingerState, KinematicModel, Mode, Rectangle
-from vfopt.model.state import ObjectPose
+from vfopt.errors import ConfigError
+from vfopt.model import FingerState
 from vfopt.planning.base import Budget, PlanResult
 
 if TYPE_CHECKING:
@@ -83,10 +81,6 @@ class ReplanParams:
         ``width_step_m``) from the model's width ...
     width_step_m
         ... rounded to this (each width is one lattice; the cache keeps the recent ones).
-    finish_m, finish_fraction
-        With the plan done and the object within ``finish_m`` of the goal, the last
-        approach (:meth:`Replan._finish`) slides onto the goal pose once the sticking
-        contact is within ``finish_fraction`` of the servo's tolerance of the goal's.
     """
 
     solver: str = "wastar-smooth"
@@ -96,11 +90,9 @@ class ReplanParams:
     max_failures: int = 3
     adapt_std_m: float = 0.0008
     width_step_m: float = 0.0002
-    finish_m: float = 0.008
-    finish_fraction: float = 0.8
 
     def __post_init__(self) -> None:
-        for name in ("tube_m", "adapt_std_m", "width_step_m", "finish_m", "finish_fraction"):
+        for name in ("tube_m", "adapt_std_m", "width_step_m"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ConfigError(f"expected a number > 0, found {value!r}", key=f"replan.{name}")
@@ -121,12 +113,10 @@ class Planned:
 
 @dataclass(frozen=True, slots=True)
 class ReplanState:
-    """The servo's state, the plan in force, the size estimate and the replanning record."""
+    """The servo's state (with the size estimate), the plan in force, the model's width, the replanning record."""
 
     servo: ServoState
     plan: Planned
-    estimate: SizeEstimate
-    model_width_m: float
     failures: int = 0
     last_status: str = ""
     replans: int = 0
@@ -147,7 +137,7 @@ class Replan:
     layout: MarkerLayout | None = None
     settings: MotionSettings | None = None
     name: str = "replan"
-    _servos: dict[float, Servo] = field(default_factory=dict, init=False, repr=False, compare=False)
+    _models: dict[int, ModelSwitch] = field(default_factory=dict, init=False, repr=False, compare=False)
 
     @classmethod
     def from_plan(
@@ -165,33 +155,15 @@ class Replan:
         return cls(problem, plan, params or HYBRID_SERVO, replan or ReplanParams(), hybrid or HybridParams(),
                    camera, layout, settings)
 
-    # -- the servo per model ---------------------------------------------------------
-    def servo_for(self, width_m: float) -> Servo:
-        """The servo on the object ``width_m`` wide (the believed one scaled; memoised per width)."""
-        found = self._servos.get(width_m)
+    @property
+    def models(self) -> ModelSwitch:
+        """The servo per estimated object width (:mod:`vfopt.control.adapt`)."""
+        found = self._models.get(0)
         if found is None:
-            found = Servo.for_problem(self._problem_for(width_m), self.params, self.camera, self.layout,
-                                      self.settings)
-            if len(self._servos) > 16:
-                self._servos.clear()
-            self._servos[width_m] = found
+            adapt = AdaptParams(self.replan.adapt_std_m, self.replan.width_step_m)
+            found = ModelSwitch(self.problem, self.params, adapt, self.camera, self.layout, self.settings)
+            self._models[0] = found
         return found
-
-    def _problem_for(self, width_m: float) -> Problem:
-        """``problem`` with the object ``width_m`` wide, and the goal pose's state in that model."""
-        from vfopt.control.base import goal_configuration
-
-        believed = self.problem.model
-        if width_m == believed.obj.width_m:
-            return self.problem
-        scale = width_m / believed.obj.width_m
-        model = KinematicModel(believed.hand, Rectangle(believed.obj.width_m * scale, believed.obj.height_m * scale))
-        goal = goal_configuration(self.problem)
-        try:
-            state = model.state_from_position(goal.object.x_m, goal.object.y_m, goal.state.quarter_turns, goal.mode)
-        except InfeasibleStateError:
-            state = self.problem.goal
-        return replace(self.problem, model=model, goal=state, start=self.problem.start)
 
     # -- the controller --------------------------------------------------------------
     def start(self, feedback: Feedback) -> ReplanState:
@@ -201,20 +173,21 @@ class Replan:
         model (its lattice, its roll-staging grids) out of the 30 frames/s loop.
         """
         believed = self.problem.model.obj
-        servo = self.servo_for(believed.width_m)
+        servo = self.models.servo_for(believed.width_m)
         plan = Planned(plan_segments(self.initial, self.problem.model), believed.width_m,
                        self.initial.metrics.path_length_m, self.initial.metrics.switches)
-        state = ReplanState(servo.start(feedback), plan, SizeEstimate(believed), believed.width_m)
+        state = ReplanState(servo.start(feedback), plan)
         marker, obs = feedback.marker, feedback.observation
         if marker is None:
             return state
         seat = servo.core.infer_seat(marker, obs)
-        first = Fresh(replace(state.servo, seat=seat), servo.core.measure(marker, obs, seat), obs, marker)
+        m = servo.core.measure(marker, obs, seat)
+        first = Fresh(replace(state.servo, seat=seat, size=servo.learn_size(None, m)), m, obs, marker)
         state, _, _, events = self._update(replace(state, servo=first.state), first)
         return replace(state, pending=events)
 
     def step(self, state: ReplanState, feedback: Feedback) -> ControlOutput[ReplanState]:
-        servo = self.servo_for(state.model_width_m)
+        servo = self.models.servo_for(self.models.width_of(state.servo))
         polled = servo.poll(state.servo, feedback)
         if isinstance(polled, ControlOutput):
             return ControlOutput(polled.command, replace(state, servo=polled.state), polled.verdict, polled.message)
@@ -223,37 +196,22 @@ class Replan:
         events = early + events
         decision, state, more = self._decide(state, servo, m)
         out = servo.act(decision, replace(polled, measurement=m))
-        estimate = state.estimate
+        estimate = state.servo.size
         predicted = None if out.note is None else out.note.object_predicted
-        note = StepNote(events + more, predicted, estimate.width_m, estimate.width_std_m)
+        note = StepNote(events + more, predicted, None if estimate is None else estimate.width_m,
+                        None if estimate is None else estimate.width_std_m)
         return ControlOutput(out.command, replace(state, servo=out.state), out.verdict, out.message, note)
 
     def _update(self, state: ReplanState, fresh: Fresh) -> tuple[ReplanState, Servo, Measurement,
                                                                 tuple[ControlEvent, ...]]:
-        """The size estimate with this frame, the model it allows, and the frame measured through it."""
+        """The model the size estimate allows, the frame measured through it, and a replan if it moved."""
+        servo, fresh, moved = self.models.follow(fresh)
+        state = replace(state, servo=fresh.state)
         m = fresh.measurement
-        estimate = state.estimate
-        if fresh.marker is not None:
-            pose = m.pose
-            estimate = estimate.update(self.problem.model.hand, m.seat, pose.x_m, pose.y_m, pose.yaw_rad,
-                                       m.quarter_turns, m.theta_left_rad, m.theta_right_rad)
-        state = replace(state, estimate=estimate)
-        width = state.model_width_m
-        p = self.replan
-        if estimate.width_std_m <= p.adapt_std_m and abs(estimate.width_m - width) >= max(
-                p.width_step_m, 2.0 * estimate.width_std_m):  # (a margin against flapping between widths)
-            width = round(estimate.width_m / p.width_step_m) * p.width_step_m
-        servo = self.servo_for(width)
-        events: tuple[ControlEvent, ...] = ()
-        if width != state.model_width_m:
-            # the adapted model predicts the re-seat jump itself: forget what was learnt on the old one
-            state = replace(state, model_width_m=width, servo=replace(state.servo, jump_bias=(0.0, 0.0)))
-            m = servo.remeasure(fresh)
-            state, event = self._plan(state, servo, m, Reason.MODEL)
-            events = (event,)
-        else:
-            m = servo.remeasure(fresh) if fresh.marker is not None else m
-        return state, servo, m, events
+        if not moved:
+            return state, servo, m, ()
+        state, event = self._plan(state, servo, m, Reason.MODEL)
+        return state, servo, m, (event,)
 
     def _decide(self, state: ReplanState, servo: Servo,
                 m: Measurement) -> tuple[Decision, ReplanState, tuple[ControlEvent, ...]]:
@@ -275,9 +233,6 @@ class Replan:
             return Decision.end(Verdict.STALLED, state.servo, (
                 f"{state.failures} replans in a row found no plan from the measured state; "
                 f"last planner status: {state.last_status}")), state, events
-        finish = self._finish(servo, state.servo, m) if state.servo.goal_index >= len(state.plan.segments) else None
-        if finish is not None:
-            return finish, replace(state, servo=finish.state), events
         decision = follow_segments(servo, self.hybrid, state.plan.segments, state.servo, m)
         if decision.verdict is None and decision.state.goal_index > state.servo.goal_index:
             # a segment was passed: plan the rest from here, and follow the new plan
@@ -295,58 +250,6 @@ class Replan:
         elif decision.verdict is None:
             state = replace(state, stuck=0)
         return decision, replace(state, servo=decision.state), events
-
-    def _finish(self, servo: Servo, ss: ServoState, m: Measurement) -> Decision | None:
-        """The last approach, with the plan done: onto the goal pose on whichever chain the object sits on.
-
-        Near the goal every re-seat lands a couple of millimetres off at random (the contacts
-        settle), and the sticking contact's error is what a slide cannot remove. So each
-        re-seat is a try: on chain x, the goal pose has a finger state G_x
-        (:meth:`_goal_on`); if the sticking coordinate is within the finish tolerance of
-        G_x's, slide to G_x; else slide so that a re-seat onto the other chain y lands its
-        sticking coordinate on G_y's (less the creep the slide to G_y will add), and
-        re-seat. None (the plain servo law decides) away from the goal, with another label,
-        or where a chain's goal state or the re-seat is not available.
-        """
-        goal = servo.goal
-        e = m.estimate
-        if e is None or m.quarter_turns != goal.state.quarter_turns % 4:
-            return None
-        if m.pose.distance_to(goal_pose(servo)) > self.replan.finish_m:
-            return None
-        x = m.seat
-        y = Mode.SLIDE_LEFT if x is Mode.SLIDE_RIGHT else Mode.SLIDE_RIGHT
-        g_x, g_y = self._goal_on(servo, x), self._goal_on(servo, y)
-        if g_x is None:
-            return None
-        tolerance = self.replan.finish_fraction * goal.tolerance_m
-        if abs(sticking_d(e, x) - sticking_d(g_x, x)) <= tolerance:
-            step = servo.slide_to(m, g_x, x, goal=True)
-            if step is not None and abs(step[1]) >= servo.params.min_step_m:
-                return Decision.move(replace(ss, prediction=None), step[0])
-            return None  # slid as far as it goes: the law takes the rest
-        if g_y is None:
-            return None
-        # y's sticking coordinate is x's sliding one; the slide along y to G_y will creep it by kappa
-        aim = sticking_d(g_y, y) - m.creep * (sliding_d(g_y, y) - sliding_d(e, y))
-        if abs(sliding_d(e, x) - aim) >= servo.params.min_step_m:
-            step = servo.slide_to(m, with_sliding_d(e, x, aim), x, goal=True)
-            if step is None:
-                return None
-            return Decision.move(replace(ss, prediction=None), step[0])
-        if not servo.can_reseat(m, y):
-            return None
-        return Decision.move(replace(ss, prediction=None), Motion(y, None))
-
-    def _goal_on(self, servo: Servo, chain: Mode) -> FingerState | None:
-        """The finger state that puts the object at the goal pose on ``chain`` (servo's model), if feasible."""
-        goal = servo.goal
-        pose = goal_pose(servo)
-        try:
-            state = servo.model.state_from_position(pose.x_m, pose.y_m, goal.state.quarter_turns, chain)
-        except InfeasibleStateError:
-            return None
-        return state if servo.model.is_feasible(state, chain) else None
 
     def _off_plan(self, state: ReplanState, m: Measurement) -> bool:
         """Whether the measured state left the tube around the segment under way (or has another label)."""
@@ -368,7 +271,8 @@ class Replan:
         import vfopt
 
         p = self.replan
-        problem = servo_problem = self._problem_for(state.model_width_m)
+        width = self.models.width_of(state.servo)
+        problem = servo_problem = self.models.problem_for(width)
         started = time.perf_counter()
         status, message = "invalid_start", "the marker gives no finger state on the object's chain"
         result: PlanResult | None = None
@@ -383,7 +287,7 @@ class Replan:
             status, message = result.status.value, result.message
         elapsed = time.perf_counter() - started
         if result is not None and result.success and len(result.waypoints) > 0:
-            plan = Planned(plan_segments(result, servo.model), state.model_width_m,
+            plan = Planned(plan_segments(result, servo.model), width,
                            result.metrics.path_length_m, result.metrics.switches)
             state = replace(state, plan=plan, failures=0, last_status=f"{status}: {message}",
                             replans=state.replans + 1,
@@ -395,20 +299,12 @@ class Replan:
             ("reason", reason.value),
             ("status", status),
             ("planning_time_s", elapsed),
-            ("object_width_m", state.model_width_m),
+            ("object_width_m", width),
             ("segments", len(state.plan.segments)),
             ("path_length_m", result.metrics.path_length_m if result is not None and result.success else None),
             ("switches", result.metrics.switches if result is not None and result.success else None),
         ))
         return state, event
-
-
-def goal_pose(servo: Servo) -> ObjectPose:
-    """The goal pose (the goal state on its chain, in the servo's model)."""
-    goal = servo.goal
-    pose = servo.core.final_pose(goal, goal.chain or Mode.SLIDE_RIGHT)
-    assert pose is not None
-    return pose
 
 
 def _distance_to_segment(state: FingerState, start: FingerState, end: FingerState) -> float:

@@ -23,6 +23,8 @@ from typing import TYPE_CHECKING
 
 from vfopt.backends import Observation
 from vfopt.control.base import ControlOutput, Feedback, StepNote, Verdict
+from vfopt.control.estimate import SizeEstimate
+from vfopt.control.finish import finish_step
 from vfopt.control.law import position_step
 from vfopt.control.motion import Motion, MotionSettings, advance, begin, hold
 from vfopt.control.orientation import RollStaging, orientation_step
@@ -165,6 +167,7 @@ class Servo:
         measurement = core.measure(feedback.marker, obs, state.seat)
         if not p.paper:  # what vfopt's servo learns: the re-seat jump's error, the slip, the re-seats' spread
             state = learn_slip(learn_jump(state, measurement), measurement)
+            state = replace(state, size=self.learn_size(state.size, measurement))
             measurement = replace(measurement, creep=state.slip.kappa, creep_budget=state.slip.budget,
                                   reseat_spread_rad=_quantized(state.reseat_spread_rad))
         return Fresh(self._seen(state, measurement, obs), measurement, obs, feedback.marker)
@@ -173,6 +176,13 @@ class Servo:
         """``state`` with ``m`` as the last frame the marker was seen in."""
         return replace(state, seen=Seen(obs.t_s, m.pose, m.quarter_turns, m.seat, obs.theta_left_rad,
                                         obs.theta_right_rad))
+
+    def learn_size(self, size: SizeEstimate | None, m: Measurement) -> SizeEstimate:
+        """``size`` (a fresh estimate of this servo's object, if None) with the frame ``m`` was measured in."""
+        size = SizeEstimate(self.model.obj) if size is None else size
+        pose = m.pose
+        return size.update(self.model.hand, m.seat, pose.x_m, pose.y_m, pose.yaw_rad, m.quarter_turns,
+                           m.theta_left_rad, m.theta_right_rad)
 
     def predict(self, state: ServoState, obs: Observation) -> Measurement | None:
         """The measurement the encoders give while the marker is hidden, or None where there is none.
@@ -202,7 +212,12 @@ class Servo:
         estimate = state_from_angles(model, state.seat, then, wanted, state.slip.kappa)
         if estimate is None:
             return None
-        pose = self.core.model.configuration(estimate, state.seat).object
+        sol = model.chain(estimate, state.seat)  # (a state a little beyond the travel still has a pose)
+        pose = ObjectPose(float(sol.x), float(sol.y), float(sol.yaw))
+        hand = model.hand
+        estimate = FingerState(min(max(estimate.d_left_m, hand.travel_min_m), hand.travel_max_m),
+                               min(max(estimate.d_right_m, hand.travel_min_m), hand.travel_max_m),
+                               estimate.quarter_turns)
         return Measurement(obs.t_s, pose, self.core.features_of(pose), estimate.quarter_turns % 4, state.seat,
                            estimate, obs.theta_left_rad, obs.theta_right_rad, state.slip.kappa, state.slip.budget,
                            predicted=True, reseat_spread_rad=_quantized(state.reseat_spread_rad))
@@ -215,8 +230,13 @@ class Servo:
             return ControlOutput(hold(state.commanded), state, decision.verdict, decision.message, note)
         motion = decision.motion
         assert motion is not None
-        progress = begin(motion, state.commanded, state.seat)
         m = fresh.measurement
+        if m.predicted and (motion.is_roll or motion.mode is not state.seat):
+            # on a prediction the servo only slides along the chain it sits on: a re-seat's or a roll's
+            # safety rests on where the object is, and that waits for the marker
+            return ControlOutput(hold(fresh.state.commanded, capture=True), fresh.state,
+                                 note=StepNote(object_predicted=m.pose))
+        progress = begin(motion, state.commanded, state.seat)
         slide_from = None
         if (motion.driver is not None and not motion.is_roll and motion.mode is state.seat and m.estimate is not None
                 and not m.predicted):
@@ -263,6 +283,10 @@ class Servo:
     def toward(self, state: ServoState, m: Measurement, target: Target, gain: float | None = None) -> Decision:
         """One step of the position law toward ``target`` (same label)."""
         return position_step(self.core, state, m, target, gain)
+
+    def finish(self, state: ServoState, m: Measurement) -> Decision | None:
+        """The last approach near the goal (:mod:`vfopt.control.finish`), or None where the law should decide."""
+        return finish_step(self.core, state, m)
 
     def fix_label(self, state: ServoState, m: Measurement, k_error: int) -> Decision:
         """One step of the orientation strategy for a label error of ``k_error`` quarter turns."""

@@ -106,6 +106,10 @@ class ServoCore:
             estimate = self.model.state_from_position(pose.x_m, pose.y_m, k, seat)
         except InfeasibleStateError:
             estimate = None
+        if estimate is not None:  # a contact a little beyond the modelled travel (the pads are longer) counts
+            hand = self.model.hand  # as at its end, so that slides back into the travel are still offered
+            estimate = FingerState(min(max(estimate.d_left_m, hand.travel_min_m), hand.travel_max_m),
+                                   min(max(estimate.d_right_m, hand.travel_min_m), hand.travel_max_m), k)
         return Measurement(obs.t_s, pose, np.asarray(marker.features, dtype=float), k, seat, estimate,
                            obs.theta_left_rad, obs.theta_right_rad)
 

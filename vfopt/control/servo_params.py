@@ -87,6 +87,10 @@ class IbvsParams:
         the encoders through its model for up to this long after it was last seen
         (0: never; the paper's servo never does); after that, missed frames count
         toward ``max_missed_frames``.
+    finish_m, finish_fraction
+        Within ``finish_m`` of the goal (with its label) the last approach decides
+        (:mod:`vfopt.control.finish`): it slides onto the goal pose once the sticking
+        contact is within ``finish_fraction`` of the tolerance of the goal's, else re-seats.
     extreme_tolerance_m
         With ``"extreme"``, the roll starts within this distance of the extreme position.
         Where the approach stalls short of it, the servo rolls if the roll fits there,
@@ -116,6 +120,8 @@ class IbvsParams:
     step_rule: str = "paper"
     servo: ServoKind = ServoKind.FULL
     predict_s: float = 1.0
+    finish_m: float = 0.008
+    finish_fraction: float = 0.8
 
     def __post_init__(self) -> None:
         if not isinstance(self.servo, ServoKind):
@@ -137,7 +143,7 @@ class IbvsParams:
             if not (math.isfinite(value) and value > 0):
                 raise ConfigError(f"expected a number > 0, found {value!r}", key=f"ibvs.{name}")
         for name in ("settle_s", "switch_penalty", "near_m", "near_switch_penalty", "roll_margin_rad",
-                     "roll_clearance_m", "predict_s"):
+                     "roll_clearance_m", "predict_s", "finish_m", "finish_fraction"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise ConfigError(f"expected a number >= 0, found {value!r}", key=f"ibvs.{name}")

@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from vfopt.control.base import Verdict
+from vfopt.control.estimate import SizeEstimate
 from vfopt.control.motion import Motion, MotionProgress
 from vfopt.control.servo_params import IbvsParams
 from vfopt.control.slip import SlipEstimate
@@ -141,6 +142,9 @@ class ServoState:
     missing_since_s: float | None = None  # the first frame the servo wanted and found no marker in, since
     reseat_expected: tuple[float, float] | None = None  # the believed finger change of the re-seat under way
     reseat_spread_rad: float = RESEAT_SPREAD_PRIOR_RAD  # rms of re-seats' finger change less the belief
+    finish_tries: int = 0  # re-seats the last approach made (vfopt.control.finish)
+    size: SizeEstimate | None = None  # the object's size as the frames show it (vfopt.control.estimate)
+    model_width_m: float | None = None  # the object width the servo's model has (None: the believed one)
 
 
     @property

@@ -84,7 +84,7 @@ make the true change several times the believed one near the ends of the workspa
 task 3 (2.0 cm believed, 2.5 cm true, pair 2) a re-seat near the extreme position turned the
 left finger 7.6 deg where the believed model said 1.9 deg, so 1.5 x (a 4.3 deg margin) let it
 run into the joint limit; 2.5 x (6.2 deg) refuses it."""
-RESEAT_SPREAD_SIGMAS = 2.0
+RESEAT_SPREAD_SIGMAS = 1.5
 """... plus this many times the spread of the re-seats seen so far about their prediction (the
 contacts settle differently each time; :attr:`vfopt.control.servo_state.ServoState.reseat_spread_rad`)."""
 JOINT_MARGIN_RAD = math.radians(1.0)
@@ -135,8 +135,10 @@ def creep_clear(model: KinematicModel, estimate: FingerState, mode: Mode, d: np.
     A slide is commanded as the driver's angle at its predicted end (the sticking contact
     crept by ``creep`` kappa times the slide). If the contact creeps more, kappa + ``budget``,
     the same driver angle takes the object further (with kappa = 0.3 a slide goes about
-    1.4 times as far as with a firm grip), and a move may overshoot its angle by
-    :data:`STEP_BUDGET`. Every state the object passes on the way to that worst end must
+    1.4 times as far as with a firm grip); if it lags more, kappa - ``budget``, the
+    sticking contact is dragged further back (toward its end of the travel); and a move
+    may overshoot its angle by :data:`STEP_BUDGET`. Both worst cases are checked: every
+    state the object passes on the way to the worst end must
     close, lie within the finger travel (give or take :data:`BUDGET_TRAVEL_SLACK_M`) and
     (the fingers predicted as the ``encoder`` angles plus the believed change) keep
     ``joint_margin_rad`` from the joint limits.
@@ -154,18 +156,21 @@ def creep_clear(model: KinematicModel, estimate: FingerState, mode: Mode, d: np.
     commanded = np.abs((nominal.theta_left if driver is Finger.LEFT else nominal.theta_right) - start)
     factors = np.linspace(0.0, BUDGET_MAX_FACTOR, BUDGET_FACTORS)
     wide = d0 + np.outer(delta, factors)  # (n, F): the way there, and beyond
-    worst, dl, dr = slide_ends(model, estimate, mode, wide.ravel(), creep + budget)
-    turned = np.abs((worst.theta_left if driver is Finger.LEFT else worst.theta_right) - start).reshape(wide.shape)
-    ok = (worst.closes & kinematics.within_travel(hand, dl, dr, BUDGET_TRAVEL_SLACK_M)).reshape(wide.shape)
-    if encoder is not None and seat_chain is not None:
-        after_l = encoder[0] + worst.theta_left - seat_chain.theta_left_rad
-        after_r = encoder[1] + worst.theta_right - seat_chain.theta_right_rad
-        ok &= inside_limits(hand, after_l, after_r, joint_margin_rad, joint_margin_rad).reshape(wide.shape)
-    # the driver's angle grows along the way: the states up to the first beyond the worst end are passed
-    # (all of them, if the driver turns too little to get there within the widest factor)
-    beyond = np.sum(turned <= (commanded * (1.0 + STEP_BUDGET))[:, None], axis=1)
-    passed = np.arange(len(factors))[None, :] <= beyond[:, None]
-    return np.asarray(np.all(ok | ~passed, axis=1))
+    clear = np.ones(len(d), dtype=bool)
+    for worst_creep in (creep + budget, creep - budget):  # further along the slide, or the sticking contact
+        worst, dl, dr = slide_ends(model, estimate, mode, wide.ravel(), worst_creep)  # dragged further back
+        turned = np.abs((worst.theta_left if driver is Finger.LEFT else worst.theta_right) - start)
+        ok = (worst.closes & kinematics.within_travel(hand, dl, dr, BUDGET_TRAVEL_SLACK_M)).reshape(wide.shape)
+        if encoder is not None and seat_chain is not None:
+            after_l = encoder[0] + worst.theta_left - seat_chain.theta_left_rad
+            after_r = encoder[1] + worst.theta_right - seat_chain.theta_right_rad
+            ok &= inside_limits(hand, after_l, after_r, joint_margin_rad, joint_margin_rad).reshape(wide.shape)
+        # the driver's angle grows along the way: the states up to the first beyond the worst end are passed
+        # (all of them, if the driver turns too little to get there within the widest factor)
+        beyond = np.sum(turned.reshape(wide.shape) <= (commanded * (1.0 + STEP_BUDGET))[:, None], axis=1)
+        passed = np.arange(len(factors))[None, :] <= beyond[:, None]
+        clear &= np.all(ok | ~passed, axis=1)
+    return clear
 
 
 def slides_reach(hand: HandGeometry, d: np.ndarray) -> np.ndarray:

@@ -1,0 +1,71 @@
+"""The object's size from the camera, the encoders and the closed chain (vfopt/control/estimate.py)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from vfopt.control.estimate import SizeEstimate, flush_seat, size_sample
+from vfopt.model import FingerState, KinematicModel, Mode, Rectangle
+
+TRUE = KinematicModel(obj=Rectangle.square(0.025))
+BELIEVED = Rectangle.square(0.020)
+STATES = [FingerState(0.09, 0.10, 0), FingerState(0.11, 0.085, 1), FingerState(0.10, 0.10, 2),
+          FingerState(0.08, 0.11, 3), FingerState(0.12, 0.10, 0)]
+
+
+@pytest.mark.parametrize("seat", [Mode.SLIDE_RIGHT, Mode.SLIDE_LEFT])
+def test_each_frame_gives_the_true_scale_from_the_camera_and_through_the_chain(seat: Mode) -> None:
+    for state in STATES:
+        if not TRUE.is_feasible(state, seat):
+            continue
+        c = TRUE.configuration(state, seat)
+        o = c.object
+        sample = size_sample(TRUE.hand, BELIEVED, seat, o.x_m, o.y_m, o.yaw_rad, state.quarter_turns,
+                             c.theta_left_rad, c.theta_right_rad, (0.0, 0.0))
+        assert sample.camera == pytest.approx(1.25, abs=1e-9)
+        assert sample.chain == pytest.approx(1.25, abs=1e-9)
+        assert flush_seat(o.yaw_rad, c.theta_left_rad, c.theta_right_rad) is not None
+
+
+def test_the_prior_holds_with_no_data() -> None:
+    estimate = SizeEstimate(BELIEVED)
+    assert estimate.width_m == pytest.approx(0.020) and estimate.scale == 1.0
+    assert estimate.width_std_m == pytest.approx(0.25 * 0.020, rel=0.05)
+    mid_roll = estimate.update(TRUE.hand, Mode.SLIDE_RIGHT, 0.0, 0.1, 0.5, 0, 1.2, 1.9)  # the yaw fits no pad
+    assert mid_roll.width_m == estimate.width_m and mid_roll.width_std_m == estimate.width_std_m
+
+
+def test_noisy_frames_converge_to_the_truth_and_the_uncertainty_shrinks() -> None:
+    """Camera noise 0.1 mm and 0.05 deg, encoders off by 0.5 deg (learnt from the yaw): within a millimetre."""
+    rng = np.random.default_rng(1)
+    estimate = SizeEstimate(BELIEVED)
+    offsets = (math.radians(0.5), math.radians(-0.4))
+    stds = [estimate.width_std_m]
+    for i in range(24):
+        state, seat = STATES[i % len(STATES)], (Mode.SLIDE_RIGHT, Mode.SLIDE_LEFT)[(i // 3) % 2]
+        if not TRUE.is_feasible(state, seat):
+            continue
+        c = TRUE.configuration(state, seat)
+        o = c.object
+        estimate = estimate.update(TRUE.hand, seat, o.x_m + 1e-4 * rng.standard_normal(),
+                                   o.y_m + 1e-4 * rng.standard_normal(),
+                                   o.yaw_rad + math.radians(0.05) * rng.standard_normal(), state.quarter_turns,
+                                   c.theta_left_rad + offsets[0], c.theta_right_rad + offsets[1])
+        stds.append(estimate.width_std_m)
+    assert abs(estimate.width_m - 0.025) < 0.0005
+    assert stds[-1] < 0.1 * stds[0] and stds[-1] < stds[1]
+    assert estimate.offsets[0] == pytest.approx(offsets[0], abs=math.radians(0.15))
+    assert estimate.offsets[1] == pytest.approx(offsets[1], abs=math.radians(0.15))
+
+
+def test_the_flush_pad_comes_from_the_yaw_not_the_controllers_guess() -> None:
+    state = FingerState(0.09, 0.10, 0)
+    c = TRUE.configuration(state, Mode.SLIDE_LEFT)
+    o = c.object
+    assert flush_seat(o.yaw_rad, c.theta_left_rad, c.theta_right_rad) == (Mode.SLIDE_LEFT, 0)
+    right = SizeEstimate(BELIEVED).update(TRUE.hand, Mode.SLIDE_RIGHT, o.x_m, o.y_m, o.yaw_rad, 0,
+                                          c.theta_left_rad, c.theta_right_rad)  # told the wrong pad
+    assert right.width_m == pytest.approx(0.025, abs=0.0005)

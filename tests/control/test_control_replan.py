@@ -1,0 +1,76 @@
+"""Replanning (vfopt/control/replan.py): the planner in the loop, on a model adapted online."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import Any
+
+import pytest
+from standin_perception import no_render, truth
+
+import vfopt
+from vfopt.backends import SAFE_FRICTION
+from vfopt.control import make_controller
+from vfopt.control.replan import Replan, ReplanParams
+from vfopt.errors import ConfigError
+from vfopt.execution import RunStatus, run
+from vfopt.model import FingerState
+from vfopt.problem import load_problems
+from vfopt.run_serialize import run_to_json
+from vfopt.sim import CameraSettings, Faults, SimHand
+
+TASK3 = load_problems("problems/table2_task3.toml")
+
+
+def test_replan_adapts_the_model_and_reaches_the_goal_with_the_wrong_object_size(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Task 3: the planner believes a 2.0 cm cube, the hand holds a 2.5 cm one."""
+    no_render(monkeypatch)
+    problem = TASK3[2]
+    plan = vfopt.plan(problem, epsilon=2.0, beta=0.1)
+    hand = SimHand(problem, Faults(), CameraSettings())
+    controller = make_controller("replan", problem, plan=plan)
+    assert isinstance(controller, Replan)
+    result = run(controller, hand, problem, seed=2, perceive=truth(hand))
+    assert result.status is RunStatus.REACHED, result.message
+    data = run_to_json(result, problem.name)
+    assert abs(data["estimate"]["object_width_m"] - 0.025) < 0.001
+    assert data["estimate"]["object_width_std_m"] < 0.001
+    events = [e for s in data["samples"] for e in s.get("events", [])]
+    assert events and all(e["kind"] == "replan" and e["planning_time_s"] > 0 for e in events)
+    assert events[0]["reason"] == "model" and events[0]["object_width_m"] == pytest.approx(0.025, abs=0.001)
+    assert {e["reason"] for e in events} <= {"model", "segment", "tube", "stuck"}
+    widths = [s["object_width_m"] for s in data["samples"] if "object_width_m" in s]
+    assert widths and all(abs(w - 0.025) < 0.001 for w in widths)  # from the first decided frame on
+
+
+def test_replans_that_keep_failing_end_the_run_stalled_with_the_planner_status(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    no_render(monkeypatch)
+    problem = TASK3[0]
+    plan = vfopt.plan(problem, epsilon=2.0, beta=0.1)
+    real = vfopt.plan
+    calls: list[int] = []
+
+    def failing(p: Any, *args: Any, **kwargs: Any) -> Any:  # every replan aims at a goal off the fingers
+        calls.append(1)
+        return real(replace(p, goal=FingerState(0.20, 0.20, 0)), *args, **kwargs)
+
+    monkeypatch.setattr(vfopt, "plan", failing)
+    hand = SimHand(problem, Faults(), CameraSettings())
+    result = run(Replan.from_plan(plan, problem, replan=ReplanParams(max_failures=2)), hand, problem, seed=0,
+                 perceive=truth(hand))
+    assert result.status is RunStatus.STALLED
+    assert "2 replans in a row found no plan" in result.message and "invalid_goal" in result.message
+    assert len(calls) == 2
+    assert (result.samples[-1].friction_left, result.samples[-1].friction_right) == SAFE_FRICTION
+    assert len(result.samples) > 2
+
+
+def test_bad_replan_parameters_are_refused() -> None:
+    with pytest.raises(ConfigError, match=r"replan\.tube_m"):
+        ReplanParams(tube_m=0.0)
+    with pytest.raises(ConfigError, match=r"replan\.max_failures"):
+        ReplanParams(max_failures=0)
+    with pytest.raises(ConfigError, match="expected a plan"):
+        make_controller("replan", TASK3[0])

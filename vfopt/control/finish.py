@@ -1,0 +1,98 @@
+"""The last approach: onto the goal pose on whichever chain the object sits on.
+
+Near the goal the servo's greedy law (:mod:`vfopt.control.law`) trades a slide on one chain
+against a re-seat onto the other, and each re-seat lands a little off (the contacts settle
+anew: on the paper's hand a couple of millimetres, at random). What a slide cannot remove is
+the error of the sticking contact (the pose then misses the goal by about as much, whatever
+the slide does). So the last approach makes every re-seat a try, on either chain:
+
+- the goal pose has a finger state G_x on each chain x that closes there
+  (:func:`goal_on`; where the object sits on x, the measured state is compared with G_x in
+  the same model, so the comparison holds even with a wrong object size);
+- if the sticking coordinate is within ``IbvsParams.finish_fraction`` of the servo's
+  tolerance of G_x's, slide along x to G_x;
+- else slide along x so that a re-seat onto the other chain y lands y's sticking coordinate
+  (x's sliding one) on G_y's, less the creep the slide to G_y will add
+  (:mod:`vfopt.control.slip`), and re-seat.
+
+It takes over within ``IbvsParams.finish_m`` of the goal with the goal's label, while the
+model's object is the one the frames show (:data:`TRUSTED_SIZE_M`), for up to :data:`FINISH_TRIES`
+re-seats; elsewhere, or where a goal state or the re-seat is not available, the law decides. Not the paper's
+(``IbvsParams.servo = "paper"`` turns it off).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+from vfopt.control.motion import Motion
+from vfopt.control.servo_core import ServoCore
+from vfopt.control.servo_state import Decision, Measurement, ServoState
+from vfopt.control.slides import chains_at, sliding_d, sticking_d, with_sliding_d
+from vfopt.errors import InfeasibleStateError
+from vfopt.model import FingerState, Mode
+from vfopt.model.state import ObjectPose
+
+TRUSTED_SIZE_M = 0.002
+"""The last approach trusts the model's re-seats only while the object's size the frames show
+(:mod:`vfopt.control.estimate`) is this close to the model's: with a wrong size the measured states on
+the two chains disagree by millimetres, and the law, which learns that correction, does better."""
+FINISH_TRIES = 8
+"""Re-seats the last approach may try before it leaves the rest to the law."""
+
+
+def finish_step(core: ServoCore, state: ServoState, m: Measurement) -> Decision | None:
+    """The last approach's move from ``m`` (see the module docstring), or None where the law should decide."""
+    p = core.params
+    goal = core.goal_target
+    e = m.estimate
+    if p.paper or e is None or m.quarter_turns != goal.state.quarter_turns % 4:
+        return None
+    size = state.size
+    trusted = size is not None and abs(size.width_m - core.model.obj.width_m) <= TRUSTED_SIZE_M
+    if not trusted or state.finish_tries >= FINISH_TRIES:
+        return None  # the model's object is not the one the frames show, or the tries are used up: the law
+    if m.pose.distance_to(goal_pose(core)) > p.finish_m:
+        return None
+    x = m.seat
+    y = Mode.SLIDE_LEFT if x is Mode.SLIDE_RIGHT else Mode.SLIDE_RIGHT
+    g_x, g_y = goal_on(core, x), goal_on(core, y)
+    if g_x is None:
+        return None
+    if abs(sticking_d(e, x) - sticking_d(g_x, x)) <= p.finish_fraction * goal.tolerance_m:
+        step = core.slide_to(m, g_x, x, goal=True)
+        if step is not None and abs(step[1]) >= p.min_step_m:
+            return Decision.move(replace(state, prediction=None), step[0])
+        return None  # slid as far as it goes: the law takes the rest
+    if g_y is None:
+        return None
+    # y's sticking coordinate is x's sliding one; the slide along y to G_y will creep it by kappa
+    aim = sticking_d(g_y, y) - m.creep * (sliding_d(g_y, y) - sliding_d(e, y))
+    if abs(sliding_d(e, x) - aim) >= p.min_step_m:
+        step = core.slide_to(m, with_sliding_d(e, x, aim), x, goal=True)
+        if step is None:
+            return None
+        return Decision.move(replace(state, prediction=None), step[0])
+    chains = chains_at(core.model, e, x, (m.theta_left_rad, m.theta_right_rad), state.jump_bias, m.creep,
+                       m.reseat_spread_rad)
+    if y not in chains or not chains[y].reachable:
+        return None
+    return Decision.move(replace(state, prediction=None, finish_tries=state.finish_tries + 1), Motion(y, None))
+
+
+def goal_pose(core: ServoCore) -> ObjectPose:
+    """The goal pose: the goal state on its chain, in the core's model."""
+    goal = core.goal_target
+    pose = core.final_pose(goal, goal.chain or Mode.SLIDE_RIGHT)
+    assert pose is not None
+    return pose
+
+
+def goal_on(core: ServoCore, chain: Mode) -> FingerState | None:
+    """The finger state that puts the object at the goal pose on ``chain`` (the core's model), if feasible."""
+    pose = goal_pose(core)
+    try:
+        state = core.model.state_from_position(pose.x_m, pose.y_m, core.goal_target.state.quarter_turns, chain)
+    except InfeasibleStateError:
+        return None
+    return state if core.model.is_feasible(state, chain) else None
