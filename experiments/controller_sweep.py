@@ -3,7 +3,8 @@
 Run from the repository root::
 
     .venv/bin/python experiments/controller_sweep.py                      # random100 cases 1-30
-    .venv/bin/python experiments/controller_sweep.py --cases 100 --workers 2 --json out/sweep.json
+    .venv/bin/python experiments/controller_sweep.py --cases 100 --jobs 2 --json out/sweep.json
+    .venv/bin/python experiments/controller_sweep.py --cases 31-100 --executor dask --scheduler tcp://HOST:8786
     .venv/bin/python experiments/controller_sweep.py --problems problems/table2_task3.toml --cases 5
 
 Each case of the problem file runs with IBVS (the paper's roll rule, ``extreme``), IBVS
@@ -26,7 +27,6 @@ import statistics
 import sys
 import time
 from collections import Counter
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -111,12 +111,16 @@ def summary(rows: list[dict[str, Any]]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from vfopt.commands.common import add_deprecated_alias, add_executor_arguments, executor_spec
+
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--problems", default="problems/random100.toml", help="problem file (default random100)")
-    parser.add_argument("--cases", type=int, default=30, help="the first N cases of the file (default 30)")
+    parser.add_argument("--cases", default="30", metavar="N|A-B",
+                        help="the first N cases of the file, or cases A to B (1-based; default 30)")
     parser.add_argument("--solver", default=SOLVER, help=f"hybrid's planner, a name or preset (default {SOLVER})")
-    parser.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
-    parser.add_argument("--json", help="also write every run to this JSON file")
+    add_executor_arguments(parser)
+    add_deprecated_alias(parser, "--workers", "--jobs", "jobs", kind=int)
+    parser.add_argument("--json", metavar="FILE", help="also write every run to this JSON file")
     parser.add_argument("--faults", choices=("default", "none", "hardware"), default="default",
                         help="the simulator's fault set (default: default)")
     parser.add_argument("--fault", dest="fault_values", action="append", default=[], metavar="NAME=VALUE",
@@ -125,38 +129,41 @@ def main(argv: list[str] | None = None) -> int:
                         help=f"comma-separated, among {', '.join(CONTROLLERS)} (default all)")
     parser.add_argument("--seed-base", type=int, default=1000, help="case i runs with seed base + i (default 1000)")
     args = parser.parse_args(argv)
+    from vfopt.bench.executors import open_workers
+    from vfopt.bench.partition import CaseRange
+    from vfopt.bench.runner import progress_bar
     from vfopt.errors import ConfigError
+    from vfopt.problem import load_problems
+
+    available = len(load_problems(REPO / args.problems))
     from vfopt.sim.faults import fault_preset
 
     try:
+        wanted = CaseRange.parse(args.cases if "-" in args.cases else f"1-{args.cases}")
+        spec = executor_spec(args)
         fault_preset(args.faults, args.fault_values)
     except ConfigError as exc:
         parser.error(str(exc))
     controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
-    unknown = [c for c in controllers if c not in CONTROLLERS]
-    if unknown or not controllers:
+    if not controllers or any(c not in CONTROLLERS for c in controllers):
         parser.error(f"expected --controllers among {', '.join(CONTROLLERS)}, found {args.controllers!r}")
-    from vfopt.bench.runner import progress_bar
-    from vfopt.problem import load_problems
-
-    available = len(load_problems(REPO / args.problems))
-    if args.cases < 1:
-        parser.error(f"expected --cases >= 1, found {args.cases}")
-    cases = min(args.cases, available)
+    first, last = wanted.first, min(wanted.last, available)
     todo = [Job(args.problems, case, name, args.solver, args.faults, tuple(args.fault_values), args.seed_base)
-            for case in range(cases) for name in controllers]
+            for case in range(first - 1, last) for name in controllers]
     started = time.perf_counter()
     bar = progress_bar(len(todo))
     rows = []
-    with ProcessPoolExecutor(max_workers=max(1, args.workers)) as pool:
-        for row in pool.map(run_job, todo):
+    with open_workers(spec) as workers:
+        ran_on = workers.description
+        for row in workers.executor.map(run_job, todo):
             rows.append(row)
             bar(1)
     bar(None)
     overrides = f" ({', '.join(args.fault_values)})" if args.fault_values else ""
-    print(f"{args.problems}, cases 1-{cases}, simulator with {args.faults} faults{overrides} and the rendered camera\n")
+    print(f"{args.problems}, cases {first}-{last}, simulator with {args.faults} faults{overrides} and the rendered "
+          "camera\n")
     print(summary(rows))
-    print(f"\n{len(rows)} runs in {time.perf_counter() - started:.1f} s with {args.workers} workers")
+    print(f"\n{len(rows)} runs in {time.perf_counter() - started:.1f} s on {ran_on}")
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(rows, indent=1))

@@ -5,6 +5,7 @@ Run from the repository root::
     .venv/bin/python experiments/table2.py                     # the paper's 5 pairs, default faults
     .venv/bin/python experiments/table2.py --pairs 30 --faults default,hardware --json out/table2.json
     .venv/bin/python experiments/table2.py --pairs 30 --pair-seed 41 --run-seed 7000   # a fresh seed set
+    .venv/bin/python experiments/table2.py --jobs 2 --executor dask --scheduler tcp://HOST:8786   # docs/cluster.md
     .venv/bin/python experiments/table2.py --refine             # hybrid tracks the CasADi-refined plan
     .venv/bin/python experiments/table2.py --backend emulated   # the hardware drivers over the emulated hand
 
@@ -46,7 +47,6 @@ import math
 import statistics
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -426,11 +426,15 @@ class _Parser(argparse.ArgumentParser):
 
 
 def main(argv: list[str] | None = None) -> int:
+    from vfopt.commands.common import add_deprecated_alias, add_executor_arguments, executor_spec
+
     parser = _Parser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
+    add_executor_arguments(parser)
+    add_deprecated_alias(parser, "--workers", "--jobs", "jobs", kind=int)
     parser.add_argument("--out", default="out", help="directory for fig5_runs.png and table2.png (default out)")
-    parser.add_argument("--json", help="also write every run's numbers to this JSON file")
-    parser.add_argument("--no-plot", action="store_true", help="skip Fig. 5 and the bar plot")
+    parser.add_argument("--json", metavar="FILE", help="also write every run's numbers to this JSON file")
+    parser.add_argument("--no-plots", action="store_true", help="skip Fig. 5 and the table's figure")
+    add_deprecated_alias(parser, "--no-plot", "--no-plots", "no_plots", flag=True)
     parser.add_argument("--pairs", type=int, default=5, help="pairs per task (default 5, the paper's)")
     parser.add_argument("--pair-seed", type=int, help="seed of fresh pair sets (task t draws from it + t)")
     parser.add_argument("--run-seed", type=int, default=0, help="added to every run's seed (default 0)")
@@ -456,7 +460,14 @@ def main(argv: list[str] | None = None) -> int:
         return _bad_input(f"expected --pairs >= 1, found {args.pairs}")
     if args.run_seed < 0 or (args.pair_seed is not None and args.pair_seed < 0):
         return _bad_input("expected seeds >= 0")
+    from vfopt.bench.executors import open_workers
     from vfopt.bench.runner import progress_bar
+    from vfopt.errors import ConfigError
+
+    try:
+        spec = executor_spec(args)
+    except ConfigError as exc:
+        return _bad_input(str(exc))
 
     started = time.perf_counter()
     todo: list[Job] = []
@@ -464,11 +475,12 @@ def main(argv: list[str] | None = None) -> int:
         todo += jobs(args.solver, args.refine, args.backend, faults, args.pairs, args.pair_seed, args.run_seed,
                      fig5=faults == fault_sets[0])
     print(f"{len(todo)} runs ({args.pairs} pairs x {len(TASKS)} tasks x {len(METHODS + VARIANTS)} controllers x "
-          f"{len(fault_sets)} fault sets, and Fig. 5) with {args.workers} workers", file=sys.stderr)
+          f"{len(fault_sets)} fault sets, and Fig. 5)", file=sys.stderr)
     rows: list[dict[str, Any]] = []
     bar = progress_bar(len(todo))
-    with ProcessPoolExecutor(max_workers=max(1, args.workers)) as pool:
-        for row in pool.map(run_job, todo):
+    with open_workers(spec) as workers:
+        ran_on = workers.description
+        for row in workers.executor.map(run_job, todo):
             rows.append(row)
             bar(1)
     bar(None)
@@ -494,7 +506,7 @@ def main(argv: list[str] | None = None) -> int:
     for r in fig5:
         print(f"  {r['job'].method:12} {r['status']:12} accuracy {r['error_cm']:.3f} cm, {r['time_s']:.1f} s, "
               f"path {r['path_cm']:.1f} cm, {r['switches']} switches")
-    if not args.no_plot:
+    if not args.no_plots:
         suffix = "" if args.backend == "sim" else f"_{args.backend}"
         first = [r for r in rows if r["job"].task != "fig5" and r["job"].faults == fault_sets[0]]
         for written in (_plot_fig5(fig5, Path(args.out) / f"fig5_runs{suffix}.png", where),
@@ -514,7 +526,7 @@ def main(argv: list[str] | None = None) -> int:
                 totals[name] = totals.get(name, 0) + value
         steps = sum(r.get("steps", 0) for r in rows)
         print(f"Bus traffic over {steps} control periods: " + ", ".join(f"{k} {v}" for k, v in totals.items()))
-    print(f"{len(rows)} runs in {time.perf_counter() - started:.1f} s with {args.workers} workers")
+    print(f"{len(rows)} runs in {time.perf_counter() - started:.1f} s on {ran_on}")
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         dump = [{k: (v.__dict__ if k == "job" else v) for k, v in r.items() if k not in ("result", "plan")}

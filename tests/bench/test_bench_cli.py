@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pytest
 
+from vfopt.bench.records import RunStatus
 from vfopt.bench.store import ResultStore
 from vfopt.cli import main
 from vfopt.planning.registry import REGISTRY, SolverSpec
@@ -28,10 +29,18 @@ def bench(*args: str, **kwargs: object) -> subprocess.CompletedProcess[str]:
                           **kwargs)  # type: ignore[call-overload]
 
 
+def _default_sigint() -> None:
+    """In the child: Ctrl-C as in a terminal, also when the tests run in a background job (SIGINT ignored)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def outcomes(directory: Path) -> dict[tuple[object, ...], tuple[object, ...]]:
+    """What a run found, by key; a run that ended on its time budget (an OMPL planner's
+    approximate solution) only by its status, since how far it got depends on the machine's load."""
     return {
         (r.key.problem_file, r.key.case, r.solver, r.key.run, r.key.seed): (
-            r.status, r.cost, r.actions, r.switches, r.rotations, r.expansions, r.generated, r.path_length_m,
+            (r.status, r.cost, r.actions, r.switches, r.rotations, r.expansions, r.generated, r.path_length_m)
+            if r.status is RunStatus.EXACT else (r.status,)
         )
         for r in ResultStore.in_directory(directory).records()
     }
@@ -76,7 +85,8 @@ def test_ctrl_c_half_way_then_rerun_completes_the_rest_and_equals_a_clean_run(tm
     total = 2 * 5 * 2 * 3
     out = tmp_path / "interrupted"
     process = subprocess.Popen([*VFOPT, "bench", *args, "--out", str(out)], cwd=ROOT, start_new_session=True,
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               preexec_fn=_default_sigint)
     results = out / "results.jsonl"
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline and process.poll() is None:
@@ -125,7 +135,7 @@ def test_bad_problem_file_is_reported_and_skipped(tmp_path: Path, capsys: pytest
 
 
 def test_a_raising_solver_is_an_error_row_and_the_benchmark_goes_on(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     class Boom:
         def __init__(self, name: str) -> None:
@@ -135,10 +145,13 @@ def test_a_raising_solver_is_an_error_row_and_the_benchmark_goes_on(
         def solve(self, problem: Problem, budget: object = None) -> object:
             raise RuntimeError("the solver broke")
 
-    monkeypatch.setitem(REGISTRY._specs, "boom", SolverSpec("boom", "always raises", Boom))
+    REGISTRY.register(SolverSpec("boom", "always raises", Boom))
     out = tmp_path / "out"
-    code = main(["bench", str(ROOT / "problems" / "fig4.toml"), str(ROOT / "problems" / "fig5.toml"),
-                 "--solvers", "boom,astar", "--jobs", "0", "--out", str(out), "--no-plots"])
+    try:
+        code = main(["bench", str(ROOT / "problems" / "fig4.toml"), str(ROOT / "problems" / "fig5.toml"),
+                     "--solvers", "boom,astar", "--jobs", "0", "--out", str(out), "--no-plots"])
+    finally:
+        REGISTRY.unregister("boom")
     assert code == 0, capsys.readouterr().err
     records = {(r.problem, r.solver): r for r in ResultStore.in_directory(out).records()}
     assert len(records) == 4
@@ -165,3 +178,33 @@ def test_report_regenerates_everything_from_the_json_lines(
     assert after == before and (out / "plots" / "time.png").exists()
     assert main(["report", str(tmp_path / "nothing")]) == 2
     assert "expected a benchmark directory with results.jsonl, found none" in capsys.readouterr().err
+
+
+def test_a_solver_whose_factory_cannot_be_pickled_is_refused_before_any_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from vfopt.planning.astar import BestFirstSearch
+
+    REGISTRY.register(SolverSpec("local", "a lambda factory", lambda name, **params: BestFirstSearch(name, **params)))
+    out = tmp_path / "out"
+    try:
+        code = main(["bench", str(ROOT / "problems" / "fig4.toml"), "--solvers", "astar,local", "--jobs", "2",
+                     "--out", str(out), "--no-plots", "--quiet"])
+        err = capsys.readouterr().err
+        assert code == 2 and err.count("\n") == 1 and not out.exists()
+        assert ("--solvers: solver 'local' (from this program) cannot be sent to worker processes: its "
+                "factory cannot be pickled") in err and "or run with --jobs 0" in err
+        code = main(["bench", str(ROOT / "problems" / "fig4.toml"), "--solvers", "local", "--jobs", "0",
+                     "--out", str(out), "--no-plots", "--quiet"])
+        assert code == 0, capsys.readouterr().err
+    finally:
+        REGISTRY.unregister("local")
+
+
+def test_without_out_the_results_go_to_results_named_after_the_problem_files(tmp_path: Path,
+                                                                            monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    fig4 = str(ROOT / "problems" / "fig4.toml")
+    assert main(["bench", fig4, "--solvers", "wastar-smooth", "--jobs", "0", "--quiet", "--no-plots"]) == 0
+    records = list(ResultStore.in_directory(tmp_path / "results" / "fig4").records())
+    assert [r.solver for r in records] == ["wastar-smooth"]

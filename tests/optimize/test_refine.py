@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import replace
 
 import numpy as np
@@ -11,16 +12,17 @@ import pytest
 pytest.importorskip("casadi")
 
 from vfopt.errors import ConfigError
-from vfopt.model import FingerState, HandGeometry, KinematicModel, Mode
+from vfopt.model import AngleRange, FingerState, HandGeometry, KinematicModel, Mode
+from vfopt.model import kinematics as kin
 from vfopt.model.contact import pad_gaps
 from vfopt.optimize.checks import trajectory_violations
 from vfopt.optimize.objective import Objective, ObjectiveKind
-from vfopt.optimize.refine import CasadiRefiner, Refiner, RefineStatus
+from vfopt.optimize.refine import CasadiRefiner, Refiner, RefineStatus, SequenceGuess
 from vfopt.optimize.segments import SegmentKind
 from vfopt.optimize.timing import time_parametrize
 from vfopt.planning.base import PlanResult, PlanStatus
 from vfopt.planning.registry import REGISTRY
-from vfopt.problem import Problem
+from vfopt.problem import Problem, load_problems
 
 FIG4 = Problem(FingerState(0.070, 0.075, 3), FingerState(0.12, 0.12, 0), name="fig4")
 
@@ -110,6 +112,10 @@ def test_a_failed_nlp_falls_back_to_the_valid_time_parametrised_plan(plan) -> No
     result = CasadiRefiner(max_iterations=2).refine(FIG4, plan)
     assert result.status is RefineStatus.FALLBACK and not result.success
     assert "did not converge" in result.message and "Maximum_Iterations_Exceeded" in result.message
+    # which constraint family did not converge, with how many constraints and by how much
+    assert re.search(r"not converged: (chain closure|joint limits|finger speed limits|the goal|touching corner|"
+                     r"roll clearance \(corners clear of the pads\)|finger travel|no slower than the plan|"
+                     r"no longer than the plan) \(\d+ violated, worst by [0-9.e+-]+\)", result.message), result.message
     assert result.message.endswith("the trajectory is the plan, time-parametrised")
     assert result.trajectory == time_parametrize(FIG4, plan)
     assert trajectory_violations(result.trajectory, FIG4) == []
@@ -149,6 +155,58 @@ def _squared_acceleration(result) -> float:  # type: ignore[no-untyped-def]
             theta = np.array([getattr(s, name) for s in samples])
             total += float(np.sum(np.diff(theta, 2) ** 2) / dt**3)
     return total
+
+
+# Fingers that lean further right than the reference hand's (from 5 and -15 deg instead of
+# 42.5 and 37.5). With the reference ranges the joint-limit rows refuse every state whose chain
+# does not close (the law-of-cosines argument of a feasible state stays below 0.98), so the
+# closure row never decides anything; here, where d_L exceeds d_R by 4 cm or more, the
+# slide-on-right chain stops closing with both angles still within limits, and the clipped
+# closed form the sqpmethod NLP evaluates gives those states finite, in-limit angles: only the
+# closure row keeps the knots on the chain. To go from d_R = 7 to 10 cm at d_L = 12.5 cm, the
+# object slides down the left finger, up the right one where that chain closes, and back.
+LEAN = KinematicModel(HandGeometry(left_range=AngleRange.from_degrees(5.0, 142.5),
+                                   right_range=AngleRange.from_degrees(-15.0, 137.5)))
+LEAN_TASK = Problem(FingerState(0.125, 0.070, 0), FingerState(0.125, 0.100, 0), model=LEAN, true_model=LEAN)
+DOWN_UP_BACK = (SegmentKind.SLIDE_LEFT, SegmentKind.SLIDE_RIGHT, SegmentKind.SLIDE_LEFT)
+
+
+def _closure_residual_m(model: KinematicModel, sample) -> float:  # type: ignore[no-untyped-def]
+    """|R(theta_L) q - P - R(theta_R) (s, f_w)| (REFERENCE.md section 3) at a slide sample's finger
+    state and angles, with the touching corner the model's closed form picks; slide-on-left by
+    the mirror image. Infinite where the model's chain does not close."""
+    state = sample.state
+    sol = kin.chain(model.hand, model.obj, sample.mode, state.d_left_m, state.d_right_m, state.quarter_turns)
+    if not bool(sol.closes):
+        return math.inf
+    hand, d_stick, d_other = model.hand, state.d_left_m, state.d_right_m
+    theta_stick, theta_other, k = sample.theta_left_rad, sample.theta_right_rad, state.quarter_turns
+    if sample.mode is Mode.SLIDE_LEFT:
+        hand, d_stick, d_other = hand.mirrored(), d_other, d_stick
+        theta_stick, theta_other, k = math.pi - theta_other, math.pi - theta_stick, -k
+    sigma, tau = model.obj.far_vertices(k)[1 if bool(sol.palm_corner) else 0]
+    f_w = hand.finger_width_m
+    qa, qb = d_stick + sigma, -(f_w + tau)
+    sa, sb = d_other + sigma, f_w
+    cl, sl, cr, sr = math.cos(theta_stick), math.sin(theta_stick), math.cos(theta_other), math.sin(theta_other)
+    gap_x = cl * qa - sl * qb - hand.palm_width_m - (cr * sa - sr * sb)
+    gap_y = sl * qa + cl * qb - (sr * sa + cr * sb)
+    return math.hypot(gap_x, gap_y)
+
+
+@pytest.mark.parametrize("guess_d_left", [0.105, 0.120], ids=["guess-on-the-chain", "guess-off-the-chain"])
+def test_where_only_the_closure_row_holds_the_chain_the_refinement_stays_on_it(guess_d_left: float) -> None:
+    off = kin.chain(LEAN.hand, LEAN.obj, Mode.SLIDE_RIGHT, 0.120, 0.070, 0)  # where the second guess slides
+    assert not bool(off.closes)  # law-of-cosines argument 1.05
+    assert bool(kin.within_limits(LEAN.hand, off.theta_left, off.theta_right))  # (clipped) angles in limits
+    guess = SequenceGuess(DOWN_UP_BACK, (guess_d_left, LEAN_TASK.goal.d_right_m, LEAN_TASK.goal.d_left_m))
+    outcome = CasadiRefiner("sqpmethod").solve_sequence(LEAN_TASK, guess, Objective.preset(ObjectiveKind.TIME))
+    assert outcome.ok, outcome.message
+    assert outcome.trajectory is not None
+    residuals = [_closure_residual_m(LEAN, s) for s in outcome.trajectory.samples if s.mode is not Mode.NONE]
+    assert len(residuals) > 30 and max(residuals) < 1e-9
+    # From either guess the same optimum: the right slide where its chain closes (measured d_L = 10.67 cm).
+    assert outcome.slide_ends[0] < 0.115
 
 
 def test_sqpmethod_also_solves_fig4(plan, refined) -> None:  # type: ignore[no-untyped-def]
@@ -206,3 +264,41 @@ def test_empty_inconsistent_and_foreign_plans_are_errors(refiner, plan) -> None:
         refiner.refine(replace(FIG4, model=wide, true_model=wide), plan)
     with pytest.raises(ConfigError, match=r"expected the plan to start at the problem's start \(7.100 cm"):
         refiner.refine(replace(FIG4, start=FingerState(0.071, 0.075, 3)), plan)
+
+
+def test_a_plan_with_nothing_to_drop_is_refined_as_without_simplifying(refined, plan) -> None:  # type: ignore[no-untyped-def]
+    plain = CasadiRefiner(simplify=False).refine(FIG4, plan)
+    assert refined.sequence == plain.sequence and refined.objective == plain.objective
+    assert refined.trajectory == plain.trajectory
+    assert "cheapest realisation" not in refined.message
+
+
+ONE_ROLL = load_problems("problems/one_roll50.toml")
+
+
+def test_a_chattering_plan_is_refined_without_the_slides_it_does_not_need(refiner) -> None:  # type: ignore[no-untyped-def]
+    problem = ONE_ROLL[11]  # issue 11's kind: wastar-smooth plans 6 segments, 5 switches, 37 cm
+    plan = REGISTRY.create("wastar-smooth").solve(problem)
+    kinds = tuple(SegmentKind.of_action(a) for a in plan.actions)
+    plan_sequence = tuple(k for i, k in enumerate(kinds) if i == 0 or k is not kinds[i - 1] or k.is_roll)
+    result = refiner.refine(problem, plan)
+    assert result.status is RefineStatus.SOLVED, result.message
+    assert len(result.sequence) < len(plan_sequence)
+    remaining = iter(plan_sequence)  # a subsequence of the plan's: no mode the plan lacks
+    assert all(any(k is kind for k in remaining) for kind in result.sequence)
+    assert result.metrics.switches < plan.metrics.switches
+    assert "cheapest realisation on the lattice leaves empty (6 -> 4 segments)" in result.message
+    assert trajectory_violations(result.trajectory, problem) == []
+    kept = CasadiRefiner(simplify=False, max_iterations=1).refine(problem, plan)
+    assert kept.sequence == plan_sequence and "cheapest realisation" not in kept.message
+
+
+@pytest.mark.slow
+def test_one_roll_plans_refine_on_at_least_95_percent() -> None:
+    """Issue 11's target on problems/one_roll50.toml; a generous wall-time limit, so that
+    only the iteration cap (500) decides, not the load of the machine."""
+    refiner = CasadiRefiner(time_limit_s=120.0)
+    planner = REGISTRY.create("wastar-smooth")
+    results = [refiner.refine(p, planner.solve(p)) for p in ONE_ROLL]
+    solved = sum(r.success for r in results)
+    assert solved >= 48, [(p.name, r.message) for p, r in zip(ONE_ROLL, results) if not r.success]
