@@ -37,7 +37,7 @@ TRUSTED_SIZE_M = 0.002
 """The last approach trusts the model's re-seats only while the object's size the frames show
 (:mod:`vfopt.control.estimate`) is this close to the model's: with a wrong size the measured states on
 the two chains disagree by millimetres, and the law, which learns that correction, does better."""
-FINISH_TRIES = 8
+FINISH_TRIES = 30
 """Re-seats the last approach may try before it leaves the rest to the law."""
 
 

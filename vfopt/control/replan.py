@@ -226,6 +226,9 @@ class Replan:
             return capped, state, ()
         state = replace(state, servo=ss)
         events: tuple[ControlEvent, ...] = ()
+        finish = servo.finish(ss, m)  # near the goal: the last approach, no more plans
+        if finish is not None:
+            return finish, replace(state, servo=finish.state), events
         if self._off_plan(state, m):
             state, event = self._plan(state, servo, m, Reason.TUBE)
             events += (event,)

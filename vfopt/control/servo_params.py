@@ -121,7 +121,7 @@ class IbvsParams:
     servo: ServoKind = ServoKind.FULL
     predict_s: float = 1.0
     finish_m: float = 0.008
-    finish_fraction: float = 0.8
+    finish_fraction: float = 1.0
 
     def __post_init__(self) -> None:
         if not isinstance(self.servo, ServoKind):
