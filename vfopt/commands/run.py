@@ -261,8 +261,9 @@ def _servo_params(args: argparse.Namespace) -> IbvsParams | None:
 
     from vfopt.control.hybrid import HYBRID_SERVO
     from vfopt.control.ibvs import IbvsParams
+    from vfopt.control.replan import REPLAN_SERVO
 
-    params = HYBRID_SERVO if args.controller in ("hybrid", "replan") else IbvsParams()
+    params = {"hybrid": HYBRID_SERVO, "replan": REPLAN_SERVO}.get(args.controller, IbvsParams())
     if args.roll_at is not None:
         params = replace(params, roll_at=args.roll_at)
     return params if args.servo is None else replace(params, servo=args.servo)

@@ -68,16 +68,29 @@ def finish_step(core: ServoCore, state: ServoState, m: Measurement) -> Decision 
         return None
     # y's sticking coordinate is x's sliding one; the slide along y to G_y will creep it by kappa
     aim = sticking_d(g_y, y) - m.creep * (sliding_d(g_y, y) - sliding_d(e, y))
+    there = with_sliding_d(e, x, aim, m.creep)
+    if not _reseat_ok(core, state, m, there, y):
+        return None  # the re-seat would not be safe where it should happen: the law (and its routes) decide
     if abs(sliding_d(e, x) - aim) >= p.min_step_m:
         step = core.slide_to(m, with_sliding_d(e, x, aim), x, goal=True)
         if step is None:
             return None
         return Decision.move(replace(state, prediction=None), step[0])
-    chains = chains_at(core.model, e, x, (m.theta_left_rad, m.theta_right_rad), state.jump_bias, m.creep,
-                       m.reseat_spread_rad)
-    if y not in chains or not chains[y].reachable:
-        return None
     return Decision.move(replace(state, prediction=None, finish_tries=state.finish_tries + 1), Motion(y, None))
+
+
+def _reseat_ok(core: ServoCore, state: ServoState, m: Measurement, at: FingerState, chain: Mode) -> bool:
+    """Whether re-seating onto ``chain`` at finger state ``at`` (on the seat's chain) will be safe, the
+    encoders there predicted as now plus the believed change (:func:`vfopt.control.slides.chains_at`)."""
+    e = m.estimate
+    assert e is not None
+    if not core.model.is_feasible(at, m.seat):
+        return False
+    here, then = core.model.chain(e, m.seat), core.model.chain(at, m.seat)
+    encoder = (m.theta_left_rad + float(then.theta_left) - float(here.theta_left),
+               m.theta_right_rad + float(then.theta_right) - float(here.theta_right))
+    chains = chains_at(core.model, at, m.seat, encoder, state.jump_bias, m.creep, m.reseat_spread_rad)
+    return chain in chains and chains[chain].reachable
 
 
 def goal_pose(core: ServoCore) -> ObjectPose:

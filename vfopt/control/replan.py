@@ -6,7 +6,10 @@ plans again, from the measured state, with the fast lattice planner (through the
 :func:`vfopt.plan` a user calls: its lattices are cached per model and grid for the whole
 process, so a replan costs milliseconds), whenever what it planned no longer holds:
 
-- after each segment (the next one starts from where the object really went);
+- after each segment (the next one starts from where the object really went), but for one
+  before a roll (the servo stages the roll where it fits; a plan from the roll's doorstep,
+  where the planner's roll may no longer fit after a millimetre of slip, can roll elsewhere
+  entirely);
 - when the measured state leaves a tube around the plan's prediction (the segment under
   way, in finger space: :attr:`ReplanParams.tube_m`), or shows another label;
 - when the model changes: the object's size is estimated online from where the camera,
@@ -34,7 +37,7 @@ from typing import TYPE_CHECKING
 from vfopt.control.adapt import AdaptParams, ModelSwitch
 from vfopt.control.base import ControlEvent, ControlOutput, EventKind, Feedback, StepNote, Verdict
 from vfopt.control.hybrid import HYBRID_SERVO, HybridParams, follow_segments
-from vfopt.control.motion import MotionSettings
+from vfopt.control.motion import MotionSettings, Origin
 from vfopt.control.segments import Segment, plan_segments
 from vfopt.control.servo import Fresh, Servo
 from vfopt.control.servo_params import IbvsParams
@@ -101,6 +104,13 @@ class ReplanParams:
                 raise ConfigError(f"expected an integer >= 1, found {getattr(self, name)!r}", key=f"replan.{name}")
 
 
+REPLAN_SERVO = replace(HYBRID_SERVO, roll_clearance_m=0.0005)
+"""Replan's servo: hybrid's, but a roll may start with 0.5 mm of clearance, not 1.5 mm. The margin is
+for a model that may be wrong; replan's is the adapted one, and a roll the planner put where the
+servo's larger margin refuses it sent the servo to another staging state, off the plan, and the next
+plan back to the same roll."""
+
+
 @dataclass(frozen=True, slots=True)
 class Planned:
     """The plan in force: its segments, the object width it was made for, and how it came."""
@@ -130,7 +140,7 @@ class Replan:
 
     problem: Problem
     initial: PlanResult
-    params: IbvsParams = field(default_factory=lambda: HYBRID_SERVO)
+    params: IbvsParams = field(default_factory=lambda: REPLAN_SERVO)
     replan: ReplanParams = field(default_factory=ReplanParams)
     hybrid: HybridParams = field(default_factory=HybridParams)
     camera: Camera | None = None
@@ -152,7 +162,7 @@ class Replan:
         settings: MotionSettings | None = None,
     ) -> Replan:
         """Start from the offline ``plan`` (made on ``problem.model``) and plan again as the run goes."""
-        return cls(problem, plan, params or HYBRID_SERVO, replan or ReplanParams(), hybrid or HybridParams(),
+        return cls(problem, plan, params or REPLAN_SERVO, replan or ReplanParams(), hybrid or HybridParams(),
                    camera, layout, settings)
 
     @property
@@ -237,10 +247,14 @@ class Replan:
                 f"{state.failures} replans in a row found no plan from the measured state; "
                 f"last planner status: {state.last_status}")), state, events
         decision = follow_segments(servo, self.hybrid, state.plan.segments, state.servo, m)
-        if decision.verdict is None and decision.state.goal_index > state.servo.goal_index:
+        passed = decision.state.goal_index > state.servo.goal_index
+        if passed and decision.state.goal_index < len(state.plan.segments):
+            # at a roll's doorstep the servo stages the roll itself: a plan from here may roll elsewhere
+            passed = not state.plan.segments[decision.state.goal_index].is_roll
+        if decision.verdict is None and passed:
             # a segment was passed: plan the rest from here, and follow the new plan
-            passed = replace(state, servo=replace(decision.state, goal_index=state.servo.goal_index))
-            state, event = self._plan(passed, servo, m, Reason.SEGMENT)
+            before = replace(state, servo=replace(decision.state, goal_index=state.servo.goal_index))
+            state, event = self._plan(before, servo, m, Reason.SEGMENT)
             events += (event,)
             if state.failures == 0:
                 decision = follow_segments(servo, self.hybrid, state.plan.segments, state.servo, m)
@@ -260,6 +274,9 @@ class Replan:
         index = state.servo.goal_index
         if m.estimate is None or index >= len(segments):
             return False
+        last = state.servo.last_motion
+        if last is not None and last.origin is not Origin.LAW:
+            return False  # an escape or a route leaves the plan's path on purpose, to follow it from where it leads
         segment = segments[index]
         start, end = segment.start.state, segment.end.state
         if segment.is_roll:
