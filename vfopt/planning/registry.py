@@ -14,7 +14,7 @@ from collections.abc import Iterable, Mapping
 
 from vfopt.errors import ConfigError
 from vfopt.optimize import specs as optimize_specs
-from vfopt.planning import astar, ompl_planners
+from vfopt.planning import arastar, astar, ompl_planners
 from vfopt.planning.base import Planner
 from vfopt.planning.specs import ParamSpec, SolverSpec
 from vfopt.plugins import REGISTERED_IN_CODE, Catalog, Group
@@ -71,7 +71,7 @@ class Registry:
 REGISTRY = Registry(catalog=Catalog(
     "solver",
     SolverSpec,
-    [*astar.solver_specs(), *ompl_planners.solver_specs(), *optimize_specs.solver_specs()],
+    [*astar.solver_specs(), *arastar.solver_specs(), *ompl_planners.solver_specs(), *optimize_specs.solver_specs()],
     Group.SOLVERS,
 ))
 """The package's solvers and the plugins' (entry points ``vfopt.solvers``, docs/extending.md).
