@@ -257,6 +257,31 @@ def test_the_camera_renders_with_its_own_seeded_calibration_error() -> None:
 
 
 @needs_cv2
+def test_a_miscalibrated_camera_still_frames_the_reference_marker() -> None:
+    """The hardware camera error (2 % focal, 5 px principal point, 5 mm height) moved the reference
+    marker, 19 px from the lower edge, out of the frame in 3 of 5 runs: nothing was ever detected."""
+    from vfopt.vision.detect import MarkerDetector
+    from vfopt.vision.markers import MarkerLayout
+
+    layout = MarkerLayout()
+    believed = Camera()
+    aim = believed.project(layout.reference_pose.x_m, layout.reference_pose.y_m)
+    detector = MarkerDetector(believed, layout)
+    for seed in range(8):
+        with SimHand(FIG5, replace(Faults.hardware(), occlusion_rate_hz=0.0), CameraSettings(drop_rate=0.0)) as hand:
+            hand.reset(seed)
+            cam = hand.true_camera()
+            assert cam is not None and cam.fx != believed.fx
+            u, v = cam.project(layout.reference_pose.x_m, layout.reference_pose.y_m)
+            assert abs(float(u) - float(aim[0])) < 1e-6 and abs(float(v) - float(aim[1])) < 1e-6, seed
+            obs = hand.step(Command(capture=True), 0.3)
+            assert obs.frame is not None
+            seen = detector.detect(obs.frame)
+            assert seen is not None, seed
+            assert seen.pose.distance_to(hand.true_pose()) > 0.0  # the calibration is still off
+
+
+@needs_cv2
 def test_occlusion_events_are_seeded_and_hide_the_marker_for_a_while() -> None:
     faults = replace(IDEAL, occlusion_rate_hz=0.5, occlusion_duration_s=1.0, occlusion_share=0.3)
 

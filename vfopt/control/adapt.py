@@ -101,6 +101,12 @@ class ModelSwitch:
             state = model.state_from_position(goal.object.x_m, goal.object.y_m, goal.state.quarter_turns, goal.mode)
         except InfeasibleStateError:
             state = self.problem.goal
+        hand = model.hand
+        # a goal at the end of the travel lies a fraction of a millimetre beyond it on a slightly wider object
+        state = replace(state, d_left_m=min(max(state.d_left_m, hand.travel_min_m), hand.travel_max_m),
+                        d_right_m=min(max(state.d_right_m, hand.travel_min_m), hand.travel_max_m))
+        if not model.is_feasible(state, goal.mode):
+            raise InfeasibleStateError(f"the goal pose has no feasible finger state on a {width_m * 100:.2f} cm object")
         return replace(self.problem, model=model, goal=state)
 
     def model_for(self, width_m: float) -> KinematicModel:
@@ -126,7 +132,11 @@ class ModelSwitch:
         """
         state = fresh.state
         width = self.wanted_width(state)
-        servo = self.servo_for(width)
+        try:
+            servo = self.servo_for(width)
+        except InfeasibleStateError:  # the goal pose does not fit that object: stay on the model in use
+            width = self.width_of(state)
+            servo = self.servo_for(width)
         moved = width != self.width_of(state)
         if moved:
             state = replace(state, model_width_m=width, jump_bias=(0.0, 0.0), prediction=None, finish_tries=0)

@@ -239,13 +239,11 @@ class Replan:
         finish = servo.finish(ss, m)  # near the goal: the last approach, no more plans
         if finish is not None:
             return finish, replace(state, servo=finish.state), events
-        if self._off_plan(state, m):
+        if not self._failed(state) and self._off_plan(state, m):  # (a model replan may have failed already)
             state, event = self._plan(state, servo, m, Reason.TUBE)
             events += (event,)
-        if state.failures >= self.replan.max_failures:
-            return Decision.end(Verdict.STALLED, state.servo, (
-                f"{state.failures} replans in a row found no plan from the measured state; "
-                f"last planner status: {state.last_status}")), state, events
+        if self._failed(state):
+            return self._stalled(state), state, events
         decision = follow_segments(servo, self.hybrid, state.plan.segments, state.servo, m)
         passed = decision.state.goal_index > state.servo.goal_index
         if passed and decision.state.goal_index < len(state.plan.segments):
@@ -256,6 +254,8 @@ class Replan:
             before = replace(state, servo=replace(decision.state, goal_index=state.servo.goal_index))
             state, event = self._plan(before, servo, m, Reason.SEGMENT)
             events += (event,)
+            if self._failed(state):
+                return self._stalled(state), state, events
             if state.failures == 0:
                 decision = follow_segments(servo, self.hybrid, state.plan.segments, state.servo, m)
         if decision.verdict in (Verdict.STALLED, Verdict.NOT_REACHED) and state.stuck < self.replan.max_failures:
@@ -263,10 +263,21 @@ class Replan:
             fresh = replace(state, stuck=state.stuck + 1, servo=replace(decision.state, target_key=()))
             state, event = self._plan(fresh, servo, m, Reason.STUCK)
             events += (event,)
+            if self._failed(state):
+                return self._stalled(state), state, events
             decision = follow_segments(servo, self.hybrid, state.plan.segments, state.servo, m)
         elif decision.verdict is None:
             state = replace(state, stuck=0)
         return decision, replace(state, servo=decision.state), events
+
+    def _failed(self, state: ReplanState) -> bool:
+        """Whether the replans failed :attr:`ReplanParams.max_failures` times in a row (checked after every replan)."""
+        return state.failures >= self.replan.max_failures
+
+    def _stalled(self, state: ReplanState) -> Decision:
+        return Decision.end(Verdict.STALLED, state.servo, (
+            f"{state.failures} replans in a row found no plan from the measured state; "
+            f"last planner status: {state.last_status}"))
 
     def _off_plan(self, state: ReplanState, m: Measurement) -> bool:
         """Whether the measured state left the tube around the segment under way (or has another label)."""

@@ -106,17 +106,31 @@ class OcclusionEvent:
     occluder: Occluder
 
 
-def calibration_error(camera: Camera, faults: Faults, rng: np.random.Generator) -> Camera:
-    """The camera that really takes the frames when ``camera`` is what the detector believes.
+def calibration_error(camera: Camera, faults: Faults, rng: np.random.Generator,
+                      aim: tuple[float, float] | None = None) -> Camera:
+    r"""The camera that really takes the frames when ``camera`` is what the detector believes.
 
     Focal length f (1 + N(0, camera_focal_std)) (f_x and f_y alike), principal point moved
     by N(0, camera_principal_std_px) in u and v, distance plus N(0, camera_height_std_m).
+
+    With ``aim`` (a point (x, y) of the gripper plane, m), the camera is aimed so that the
+    point images where the believed camera puts it: a rig is set up looking at its images,
+    so the reference marker is framed as designed, and only the calibration is off. Without
+    it a principal point 5 px off and a 2 % focal error moved the reference marker (19 px
+    from the image's lower edge) out of the frame in about half the runs: the rig lost its
+    marker, not its calibration. The optical axis then meets the plane elsewhere:
+
+    .. math::
+
+        c_x' = x_a - (u_a - c_u') z' / f_x', \qquad c_y' = y_a + (v_a - c_v') z' / f_y',
+
+    with (u_a, v_a) the believed image of the point.
     """
     if faults.camera_focal_std == 0 and faults.camera_principal_std_px == 0 and faults.camera_height_std_m == 0:
         return camera
     e_f, e_u, e_v, e_z = rng.standard_normal(4)
     scale = 1.0 + faults.camera_focal_std * float(e_f)
-    return replace(
+    true = replace(
         camera,
         focal_px=camera.fx * scale,
         focal_y_px=camera.fy * scale,
@@ -124,6 +138,12 @@ def calibration_error(camera: Camera, faults: Faults, rng: np.random.Generator) 
         principal_v_px=camera.cv + faults.camera_principal_std_px * float(e_v),
         distance_m=camera.distance_m + faults.camera_height_std_m * float(e_z),
     )
+    if aim is None:
+        return true
+    u_a, v_a = camera.project(aim[0], aim[1])
+    z = true.distance_m
+    return replace(true, centre_x_m=aim[0] - (float(u_a) - true.cu) * z / true.fx,
+                   centre_y_m=aim[1] + (float(v_a) - true.cv) * z / true.fy)
 
 
 @dataclass(frozen=True, slots=True)
@@ -176,7 +196,10 @@ class SimCamera:
         self._last = None
         self.rendered = 0
         assert self.camera is not None
-        self.true_camera = calibration_error(self.camera, self.faults, np.random.default_rng((seed, CAMERA_STREAM)))
+        assert self.layout is not None
+        aim = (self.layout.reference_pose.x_m, self.layout.reference_pose.y_m)  # the rig framed on its reference
+        self.true_camera = calibration_error(self.camera, self.faults, np.random.default_rng((seed, CAMERA_STREAM)),
+                                             aim)
         self._events = []
         self._event_rng = np.random.default_rng((seed, OCCLUSION_STREAM))
 
