@@ -103,6 +103,7 @@ class Job:
     faults: str = "default"  # the simulator's fault set (vfopt.sim.faults.FaultPreset)
     pairs: int = 5  # pairs drawn from the task's file (the case is one of them)
     pair_seed: int | None = None  # the pair set's seed (None: the file's)
+    fault_values: tuple[str, ...] = ()  # NAME=VALUE overrides of the fault set (--fault)
 
 
 def task_problem(path: str, case: int, pairs: int, pair_seed: int | None) -> Any:
@@ -154,9 +155,10 @@ def run_job(job: Job) -> dict[str, Any]:
     if job.backend == "emulated":
         from vfopt.hardware.emulator.rig import make_emulated_hand
 
-        hand: Any = make_emulated_hand(problem, fault_preset(job.faults), CameraSettings(), seed=job.seed)
+        hand: Any = make_emulated_hand(problem, fault_preset(job.faults, job.fault_values), CameraSettings(),
+                                       seed=job.seed)
     else:
-        hand = SimHand(problem, fault_preset(job.faults), CameraSettings())
+        hand = SimHand(problem, fault_preset(job.faults, job.fault_values), CameraSettings())
     started = time.perf_counter()
     try:
         result = run(controller, hand, problem, seed=job.seed)
@@ -209,18 +211,26 @@ def _replan_summary(result: Any) -> dict[str, Any]:
 
 
 def jobs(solver: str = SOLVER, refine: bool = False, backend: str = "sim", faults: str = "default",
-         pairs: int = 5, pair_seed: int | None = None, run_seed: int = 0, fig5: bool = True) -> list[Job]:
+         pairs: int = 5, pair_seed: int | None = None, run_seed: int = 0, fig5: bool = True,
+         tasks: tuple[int, ...] = (1, 2, 3), methods: tuple[str, ...] | None = None,
+         fault_values: tuple[str, ...] = ()) -> list[Job]:
+    """The runs: ``tasks`` (1-based) x ``pairs`` x ``methods`` (default all), and Fig. 5's with ``fig5``."""
+    chosen = [m for m, _ in METHODS + VARIANTS if methods is None or m in methods]
     out = []
     for t, (key, _, path) in enumerate(TASKS):
+        if t + 1 not in tasks:
+            continue
         seed_of_set = None if pair_seed is None else pair_seed + t
         for case in range(pairs):
-            for method, _ in METHODS + VARIANTS:
+            for method in chosen:
                 out.append(Job(key, path, case, method, seed=run_seed + 100 * (t + 1) + case, solver=solver,
-                               refine=refine, backend=backend, faults=faults, pairs=pairs, pair_seed=seed_of_set))
+                               refine=refine, backend=backend, faults=faults, pairs=pairs, pair_seed=seed_of_set,
+                               fault_values=fault_values))
     if fig5:
         for method in FIG5_METHODS:
-            out.append(Job("fig5", FIG5, 0, method, seed=run_seed + 5, keep=True, solver=solver, refine=refine,
-                           backend=backend, faults=faults))
+            if methods is None or method in methods:
+                out.append(Job("fig5", FIG5, 0, method, seed=run_seed + 5, keep=True, solver=solver, refine=refine,
+                               backend=backend, faults=faults, fault_values=fault_values))
     return out
 
 
@@ -448,6 +458,13 @@ def main(argv: list[str] | None = None) -> int:
                         help="sim (the simulator; default) or emulated (the hardware drivers over the emulated hand)")
     parser.add_argument("--faults", default="default",
                         help=f"comma-separated fault sets among {', '.join(FAULT_SETS)} (default: default)")
+    parser.add_argument("--fault", dest="fault_values", action="append", default=[], metavar="NAME=VALUE",
+                        help="override one field of every fault set (repeatable, SI units), e.g. "
+                             "--fault occlusion_rate_hz=0.5")
+    parser.add_argument("--tasks", default="1,2,3",
+                        help="comma-separated tasks among 1, 2, 3 (default all; fewer skip Fig. 5)")
+    parser.add_argument("--controllers", help="comma-separated rows among "
+                        f"{', '.join(m for m, _ in METHODS + VARIANTS)} (default all)")
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # argparse's own errors are already one line, exit 2
@@ -458,6 +475,16 @@ def main(argv: list[str] | None = None) -> int:
         return _bad_input(f"expected --faults among {', '.join(FAULT_SETS)}, found {args.faults!r}")
     if args.pairs < 1:
         return _bad_input(f"expected --pairs >= 1, found {args.pairs}")
+    try:
+        tasks = tuple(sorted({int(t) for t in args.tasks.split(",") if t.strip()}))
+    except ValueError:
+        tasks = ()
+    if not tasks or any(t not in (1, 2, 3) for t in tasks):
+        return _bad_input(f"expected --tasks among 1, 2, 3, found {args.tasks!r}")
+    names = [m for m, _ in METHODS + VARIANTS]
+    methods = None if args.controllers is None else tuple(c.strip() for c in args.controllers.split(",") if c.strip())
+    if methods is not None and (not methods or any(m not in names for m in methods)):
+        return _bad_input(f"expected --controllers among {', '.join(names)}, found {args.controllers!r}")
     if args.run_seed < 0 or (args.pair_seed is not None and args.pair_seed < 0):
         return _bad_input("expected seeds >= 0")
     from vfopt.bench.executors import open_workers
@@ -466,6 +493,10 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         spec = executor_spec(args)
+        from vfopt.sim.faults import fault_preset
+
+        for faults in fault_sets:  # an unknown or out-of-range --fault is bad input, before any run
+            fault_preset(faults, args.fault_values)
     except ConfigError as exc:
         return _bad_input(str(exc))
 
@@ -473,9 +504,12 @@ def main(argv: list[str] | None = None) -> int:
     todo: list[Job] = []
     for faults in fault_sets:
         todo += jobs(args.solver, args.refine, args.backend, faults, args.pairs, args.pair_seed, args.run_seed,
-                     fig5=faults == fault_sets[0])
-    print(f"{len(todo)} runs ({args.pairs} pairs x {len(TASKS)} tasks x {len(METHODS + VARIANTS)} controllers x "
-          f"{len(fault_sets)} fault sets, and Fig. 5)", file=sys.stderr)
+                     fig5=faults == fault_sets[0] and len(tasks) == len(TASKS), tasks=tasks, methods=methods,
+                     fault_values=tuple(args.fault_values))
+    overrides = f" with {', '.join(args.fault_values)}" if args.fault_values else ""
+    print(f"{len(todo)} runs ({args.pairs} pairs x {len(tasks)} tasks x {len(methods or names)} controllers x "
+          f"{len(fault_sets)} fault sets{overrides}{', and Fig. 5' if len(tasks) == len(TASKS) else ''})",
+          file=sys.stderr)
     rows: list[dict[str, Any]] = []
     bar = progress_bar(len(todo))
     with open_workers(spec) as workers:
@@ -489,12 +523,16 @@ def main(argv: list[str] | None = None) -> int:
              f"run seeds {args.run_seed} + 100 task + pair")
     for faults in fault_sets:
         table_rows = [r for r in rows if r["job"].task != "fig5" and r["job"].faults == faults]
-        print(f"TABLE II  PERFORMANCE METRICS FOR DIFFERENT TASKS ({where}, {faults} faults; {seeds})")
+        print(f"TABLE II  PERFORMANCE METRICS FOR DIFFERENT TASKS ({where}, {faults} faults{overrides}; {seeds})")
         refined = ", refined (CasADi)" if args.refine else ""
         print(f"planner of feedforward, hybrid and replan: {args.solver}{refined}\n")
-        for key, title, _ in TASKS:
+        for t, (key, title, _) in enumerate(TASKS):
+            if t + 1 not in tasks:
+                continue
             print(table(table_rows, key, title))
             print()
+        if 3 not in tasks:
+            continue
         print(f"Orderings (task 3, model error 2.0 cm believed, 2.5 cm true, {faults} faults; 95 % CIs):")
         print("\n".join(orderings(table_rows)))
         if faults == "hardware":
@@ -502,11 +540,12 @@ def main(argv: list[str] | None = None) -> int:
             print("\n".join(targets(table_rows)))
         print()
     fig5 = [r for r in rows if r["job"].task == "fig5"]
-    print(f"Fig. 5 (start (7, 7, 0), goal (12, 12, 0), {fault_sets[0]} faults):")
+    if fig5:
+        print(f"Fig. 5 (start (7, 7, 0), goal (12, 12, 0), {fault_sets[0]} faults):")
     for r in fig5:
         print(f"  {r['job'].method:12} {r['status']:12} accuracy {r['error_cm']:.3f} cm, {r['time_s']:.1f} s, "
               f"path {r['path_cm']:.1f} cm, {r['switches']} switches")
-    if not args.no_plots:
+    if not args.no_plots and fig5:
         suffix = "" if args.backend == "sim" else f"_{args.backend}"
         first = [r for r in rows if r["job"].task != "fig5" and r["job"].faults == fault_sets[0]]
         for written in (_plot_fig5(fig5, Path(args.out) / f"fig5_runs{suffix}.png", where),

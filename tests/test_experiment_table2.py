@@ -48,6 +48,14 @@ def test_every_task_method_and_pair_is_a_job(table2: ModuleType) -> None:
     assert not {j.seed for j in fresh} & {j.seed for j in thirty}
 
 
+def test_tasks_controllers_and_fault_overrides_select_the_jobs(table2: ModuleType) -> None:
+    chosen = table2.jobs(pairs=30, faults="hardware", tasks=(3,), methods=("replan", "hybrid"), fig5=False,
+                         fault_values=("occlusion_rate_hz=0.5",))
+    assert len(chosen) == 30 * 2 and {j.task for j in chosen} == {"c"}
+    assert {j.method for j in chosen} == {"replan", "hybrid"}
+    assert {j.fault_values for j in chosen} == {("occlusion_rate_hz=0.5",)}
+
+
 def test_more_pairs_extend_the_papers_five(table2: ModuleType) -> None:
     """The first five of 30 pairs are the paper-sized set's (one generator, one seed)."""
     five = [table2.task_problem("problems/table2_task3.toml", i, 5, None) for i in range(5)]
@@ -92,6 +100,11 @@ def test_the_path_ordering_follows_the_numbers(table2: ModuleType, hybrid_path: 
     (["--pairs", "0"], "expected --pairs >= 1, found 0"),
     (["--faults", "default,gentle"], "expected --faults among default, hardware, none, found 'default,gentle'"),
     (["--pairs", "many"], "argument --pairs: invalid int value: 'many'"),
+    (["--faults", "nope"], "expected --faults among default, hardware, none, found 'nope'"),
+    (["--fault", "occlusion_share=0.9"], "expected a number in [0, 0.75], found 0.9"),
+    (["--fault", "slipperiness=1"], "expected a fault among"),
+    (["--tasks", "4"], "expected --tasks among 1, 2, 3, found '4'"),
+    (["--controllers", "ibvs,pid"], "expected --controllers among ibvs, ibvs-paper"),
 ])
 def test_bad_input_is_exit_2_and_one_line(table2: ModuleType, argv: list[str], message: str,
                                           capsys: pytest.CaptureFixture[str]) -> None:
