@@ -110,10 +110,17 @@ def summary(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+class _Parser(argparse.ArgumentParser):
+    """Bad input is one line on stderr and exit 2 (no usage block)."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(2, f"controller_sweep.py: error: {message}\n")
+
+
 def main(argv: list[str] | None = None) -> int:
     from vfopt.commands.common import add_deprecated_alias, add_executor_arguments, executor_spec
 
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = _Parser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--problems", default="problems/random100.toml", help="problem file (default random100)")
     parser.add_argument("--cases", default="30", metavar="N|A-B",
                         help="the first N cases of the file, or cases A to B (1-based; default 30)")
