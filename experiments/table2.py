@@ -5,6 +5,8 @@ Run from the repository root::
     .venv/bin/python experiments/table2.py                     # the paper's 5 pairs, default faults
     .venv/bin/python experiments/table2.py --pairs 30 --faults default,hardware --json out/table2.json
     .venv/bin/python experiments/table2.py --pairs 30 --pair-seed 41 --run-seed 7000   # a fresh seed set
+    .venv/bin/python experiments/table2.py --tasks 3 --pairs 30 --faults hardware --controllers replan,hybrid \\
+        --fault occlusion_rate_hz=1 --fault occlusion_duration_s=10 --fault occlusion_share=0.1   # occluded
     .venv/bin/python experiments/table2.py --jobs 2 --executor dask --scheduler tcp://HOST:8786   # docs/cluster.md
     .venv/bin/python experiments/table2.py --refine             # hybrid tracks the CasADi-refined plan
     .venv/bin/python experiments/table2.py --backend emulated   # the hardware drivers over the emulated hand
@@ -26,7 +28,8 @@ weighted A* with the modified heuristic, epsilon = 2, beta = 0.1).
 
 Faults (``--faults``, comma-separated): ``default`` (gentle slip and move errors),
 ``hardware`` (calibrated so that feedforward is as inaccurate as on the paper's hand:
-docs/execution.md), ``none``. Every run uses the rendered camera (640x480, noise, blur,
+docs/execution.md), ``none``; ``--fault NAME=VALUE`` overrides a field of each.
+``--tasks`` and ``--controllers`` run a subset (Fig. 5 only with all three tasks). Every run uses the rendered camera (640x480, noise, blur,
 latency, dropped frames) with ArUco detection. Seeds: pair sets from the files' seeds (or
 ``--pair-seed S``: task t draws from S + t), runs from ``--run-seed B`` + 100 t + pair (B = 0
 by default: the seeds Table II always had), so a rerun prints the same numbers.
