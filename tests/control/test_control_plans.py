@@ -115,3 +115,24 @@ def test_hybrid_stages_a_roll_the_plan_puts_at_the_end_of_the_travel_where_slide
     hand = SimHand(problem, Faults(), CameraSettings())
     result = run(Hybrid.from_plan(plan, problem), hand, problem, seed=1009, perceive=truth(hand))
     assert result.status is RunStatus.REACHED, result.message
+
+
+@pytest.mark.parametrize(("case", "seed"), [(10, 53090), (12, 53092)])
+def test_hybrid_hands_a_roll_it_cannot_stage_to_the_servos_orientation_step(case: int, seed: int) -> None:
+    """Task 3 under hardware faults (pairs drawn from seed 9280): the plan's roll start, planned on the
+    2.0 cm cube, is out of every slide's reach on the 2.5 cm one. Hybrid ended the run there (stalled,
+    "no slide moves the object toward the roll N start"); the servo's own orientation step fixes the label."""
+    from dataclasses import replace
+
+    from vfopt.problem import problems_from_dict
+    from vfopt.sim.faults import fault_preset
+    from vfopt.tomlio import read_toml
+
+    data = read_toml("problems/table2_task3.toml", "a problem file (TOML)")
+    data["set"] = {**data["set"], "count": 30, "seed": 9280}
+    problem = problems_from_dict(data, "problems/table2_task3.toml")[case]
+    plan = vfopt.plan(problem, epsilon=2.0, beta=0.1)
+    assert any(s.is_roll for s in plan_segments(plan, problem.model))
+    hand = SimHand(problem, replace(fault_preset("hardware"), occlusion_rate_hz=0.0), CameraSettings())
+    result = run(Hybrid.from_plan(plan, problem), hand, problem, seed=seed)  # the rendered camera, as in table2
+    assert result.status is RunStatus.REACHED, result.message

@@ -236,12 +236,17 @@ def _roll(servo: Servo, hp: HybridParams, state: ServoState, m: Measurement, seg
     here = servo.target_pose(target, m.seat)
     error = math.inf if here is None else m.pose.distance_to(here)
     state = servo.track(state, ("roll", state.goal_index), error)
+    motion = None if state.goal_iterations > hp.roll_approach_iterations else servo.slide_toward(
+        m, target, jump_bias=state.jump_bias)
+    if motion is not None:
+        return Decision.move(state, motion)
+    if not p.paper:
+        # the plan's roll start is out of reach from here (it was planned on the believed model, and the
+        # object is elsewhere): the label error is the servo's, as IBVS fixes it (its staging, routes, escapes)
+        return servo.fix_label(state, m, (end.quarter_turns - m.quarter_turns) % 4)
     if state.goal_iterations > hp.roll_approach_iterations:
         return Decision.end(Verdict.STALLED, state, (
             f"the object is still not where the roll fits after {hp.roll_approach_iterations} iterations "
             f"({error * 100:.3f} cm from the {target.label})"
         ))
-    motion = servo.slide_toward(m, target, jump_bias=state.jump_bias)
-    if motion is None:
-        return Decision.end(Verdict.STALLED, state, f"no slide moves the object toward the {target.label}")
-    return Decision.move(state, motion)
+    return Decision.end(Verdict.STALLED, state, f"no slide moves the object toward the {target.label}")
