@@ -29,8 +29,9 @@ weighted A* with the modified heuristic, epsilon = 2, beta = 0.1).
 Faults (``--faults``, comma-separated): ``default`` (gentle slip and move errors),
 ``hardware`` (calibrated so that feedforward is as inaccurate as on the paper's hand:
 docs/execution.md), ``none``; ``--fault NAME=VALUE`` overrides a field of each.
-``--tasks`` and ``--controllers`` run a subset (Fig. 5 only with all three tasks). Every run uses the rendered camera (640x480, noise, blur,
-latency, dropped frames) with ArUco detection. Seeds: pair sets from the files' seeds (or
+``--tasks`` and ``--controllers`` run a subset (Fig. 5 only with all three tasks).
+Every run uses the rendered camera (640x480, noise, blur, latency, dropped frames) with
+ArUco detection. Seeds: pair sets from the files' seeds (or
 ``--pair-seed S``: task t draws from S + t), runs from ``--run-seed B`` + 100 t + pair (B = 0
 by default: the seeds Table II always had), so a rerun prints the same numbers.
 

@@ -77,6 +77,19 @@ def test_a_switch_onto_the_other_pad_is_confirmed_by_the_re_seat_the_encoders_sh
     assert command.right.drive is Drive.HOLD
 
 
+def test_a_motion_begun_while_another_switch_is_under_way_calls_it_back_and_dwells() -> None:
+    """The hand still reports {low, high} but {high, high} was commanded (a swap interrupted)."""
+    progress = begin(Motion(Mode.SLIDE_LEFT, Finger.RIGHT, delta_rad=-0.1), HH)
+    command, progress = advance(progress, obs(0.0, LH), HAND, SETTINGS)
+    assert command.friction == LH and command.right.drive is Drive.HOLD and command.left.drive is Drive.HOLD
+    command, progress = advance(progress, obs(1 / 30, LH), HAND, SETTINGS)  # reported as commanded: confirm
+    assert command.right.drive is Drive.HOLD and progress.stage is Stage.FRICTION
+    command, progress = advance(progress, obs(SETTINGS.switch_max_s - 0.05, LH), HAND, SETTINGS)
+    assert command.right.drive is Drive.HOLD  # the callback is a switch too: the slowest one's time
+    command, progress = advance(progress, obs(SETTINGS.switch_max_s, LH), HAND, SETTINGS)
+    assert progress.stage is Stage.MOVE and command.right.drive is Drive.POSITION and command.friction == LH
+
+
 def test_a_move_ends_at_its_target_or_when_the_driver_stops_short() -> None:
     motion = Motion(Mode.SLIDE_RIGHT, Finger.LEFT, target_rad=1.7)
     progress = begin(motion, HL)

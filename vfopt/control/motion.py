@@ -208,6 +208,12 @@ def advance(
                 progress = replace(progress, reseat_jump=jump)
             progress = replace(progress, pending_s=None)
         if obs.friction == wanted:
+            if progress.commanded != wanted:
+                # begun while a switch elsewhere was under way (the hand still at ``wanted``, another
+                # friction commanded): call it back, and confirm that as any switch before driving
+                progress = replace(progress, commanded=wanted, pending_s=obs.t_s,
+                                   pending_encoders=(obs.theta_left_rad, obs.theta_right_rad))
+                return hold(wanted, capture), progress
             if wanted_mode in SLIDING_MODES:
                 progress = replace(progress, seat=wanted_mode)
             if progress.stage is Stage.SEAT:
