@@ -35,7 +35,7 @@ REPO = Path(__file__).resolve().parent.parent
 if str(REPO) not in sys.path:  # run as a script from anywhere, without installing
     sys.path.insert(0, str(REPO))
 
-CONTROLLERS = ("ibvs", "ibvs-first-fit", "hybrid")
+CONTROLLERS = ("ibvs", "ibvs-first-fit", "hybrid", "replan")
 SOLVER = "solvers/paper.toml"
 
 
@@ -45,10 +45,13 @@ class Job:
     case: int  # 0-based
     controller: str
     solver: str = SOLVER
+    faults: str = "default"  # a fault set (vfopt.sim.faults.FaultPreset)
+    fault_values: tuple[str, ...] = ()  # NAME=VALUE overrides of it
+    seed_base: int = 1000
 
     @property
     def seed(self) -> int:
-        return 1000 + self.case
+        return self.seed_base + self.case
 
 
 def run_job(job: Job) -> dict[str, Any]:
@@ -60,21 +63,23 @@ def run_job(job: Job) -> dict[str, Any]:
     from vfopt.planning.base import Budget
     from vfopt.planning.registry import REGISTRY
     from vfopt.problem import load_problems
-    from vfopt.sim import CameraSettings, Faults, SimHand
+    from vfopt.sim import CameraSettings, SimHand
+    from vfopt.sim.faults import fault_preset
 
     problem = load_problems(REPO / job.problems)[job.case]
     out: dict[str, Any] = {"job": asdict(job), "problem": problem.name}
-    if job.controller == "hybrid":
+    if job.controller in ("hybrid", "replan"):
         preset = REPO / job.solver
         solver, params, source = resolve_solver(str(preset) if preset.is_file() else job.solver, [])
         plan = REGISTRY.create(solver, source=source, **params).solve(problem, Budget(time_s=30.0))
         if not plan.success:
             return {**out, "status": f"no plan ({plan.status.value})", "message": plan.message}
-        controller = make_controller("hybrid", problem, plan=plan)
+        controller = make_controller(job.controller, problem, plan=plan)
     else:
         rule = "first-fit" if job.controller == "ibvs-first-fit" else "extreme"
         controller = make_controller("ibvs", problem, ibvs=IbvsParams(roll_at=rule))
-    result = run(controller, SimHand(problem, Faults(), CameraSettings()), problem, seed=job.seed)
+    faults = fault_preset(job.faults, job.fault_values)
+    result = run(controller, SimHand(problem, faults, CameraSettings()), problem, seed=job.seed)
     m = result.metrics
     return {**out, "status": result.status.value, "message": result.message, "error_cm": m.position_error_m * 100,
             "path_cm": m.path_length_m * 100, "switches": m.switches, "time_s": m.time_s}
@@ -105,10 +110,17 @@ def summary(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+class _Parser(argparse.ArgumentParser):
+    """Bad input is one line on stderr and exit 2 (no usage block)."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(2, f"controller_sweep.py: error: {message}\n")
+
+
 def main(argv: list[str] | None = None) -> int:
     from vfopt.commands.common import add_deprecated_alias, add_executor_arguments, executor_spec
 
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = _Parser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--problems", default="problems/random100.toml", help="problem file (default random100)")
     parser.add_argument("--cases", default="30", metavar="N|A-B",
                         help="the first N cases of the file, or cases A to B (1-based; default 30)")
@@ -116,6 +128,13 @@ def main(argv: list[str] | None = None) -> int:
     add_executor_arguments(parser)
     add_deprecated_alias(parser, "--workers", "--jobs", "jobs", kind=int)
     parser.add_argument("--json", metavar="FILE", help="also write every run to this JSON file")
+    parser.add_argument("--faults", choices=("default", "none", "hardware"), default="default",
+                        help="the simulator's fault set (default: default)")
+    parser.add_argument("--fault", dest="fault_values", action="append", default=[], metavar="NAME=VALUE",
+                        help="override one field of the fault set (repeatable, SI units)")
+    parser.add_argument("--controllers", default=",".join(CONTROLLERS),
+                        help=f"comma-separated, among {', '.join(CONTROLLERS)} (default all)")
+    parser.add_argument("--seed-base", type=int, default=1000, help="case i runs with seed base + i (default 1000)")
     args = parser.parse_args(argv)
     from vfopt.bench.executors import open_workers
     from vfopt.bench.partition import CaseRange
@@ -124,13 +143,20 @@ def main(argv: list[str] | None = None) -> int:
     from vfopt.problem import load_problems
 
     available = len(load_problems(REPO / args.problems))
+    from vfopt.sim.faults import fault_preset
+
     try:
         wanted = CaseRange.parse(args.cases if "-" in args.cases else f"1-{args.cases}")
         spec = executor_spec(args)
+        fault_preset(args.faults, args.fault_values)
     except ConfigError as exc:
         parser.error(str(exc))
+    controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
+    if not controllers or any(c not in CONTROLLERS for c in controllers):
+        parser.error(f"expected --controllers among {', '.join(CONTROLLERS)}, found {args.controllers!r}")
     first, last = wanted.first, min(wanted.last, available)
-    todo = [Job(args.problems, case, name, args.solver) for case in range(first - 1, last) for name in CONTROLLERS]
+    todo = [Job(args.problems, case, name, args.solver, args.faults, tuple(args.fault_values), args.seed_base)
+            for case in range(first - 1, last) for name in controllers]
     started = time.perf_counter()
     bar = progress_bar(len(todo))
     rows = []
@@ -140,7 +166,9 @@ def main(argv: list[str] | None = None) -> int:
             rows.append(row)
             bar(1)
     bar(None)
-    print(f"{args.problems}, cases {first}-{last}, simulator with default faults and the rendered camera\n")
+    overrides = f" ({', '.join(args.fault_values)})" if args.fault_values else ""
+    print(f"{args.problems}, cases {first}-{last}, simulator with {args.faults} faults{overrides} and the rendered "
+          "camera\n")
     print(summary(rows))
     print(f"\n{len(rows)} runs in {time.perf_counter() - started:.1f} s on {ran_on}")
     if args.json:

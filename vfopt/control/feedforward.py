@@ -40,6 +40,7 @@ class FeedforwardState:
     index: int
     progress: MotionProgress | None
     commanded: tuple[Friction, Friction]
+    seat: Mode | None = None  # the chain the last motion left the object on (None: not known yet)
 
 
 @dataclass(frozen=True, slots=True)
@@ -79,7 +80,7 @@ class Feedforward:
         if self.segments and self.goal_seat is not None:
             last = self.segments[-1]
             if last.seat is not self.goal_seat:  # a roll ends flush on the pad it started on
-                motions.append(Motion(self.goal_seat, None, label="reseat"))
+                motions.append(Motion(self.goal_seat, None))
         return tuple(motions)
 
     def motion(self, segment: Segment) -> Motion:
@@ -87,12 +88,12 @@ class Feedforward:
         end = segment.driver_angle(segment.end)
         if segment.is_roll:
             target = end + opening_sign(driver) * self.roll_margin_rad
-            return Motion(segment.mode, driver, target_rad=target, seat=segment.seat, label=segment.action.value)
+            return Motion(segment.mode, driver, target_rad=target, seat=segment.seat, action=segment.action)
         if segment.via:
             column = 1 if driver.value == "left" else 2
             via = tuple((p[0], p[column]) for p in segment.via)
-            return Motion(segment.mode, driver, via=via, label=segment.action.value)
-        return Motion(segment.mode, driver, target_rad=end, label=segment.action.value)
+            return Motion(segment.mode, driver, via=via, action=segment.action)
+        return Motion(segment.mode, driver, target_rad=end, action=segment.action)
 
     def start(self, feedback: Feedback) -> FeedforwardState:
         return FeedforwardState(0, None, feedback.observation.friction)
@@ -105,15 +106,17 @@ class Feedforward:
         progress = state.progress
         index = state.index
         motions = self.program
+        seat = state.seat
         if progress is not None and progress.done:
             index += 1
+            seat = progress.seat
             progress = None
         if index >= len(motions):
-            done = replace(state, index=index, progress=None)
+            done = replace(state, index=index, progress=None, seat=seat)
             return ControlOutput(hold(state.commanded), done, Verdict.DONE,
                                  f"executed {len(self.segments)} segments open loop")
         if progress is None:
-            progress = begin(motions[index], state.commanded)
+            progress = begin(motions[index], state.commanded, seat)
         command: Command
         command, progress = advance(progress, obs, self.model.hand, self.settings)
-        return ControlOutput(command, FeedforwardState(index, progress, progress.commanded))
+        return ControlOutput(command, FeedforwardState(index, progress, progress.commanded, seat))
