@@ -39,6 +39,7 @@ if TYPE_CHECKING:
 
     T = TypeVar("T", bound=Named)
 
+SERVOS = ("full", "paper")  # vfopt.control.servo_params.ServoKind, without importing it
 FAULT_SETS = ("default", "none", "hardware")  # vfopt.sim.faults.FaultPreset, without importing the simulator
 ROLL_RULES = ("extreme", "first-fit", "nearest")  # vfopt.control.ibvs.ROLL_RULES, without importing it
 VIDEO_EVERY_S = 0.2
@@ -55,7 +56,7 @@ def register(commands: argparse._SubParsersAction) -> None:
                      "and backend, the plugins' too) and exit")
     add_problem_and_planner_arguments(run, " for the controllers that need a plan")
     run.add_argument("--controller", default="hybrid",
-                     help="feedforward, ibvs, hybrid or a plugin's (listed below); default hybrid")
+                     help="feedforward, ibvs, hybrid, replan or a plugin's (listed below); default hybrid")
     run.add_argument(
         "--backend", default="sim",
         help="the hand: sim (the simulator; default), emulated (the hardware drivers over emulated devices "
@@ -84,6 +85,12 @@ def register(commands: argparse._SubParsersAction) -> None:
         help="where the servo rolls to fix a label error: extreme (the paper's rule, the ibvs default), "
              "first-fit (as soon as a roll fits; the default for hybrid's label errors left after the plan), "
              "nearest",
+    )
+    run.add_argument(
+        "--servo", choices=SERVOS,
+        help="the visual servo of ibvs, hybrid and replan: full (vfopt's, the default) or paper (the law, the "
+             "slide selection and the paper's orientation rule only: no routes, escapes, learnt jump or slip, "
+             "no adaptation, no prediction while the marker is hidden)",
     )
     run.add_argument("--json", action="store_true", help="print the run as JSON (schema vfopt.run/1)")
     run.add_argument("--plot", metavar="FILE.png", type=PLOT, help="write the Fig. 5-style object path to FILE.png")
@@ -231,7 +238,7 @@ def _plan_and_run(args: argparse.Namespace, problem: Problem, spec: ControllerSp
                                "duration_s": trajectory.duration_s}
     servo = _servo_params(args)
     if servo is not None:
-        extra["servo"] = {"roll_at": servo.roll_at, "step_rule": servo.step_rule}
+        extra["servo"] = {"roll_at": servo.roll_at, "step_rule": servo.step_rule, "servo": servo.servo.value}
     controller = spec.factory(ControllerInputs(problem, plan, trajectory, servo))
     options = RunOptions(video_every_s=VIDEO_EVERY_S if args.video else None)
     result = run(controller, hand, problem, seed=args.seed, options=options, camera=camera)
@@ -268,16 +275,19 @@ def _warn_unused(args: argparse.Namespace, kind: Any) -> None:
 
 
 def _servo_params(args: argparse.Namespace) -> IbvsParams | None:
-    """The servo's parameters of ibvs and hybrid, with ``--roll-at`` applied (None for feedforward)."""
+    """The servo's parameters of ibvs, hybrid and replan, ``--roll-at`` and ``--servo`` applied (None: feedforward)."""
     if args.controller == "feedforward":
         return None
     from dataclasses import replace
 
     from vfopt.control.hybrid import HYBRID_SERVO
     from vfopt.control.ibvs import IbvsParams
+    from vfopt.control.replan import REPLAN_SERVO
 
-    params = HYBRID_SERVO if args.controller == "hybrid" else IbvsParams()
-    return params if args.roll_at is None else replace(params, roll_at=args.roll_at)
+    params = {"hybrid": HYBRID_SERVO, "replan": REPLAN_SERVO}.get(args.controller, IbvsParams())
+    if args.roll_at is not None:
+        params = replace(params, roll_at=args.roll_at)
+    return params if args.servo is None else replace(params, servo=args.servo)
 
 
 def _refiner(args: argparse.Namespace) -> Any:

@@ -73,6 +73,7 @@ SUMMARIES = {
     ControllerKind.FEEDFORWARD: "open loop: the plan (or trajectory) as timed finger motions",
     ControllerKind.IBVS: "image-based visual servoing on the marker, no plan (section V)",
     ControllerKind.HYBRID: "the plan's intermediate goals tracked by IBVS (section V)",
+    ControllerKind.REPLAN: "the planner in the loop: replans from the measured state, on the object size it estimates",
 }
 """One line per built-in controller; a kind without one is listed with its name only."""
 
