@@ -14,7 +14,7 @@ number, so they are not the five Table II pairs; each is planned with the paper'
 (solvers/paper.toml) and executed feedforward through its time-parametrisation on the
 simulator with the fault set (``--faults``, ``--fault NAME=VALUE``), seeded by
 ``--run-seed`` plus the task and the pair. Feedforward waits ``--dwell`` seconds after
-every reported friction change before it moves (``MotionSettings.switch_dwell_s``; it must
+every reported friction change before it moves (``MotionSettings.switch_max_s``; it must
 cover the slowest switch, or feedforward moves under the wrong friction). No camera: the
 plan is executed blind, and the accuracy is the true pose's.
 
@@ -110,7 +110,7 @@ def run_job(job: Job) -> dict[str, Any]:
     problem, trajectory = _timed_plan(job)
     if trajectory is None:
         return {"job": job, "status": "no plan", "error_cm": math.nan}
-    controller = Feedforward.from_trajectory(trajectory, problem, settings=MotionSettings(switch_dwell_s=job.dwell_s))
+    controller = Feedforward.from_trajectory(trajectory, problem, settings=MotionSettings(switch_max_s=job.dwell_s))
     result = run(controller, SimHand(problem, fault_preset(job.faults, job.values)), problem, seed=job.seed)
     return {"job": job, "status": result.status.value, "error_cm": result.metrics.position_error_m * 100,
             "time_s": result.metrics.time_s}

@@ -97,9 +97,9 @@ def test_the_path_ordering_follows_the_numbers(table2: ModuleType, hybrid_path: 
 
 
 @pytest.mark.parametrize(("argv", "message"), [
-    (["--pairs", "0"], "expected --pairs >= 1, found 0"),
+    (["--pairs", "0"], "argument --pairs: expected an integer >= 1, found '0'"),
     (["--faults", "default,gentle"], "expected --faults among default, hardware, none, found 'default,gentle'"),
-    (["--pairs", "many"], "argument --pairs: invalid int value: 'many'"),
+    (["--pairs", "many"], "argument --pairs: expected an integer, found 'many'"),
     (["--faults", "nope"], "expected --faults among default, hardware, none, found 'nope'"),
     (["--fault", "occlusion_share=0.9"], "expected a number in [0, 0.75], found 0.9"),
     (["--fault", "slipperiness=1"], "expected a fault among"),

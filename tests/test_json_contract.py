@@ -200,7 +200,8 @@ def test_experiment_json_out_is_valid(tmp_path: Path, monkeypatch: pytest.Monkey
     assert outcome.code == 0, outcome.err
     document = json.loads(target.read_text())
     assert_valid(document)
-    assert document["experiment"] == "controller_sweep" and len(document["runs"]) == 3
+    controllers = load_experiment(ROOT / "experiments" / "controller_sweep.py").CONTROLLERS
+    assert document["experiment"] == "controller_sweep" and len(document["runs"]) == len(controllers)
 
 
 def test_compare_planners_writes_a_valid_bench_directory(tmp_path: Path) -> None:
