@@ -3,7 +3,7 @@
 Run from the repository root::
 
     .venv/bin/python experiments/controller_sweep.py                      # random100 cases 1-30
-    .venv/bin/python experiments/controller_sweep.py --cases 100 --jobs 2 --json out/sweep.json
+    .venv/bin/python experiments/controller_sweep.py --cases 100 --jobs 2 --json-out out/sweep.json
     .venv/bin/python experiments/controller_sweep.py --cases 31-100 --executor dask --scheduler tcp://HOST:8786
     .venv/bin/python experiments/controller_sweep.py --problems problems/table2_task3.toml --cases 5
 
@@ -20,8 +20,6 @@ The script measures and prints; it asserts nothing.
 
 from __future__ import annotations
 
-import argparse
-import json
 import math
 import statistics
 import sys
@@ -110,31 +108,28 @@ def summary(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
-class _Parser(argparse.ArgumentParser):
-    """Bad input is one line on stderr and exit 2 (no usage block)."""
-
-    def error(self, message: str) -> None:  # type: ignore[override]
-        self.exit(2, f"controller_sweep.py: error: {message}\n")
-
-
 def main(argv: list[str] | None = None) -> int:
     from vfopt.commands.common import add_deprecated_alias, add_executor_arguments, executor_spec
+    from vfopt.commands.options import ArgumentParser, Integer, OutputPath
 
-    parser = _Parser(description=__doc__.split("\n\n")[0])
+    parser = ArgumentParser(prog="controller_sweep.py", description=__doc__.split("\n\n")[0])
     parser.add_argument("--problems", default="problems/random100.toml", help="problem file (default random100)")
     parser.add_argument("--cases", default="30", metavar="N|A-B",
                         help="the first N cases of the file, or cases A to B (1-based; default 30)")
     parser.add_argument("--solver", default=SOLVER, help=f"hybrid's planner, a name or preset (default {SOLVER})")
     add_executor_arguments(parser)
-    add_deprecated_alias(parser, "--workers", "--jobs", "jobs", kind=int)
-    parser.add_argument("--json", metavar="FILE", help="also write every run to this JSON file")
+    add_deprecated_alias(parser, "--workers", "--jobs", "jobs", kind=Integer(0))
+    parser.add_argument("--json-out", metavar="FILE", type=OutputPath((".json",)),
+                        help="also write every run to this JSON file (schema vfopt.experiment/1)")
+    add_deprecated_alias(parser, "--json", "--json-out", "json_out", kind=OutputPath((".json",)))
     parser.add_argument("--faults", choices=("default", "none", "hardware"), default="default",
                         help="the simulator's fault set (default: default)")
     parser.add_argument("--fault", dest="fault_values", action="append", default=[], metavar="NAME=VALUE",
                         help="override one field of the fault set (repeatable, SI units)")
     parser.add_argument("--controllers", default=",".join(CONTROLLERS),
                         help=f"comma-separated, among {', '.join(CONTROLLERS)} (default all)")
-    parser.add_argument("--seed-base", type=int, default=1000, help="case i runs with seed base + i (default 1000)")
+    parser.add_argument("--seed-base", type=Integer(0), default=1000,
+                        help="case i runs with seed base + i (default 1000)")
     args = parser.parse_args(argv)
     from vfopt.bench.executors import open_workers
     from vfopt.bench.partition import CaseRange
@@ -171,11 +166,14 @@ def main(argv: list[str] | None = None) -> int:
           "camera\n")
     print(summary(rows))
     print(f"\n{len(rows)} runs in {time.perf_counter() - started:.1f} s on {ran_on}")
-    if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(rows, indent=1))
+    if args.json_out:
+        from vfopt.schemas import experiment_json, write_json_file
+
+        write_json_file(args.json_out, experiment_json("controller_sweep", args, rows))
     return 0
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    from vfopt.cli import run_script
+
+    raise SystemExit(run_script(main))

@@ -3,7 +3,7 @@
 Run from the repository root::
 
     .venv/bin/python experiments/table2.py                     # the paper's 5 pairs, default faults
-    .venv/bin/python experiments/table2.py --pairs 30 --faults default,hardware --json out/table2.json
+    .venv/bin/python experiments/table2.py --pairs 30 --faults default,hardware --json-out out/table2.json
     .venv/bin/python experiments/table2.py --pairs 30 --pair-seed 41 --run-seed 7000   # a fresh seed set
     .venv/bin/python experiments/table2.py --tasks 3 --pairs 30 --faults hardware --controllers replan,hybrid \\
         --fault occlusion_rate_hz=1 --fault occlusion_duration_s=10 --fault occlusion_share=0.1   # occluded
@@ -45,8 +45,6 @@ The script measures and prints; it asserts nothing.
 
 from __future__ import annotations
 
-import argparse
-import json
 import math
 import statistics
 import sys
@@ -428,30 +426,27 @@ def _p95(values: list[float]) -> float:
 
 
 def _bad_input(message: str) -> int:
-    print(f"table2.py: error: {message}", file=sys.stderr)
+    print(f"vfopt: error: table2.py: {message}", file=sys.stderr)  # the prefix of every vfopt error
     return 2
-
-
-class _Parser(argparse.ArgumentParser):
-    """Bad input is one line on stderr and exit 2 (no usage block)."""
-
-    def error(self, message: str) -> None:  # type: ignore[override]
-        self.exit(2, f"table2.py: error: {message}\n")
 
 
 def main(argv: list[str] | None = None) -> int:
     from vfopt.commands.common import add_deprecated_alias, add_executor_arguments, executor_spec
+    from vfopt.commands.options import ArgumentParser, Integer, OutputPath
 
-    parser = _Parser(description=__doc__.split("\n\n")[0])
+    parser = ArgumentParser(prog="table2.py", description=__doc__.split("\n\n")[0])
     add_executor_arguments(parser)
-    add_deprecated_alias(parser, "--workers", "--jobs", "jobs", kind=int)
-    parser.add_argument("--out", default="out", help="directory for fig5_runs.png and table2.png (default out)")
-    parser.add_argument("--json", metavar="FILE", help="also write every run's numbers to this JSON file")
+    add_deprecated_alias(parser, "--workers", "--jobs", "jobs", kind=Integer(0))
+    parser.add_argument("--out", default="out", type=OutputPath(directory=True, what="directory"),
+                        help="directory for fig5_runs.png and table2.png (default out)")
+    parser.add_argument("--json-out", metavar="FILE", type=OutputPath((".json",)),
+                        help="also write every run's numbers to this JSON file (schema vfopt.experiment/1)")
+    add_deprecated_alias(parser, "--json", "--json-out", "json_out", kind=OutputPath((".json",)))
     parser.add_argument("--no-plots", action="store_true", help="skip Fig. 5 and the table's figure")
     add_deprecated_alias(parser, "--no-plot", "--no-plots", "no_plots", flag=True)
-    parser.add_argument("--pairs", type=int, default=5, help="pairs per task (default 5, the paper's)")
-    parser.add_argument("--pair-seed", type=int, help="seed of fresh pair sets (task t draws from it + t)")
-    parser.add_argument("--run-seed", type=int, default=0, help="added to every run's seed (default 0)")
+    parser.add_argument("--pairs", type=Integer(1), default=5, help="pairs per task (default 5, the paper's)")
+    parser.add_argument("--pair-seed", type=Integer(0), help="seed of fresh pair sets (task t draws from it + t)")
+    parser.add_argument("--run-seed", type=Integer(0), default=0, help="added to every run's seed (default 0)")
     parser.add_argument(
         "--solver", default=SOLVER,
         help=f"planner of feedforward, hybrid and replan, a name or preset (default {SOLVER}, the paper's settings)",
@@ -493,6 +488,7 @@ def main(argv: list[str] | None = None) -> int:
         return _bad_input("expected seeds >= 0")
     from vfopt.bench.executors import open_workers
     from vfopt.bench.runner import progress_bar
+    from vfopt.commands.report import require_plots
     from vfopt.errors import ConfigError
 
     try:
@@ -504,6 +500,8 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as exc:
         return _bad_input(str(exc))
 
+    if not args.no_plots:
+        require_plots()  # before the runs, not after them
     started = time.perf_counter()
     todo: list[Job] = []
     for faults in fault_sets:
@@ -570,11 +568,11 @@ def main(argv: list[str] | None = None) -> int:
         steps = sum(r.get("steps", 0) for r in rows)
         print(f"Bus traffic over {steps} control periods: " + ", ".join(f"{k} {v}" for k, v in totals.items()))
     print(f"{len(rows)} runs in {time.perf_counter() - started:.1f} s on {ran_on}")
-    if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        dump = [{k: (v.__dict__ if k == "job" else v) for k, v in r.items() if k not in ("result", "plan")}
-                for r in rows]
-        Path(args.json).write_text(json.dumps(dump, indent=1, default=str))
+    if args.json_out:
+        from vfopt.schemas import experiment_json, write_json_file
+
+        dump = [{k: v for k, v in r.items() if k not in ("result", "plan")} for r in rows]
+        write_json_file(args.json_out, experiment_json("table2", args, dump))
     return 0
 
 
@@ -592,6 +590,10 @@ def _plot_fig5(rows: list[dict[str, Any]], path: Path, where: str = "simulator")
     runs = [(labels[r["job"].method], r["result"]) for r in rows if "result" in r]
     return plot_runs(runs, problem, path, plan=plan,
                      title=f"Fig. 5: object path from (7, 7, 0) to (12, 12, 0), cm ({where})")
+
+
+ERROR_FLOOR_CM = 1e-3
+"""The bottom of Table II's log accuracy axis (10 um)."""
 
 
 def _plot_table(rows: list[dict[str, Any]], path: Path, where: str = "simulator") -> Path | None:
@@ -616,18 +618,27 @@ def _plot_table(rows: list[dict[str, Any]], path: Path, where: str = "simulator"
                 paper = PAPER[key].get(method)
                 papers.append(float(paper[METRICS.index((metric, label))].split("±")[0]) if paper else math.nan)
             x = [t + (i - (len(methods) - 1) / 2) * width for t in range(len(TASKS))]
-            ax.bar(x, means, width, yerr=halves, color=colour, label=name, capsize=2)
+            # On the log axis a bar's mean - half can be <= 0: its lower bar runs to the axis bottom
+            # (ERROR_FLOOR_CM) instead of vanishing.
+            low = [min(h, m - ERROR_FLOOR_CM) if metric == "error_cm" and m > ERROR_FLOOR_CM else h
+                   for m, h in zip(means, halves)]
+            ax.bar(x, means, width, yerr=[low, halves], color=colour, label=name, capsize=2)
             ax.plot(x, papers, "kD", markersize=4, label="paper (mean)" if i == 0 else None)
         ax.set_xticks(range(len(TASKS)), [f"task {t + 1}" for t in range(len(TASKS))])
         ax.set_title(label)
         if metric == "error_cm":
             ax.set_yscale("log")
+            ax.set_ylim(bottom=ERROR_FLOOR_CM)
+            ax.set_title(f"{label}, log axis")
         ax.grid(axis="y", alpha=0.3)
     handles, labels = axes[0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="outside lower center", ncol=len(labels), fontsize=8)
-    fig.suptitle(f"Table II ({where}): mean ± 95 % CI over {pairs} pairs; diamonds: the paper's means (its hardware)")
+    fig.suptitle(f"Table II ({where}): mean ± 95 % CI over {pairs} pairs; diamonds: the paper's means (its hardware); "
+                 "an accuracy bar down to the axis: its lower end is below it")
     return save_figure(fig, path)
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    from vfopt.cli import run_script
+
+    raise SystemExit(run_script(main))

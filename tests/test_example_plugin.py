@@ -9,6 +9,7 @@ through :func:`vfopt.check_hand`.
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -25,8 +26,12 @@ FIG5 = str(ROOT / "problems" / "fig5.toml")
 
 try:
     import vfopt_example_plugin  # noqa: F401
-except ImportError:  # CI installs it (scripts/setup.sh dev): a missing plugin is a failure, not a skip
-    pytest.fail("the example plugin is not installed: pip install -e examples/plugin", pytrace=False)
+except ImportError:
+    # scripts/test.sh installs it (setup.sh dev) and sets VFOPT_REQUIRE_PLUGIN: there a missing plugin
+    # is a failure; elsewhere (the tests of an sdist, a venv without it) these tests skip.
+    if os.environ.get("VFOPT_REQUIRE_PLUGIN"):
+        pytest.fail("the example plugin is not installed: pip install -e examples/plugin", pytrace=False)
+    pytest.skip("the example plugin is not installed: pip install -e examples/plugin", allow_module_level=True)
 
 
 def run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
@@ -64,7 +69,7 @@ def test_solvers_lists_it_with_its_distribution(capsys: pytest.CaptureFixture[st
     line = next(line for line in out.splitlines() if line.startswith("bfs "))
     assert "[from vfopt-example-plugin]" in line
     code, out, _ = run(capsys, "solvers", "--json")
-    rows = {row["name"]: row for row in json.loads(out)}
+    rows = {row["name"]: row for row in json.loads(out)["solvers"]}  # vfopt.solvers/1
     assert rows["bfs"]["distribution"] == "vfopt-example-plugin" and rows["astar"]["distribution"] == "vfopt"
     assert [p["name"] for p in rows["bfs"]["params"]] == ["step_cm", "gamma_rotate_cm"]
 
@@ -107,9 +112,8 @@ def test_run_on_its_backend_reaches_the_goal(capsys: pytest.CaptureFixture[str],
 
 
 def test_run_help_lists_its_backend_with_its_option(capsys: pytest.CaptureFixture[str]) -> None:
-    with pytest.raises(SystemExit) as exc:
-        main(["run", "--help"])
+    code = main(["run", "--help"])  # main returns the exit code of -h (0), as of every usage error
     out = capsys.readouterr().out
-    assert exc.value.code == 0
+    assert code == 0
     assert "[vfopt-example-plugin]" in next(line for line in out.splitlines() if line.startswith("  traced-sim "))
     assert "option trace: the JSON-lines file to write (required)" in out

@@ -24,12 +24,13 @@ does not exist, e.g. the cost of a run without a plan)::
      "solutions": [{"time_s": 0.0012, "cost": 1.2, "bound": 3.0},   # the plans over time (an anytime
                    {"time_s": 0.0040, "cost": 1.045, "bound": 1.0}], # solver: each improvement; others: one)
      "goal_error_m": 0.0, "goal_turns_error": 0,
-     "peak_rss_mb": 81.2, "memory_mb": 0.4, "overhead_s": 0.00009, "pid": 4242, "host": "node17"}
+     "peak_rss_mb": 81.2, "overhead_s": 0.00009, "pid": 4242, "host": "node17"}
 
 ``peak_rss_mb`` is the worker process's peak resident set size after the run
-(``resource.getrusage``'s ``ru_maxrss``: a process-lifetime peak, so it never falls);
-``memory_mb`` is how much this run raised that peak (0 when it stayed below an earlier
-one). ``overhead_s`` is the worker's time on the run outside ``solve`` (planner lookup,
+(``resource.getrusage``'s ``ru_maxrss``: a process-lifetime peak, so it never falls; null
+where :mod:`resource` does not exist). ``memory_mb`` (how much the run raised that peak) is
+no longer written: it was 0 for almost every run, a worker's runs sharing its lattices; it
+is read from older files. ``overhead_s`` is the worker's time on the run outside ``solve`` (planner lookup,
 metrics, serialisation). ``pid`` and ``host`` name the worker process and its machine
 (``platform.node()``; missing in files written before it was recorded).
 
@@ -184,12 +185,12 @@ class RunRecord:
             "goal_error_m": _number(self.goal_error_m),
             "goal_turns_error": self.goal_turns_error,
             "peak_rss_mb": _number(self.peak_rss_mb),
-            "memory_mb": _number(self.memory_mb),
             "overhead_s": _number(self.overhead_s),
             "pid": self.pid,
             "host": self.host,
             "suboptimality_bound": _number(self.suboptimality_bound),
             "solutions": [{"time_s": t, "cost": _number(c), "bound": _number(b)} for t, c, b in self.solutions],
+            **({"memory_mb": self.memory_mb} if self.memory_mb is not None else {}),  # files before it was dropped
         }
 
     def to_line(self) -> bytes:

@@ -139,8 +139,8 @@ def run_benchmark(
         Created if needed. Holds ``results.jsonl`` (appended) and ``bench.json`` (the
         configuration and a line per invocation).
     progress
-        Show a tqdm progress bar on stderr; default: when stderr is a terminal (and tqdm
-        is installed).
+        False: none; None (default): a tqdm bar on a terminal, else a progress line on
+        stderr now and then (:func:`progress_bar`).
     workers
         An open executor (:func:`vfopt.bench.executors.open_workers`), e.g. a Dask
         cluster; default: a local pool of ``config.jobs`` processes, opened and closed here.
@@ -159,6 +159,7 @@ def run_benchmark(
     started = time.perf_counter()
     bar = progress_bar(len(tasks), len(tasks) - len(todo), progress)
     loop = _Loop(store, bar)
+    interrupted = False
     try:
         if todo and workers is not None:
             loop.run(workers, todo)
@@ -166,23 +167,34 @@ def run_benchmark(
             with open_workers(ExecutorSpec(ExecutorKind.LOCAL, config.jobs)) as local:
                 workers = local
                 loop.run(local, todo)
+    except KeyboardInterrupt:  # Ctrl-C, or SIGTERM as vfopt bench maps it: say in bench.json what was done
+        interrupted = True
+        raise
     finally:
         bar(None)
-    wall_s = time.perf_counter() - started
-    outcome = BenchOutcome(
+        if interrupted:
+            _log_invocation(out, _outcome(tasks, todo, loop, scan, started, store, interrupted), config,
+                            started_utc, workers.description if workers else "", interrupted=True)
+    outcome = _outcome(tasks, todo, loop, scan, started, store, interrupted)
+    _log_invocation(out, outcome, config, started_utc, workers.description if workers else "")
+    return outcome
+
+
+def _outcome(tasks: Sequence[RunTask], todo: Sequence[RunTask], loop: _Loop, scan: Any, started: float,
+             store: ResultStore, interrupted: bool) -> BenchOutcome:
+    """What the invocation did; interrupted, ``ran`` counts only the runs written."""
+    return BenchOutcome(
         total=len(tasks),
         skipped=len(tasks) - len(todo),
-        ran=len(todo),
+        ran=loop.written if interrupted else len(todo),
         crashed=loop.crashed,
         corrupt=scan.corrupt,
-        wall_s=wall_s,
+        wall_s=time.perf_counter() - started,
         solve_s=loop.solve_s,
         worker_s=loop.worker_s,
         results_path=store.path,
         chunks=loop.chunks,
     )
-    _log_invocation(out, outcome, config, started_utc, workers.description if workers else "")
-    return outcome
 
 
 class _ChunkSizer:
@@ -217,6 +229,7 @@ class _Loop:
         self.store = store
         self.bar = bar
         self.crashed = 0
+        self.written = 0  # records appended by this invocation
         self.chunks = 0
         self.solve_s = 0.0
         self.worker_s = 0.0
@@ -257,6 +270,7 @@ class _Loop:
                 for chunk, isolated in lost:
                     if isolated:
                         append_line(fd, _crash_record(chunk[0]).to_line())
+                        self.written += 1
                         self.crashed += 1
                         self.bar(1)
                     else:
@@ -289,6 +303,7 @@ class _Loop:
             raise
         for record in report.records:
             append_line(fd, record.to_line())
+            self.written += 1
         self.bar(report.runs)
         sizer.observe(report)
         self.solve_s += report.solve_s
@@ -310,27 +325,57 @@ def _crash_record(task: RunTask) -> RunRecord:
     )
 
 
+TICK_S = 15.0
+"""Without a terminal, a progress line at most this often (and one at the end)."""
+
+
 def progress_bar(total: int, initial: int = 0, enabled: bool | None = None) -> Callable[[int | None], None]:
-    """update(n) advances by n runs; update(None) closes. A no-op without tqdm or a terminal
-    (``enabled`` None: when stderr is a terminal). Shared with the experiment scripts."""
-    if enabled is None:
-        enabled = sys.stderr.isatty()
-    if not enabled:
-        return lambda n: None
-    try:
-        from tqdm import tqdm
-    except ImportError:
-        logger.info("no progress bar: tqdm is not installed (pip install 'vfopt[progress]')")
-        return lambda n: None
-    bar = tqdm(total=total, initial=initial, unit="run", file=sys.stderr, dynamic_ncols=True, smoothing=0.1)
+    """update(n) advances by n runs; update(None) closes. Shared with the experiment scripts.
 
-    def update(n: int | None) -> None:
-        if n is None:
-            bar.close()
-        elif n:
-            bar.update(n)
+    On a terminal with tqdm: a bar on stderr. Otherwise (a log file, a pipe, no tqdm) one
+    line on stderr at most every :data:`TICK_S`, ``vfopt: 40 of 90 runs (44 %), 61 s, about
+    76 s left``, so a long run is never silent. ``enabled`` False: nothing; None: as said.
+    """
+    if enabled is False or total <= 0:
+        return lambda n: None
+    if sys.stderr.isatty():
+        try:
+            from tqdm import tqdm
+        except ImportError:
+            logger.info("no progress bar: tqdm is not installed (pip install 'vfopt[progress]')")
+        else:
+            bar = tqdm(total=total, initial=initial, unit="run", file=sys.stderr, dynamic_ncols=True, smoothing=0.1)
 
-    return update
+            def update(n: int | None) -> None:
+                if n is None:
+                    bar.close()
+                elif n:
+                    bar.update(n)
+
+            return update
+    return _Ticker(total, initial).update
+
+
+class _Ticker:
+    """Progress as a line now and then, for a stderr that is not a terminal."""
+
+    def __init__(self, total: int, initial: int) -> None:
+        self.total, self.done, self.initial = total, initial, initial
+        self.started = self.last = time.monotonic()
+
+    def update(self, n: int | None) -> None:
+        now = time.monotonic()
+        if n:
+            self.done += n
+        final = n is None
+        if (final and now - self.started >= TICK_S) or (not final and now - self.last >= TICK_S):
+            self.last = now
+            elapsed = now - self.started
+            rate = (self.done - self.initial) / elapsed if elapsed > 0 else 0.0
+            left = f", about {(self.total - self.done) / rate:.0f} s left" if rate > 0 and not final else ""
+            sys.stderr.write(f"vfopt: {self.done} of {self.total} runs ({100 * self.done / self.total:.0f} %), "
+                             f"{elapsed:.0f} s{left}\n")
+            sys.stderr.flush()
 
 
 # ---------------------------------------------------------------------------------------
@@ -379,12 +424,15 @@ def _write_meta(out: Path, cases: Sequence[ProblemCase], solvers: Sequence[Solve
 
 
 def _log_invocation(
-    out: Path, outcome: BenchOutcome, config: BenchConfig, started_utc: str, executor: str
+    out: Path, outcome: BenchOutcome, config: BenchConfig, started_utc: str, executor: str,
+    *, interrupted: bool = False,
 ) -> None:
+    """Append this invocation to bench.json; an interrupted one too (``interrupted``, ``ran`` = runs written)."""
     meta = read_meta(out)
     meta.setdefault("invocations", []).append(
         {
             "started_utc": started_utc,
+            "interrupted": interrupted,
             "jobs": config.jobs,
             "executor": executor,
             "shard": str(config.shard),

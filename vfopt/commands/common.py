@@ -7,12 +7,14 @@ import argparse
 import contextlib
 import json
 import logging
+import math
 import os
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from vfopt.commands.options import TIME_LIMIT, Integer, warn
 from vfopt.errors import ConfigError
 
 if TYPE_CHECKING:
@@ -21,29 +23,45 @@ if TYPE_CHECKING:
     from vfopt.problem import Problem
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+DEFAULT_SOLVER = "wastar-smooth"
+DEFAULT_TIME_LIMIT_S = 10.0
 
 
 def add_problem_and_planner_arguments(parser: argparse.ArgumentParser, purpose: str = "") -> None:
     """PROBLEM, --case, --solver, --set and --time-limit, shared by the commands that plan."""
     parser.add_argument("problem", help="problem file (TOML), see problems/README.md")
-    parser.add_argument("--case", type=int, help="which problem of a problem-set file (1-based)")
+    parser.add_argument("--case", type=Integer(1), help="which problem of a problem-set file (1-based)")
     parser.add_argument(
-        "--solver", default="wastar-smooth",
-        help=f"planner: a name or a preset file (solvers/*.toml){purpose}; default wastar-smooth",
+        "--solver", default=DEFAULT_SOLVER,
+        help=f"planner: a name or a preset file (solvers/*.toml){purpose}; default {DEFAULT_SOLVER}",
     )
     parser.add_argument(
         "--set", dest="settings", action="append", default=[], metavar="KEY=VALUE",
         help="set a planner parameter (repeatable), e.g. --set epsilon=2",
     )
-    parser.add_argument("--time-limit", type=float, default=10.0, help="planning time budget in s (default 10)")
+    parser.add_argument("--time-limit", type=TIME_LIMIT, default=DEFAULT_TIME_LIMIT_S,
+                        help=f"planning time budget in s (default {DEFAULT_TIME_LIMIT_S:g})")
+
+
+PLANNER_ONLY: tuple[tuple[str, str, object], ...] = (("solver", "--solver", DEFAULT_SOLVER), ("settings", "--set", []),
+                ("time_limit", "--time-limit", DEFAULT_TIME_LIMIT_S))
+"""The planning options of :func:`add_problem_and_planner_arguments`: (dest, flag, default)."""
+
+
+def warn_unused(args: argparse.Namespace, options: Sequence[tuple[str, str, object]], why: str) -> None:
+    """Say, on stderr, which of ``options`` (dest, flag, default) were given but do nothing ``why``."""
+    given = [flag for dest, flag, default in options if getattr(args, dest, default) != default]
+    if given:
+        verb = "does" if len(given) == 1 else "do"
+        warn(f"{', '.join(given)} {verb} nothing {why}")
 
 
 def planning_budget(args: argparse.Namespace) -> Budget:
     """The --time-limit as a Budget, or a ConfigError for a limit that is not > 0."""
     from vfopt.planning.base import Budget
 
-    if not args.time_limit > 0:
-        raise ConfigError(f"expected a time limit > 0 s, found {args.time_limit}", source="--time-limit")
+    if not (math.isfinite(args.time_limit) and args.time_limit > 0):
+        raise ConfigError(f"expected a finite time limit > 0 s, found {args.time_limit}", source="--time-limit")
     return Budget(time_s=args.time_limit)
 
 
@@ -77,11 +95,11 @@ def select_problem(path: str, case: int | None) -> Problem:
 
 def resolve_solver(solver: str, settings: list[str]) -> tuple[str, dict[str, object], str | None]:
     """(solver name, parameters, source for error messages) from a name or preset plus --set."""
-    from vfopt.planning.presets import load_preset
+    from vfopt.planning.presets import is_preset_path, load_preset
 
     params: dict[str, object] = {}
     source = None
-    if solver.endswith(".toml") or Path(solver).is_file():
+    if is_preset_path(solver):
         preset = load_preset(solver)
         solver, params, source = preset.solver, dict(preset.params), preset.source
     if settings:
@@ -100,7 +118,7 @@ def add_executor_arguments(parser: argparse.ArgumentParser, what: str = "runs") 
     parser.add_argument("--scheduler", metavar="ADDRESS",
                         help="with --executor dask: the address of a running Dask scheduler (tcp://HOST:8786); "
                         "default: a LocalCluster of --jobs workers on this machine")
-    parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1,
+    parser.add_argument("--jobs", type=Integer(0), default=os.cpu_count() or 1,
                         help="worker processes, local or in the LocalCluster (default: the number of CPUs; "
                         "0 = in this process, local only)")
 
@@ -131,7 +149,7 @@ class _Deprecated(argparse.Action):
 
 
 def add_deprecated_alias(parser: argparse.ArgumentParser, old: str, new: str, dest: str, *,
-                         flag: bool = False, kind: type = str) -> None:
+                         flag: bool = False, kind: Callable[[str], Any] = str) -> None:
     """Accept ``old`` as a hidden, deprecated spelling of the option ``new`` (stored in ``dest``)."""
     if flag:
         parser.add_argument(old, dest=dest, action=_Deprecated, new=new, nargs=0, help=argparse.SUPPRESS)
@@ -144,27 +162,62 @@ def write_json(data: dict[str, Any] | list[Any]) -> None:
     sys.stdout.write("\n")
 
 
-def write_plots(result: PlanResult, problem: Problem, target: str) -> list[Path]:
+def plot_paths(target: str) -> tuple[Path, Path]:
+    """The finger-space figure and the hand view ``--plot FILE.png`` names: FILE.png, FILE_hand.png."""
+    path = Path(target)
+    return path, path.with_name(f"{path.stem}_hand{path.suffix}")
+
+
+def write_plots(result: PlanResult, problem: Problem, target: str, *, hand: bool = True) -> list[Path]:
     from vfopt.plots import plot_finger_space, plot_hand
 
-    path = Path(target)
-    hand_path = path.with_name(f"{path.stem}_hand{path.suffix or '.png'}")
-    return [plot_finger_space(result, problem, path), plot_hand(result, problem, hand_path)]
+    path, hand_path = plot_paths(target)
+    written = [plot_finger_space(result, problem, path)]
+    if hand:
+        written.append(plot_hand(result, problem, hand_path))
+    return written
+
+
+def _guarantee(bound: float | None) -> str:
+    return "no bound" if bound is None else ("optimal" if bound == 1 else f"<= {bound:g} x optimal")
+
+
+def _cost_text(result: PlanResult, cost: float) -> str:
+    if "objective" in result.params:
+        return f"{cost:.4f}"
+    return f"{cost * 100:.2f} cm"
+
+
+def cost_line(result: PlanResult) -> str:
+    """The plan's cost in the summary's words: the lattice cost in cm, or the NLP planners' objective.
+
+    The A* family and OMPL report the lattice cost of eqs. (5)-(6) (metres in the code: a
+    slide its length, a roll 2 l + gamma_rotate); the optimization planners report the
+    objective value of their trajectory NLP (``params["objective"]``), which is not a length.
+    """
+    if not math.isfinite(result.cost):
+        return "cost           none"
+    guarantee = _guarantee(result.suboptimality_bound)
+    if "objective" in result.params:
+        return f"objective      {result.cost:.4f}  (the {result.params['objective']} objective of the NLP; {guarantee})"
+    return f"lattice cost   {result.cost * 100:.2f} cm  ({guarantee})"
 
 
 def print_summary(result: PlanResult, problem: Problem, plots: list[Path]) -> None:
+    """The plan in words, with units (docs/formats.md, "Words and units")."""
     shown = {k: v for k, v in result.params.items() if k in ("epsilon", "beta", "heuristic")}
     settings = ", ".join(f"{k}={v}" for k, v in shown.items())
     lines = [f"{problem.name}: {result.status.value} ({result.solver}{', ' + settings if settings else ''})"]
     lines.append(f"  {result.message}")
     stats, metrics = result.stats, result.metrics
     if result.waypoints:
-        bound = "none" if result.suboptimality_bound is None else f"{result.suboptimality_bound:g} x optimal"
+        rolls = metrics.rotations
         lines += [
-            f"  cost           {result.cost:.4f}  (bound: {bound})",
-            f"  path length    {metrics.path_length_m * 100:.2f} cm",
-            f"  switches       {metrics.switches}",
-            f"  actions        {metrics.actions} ({metrics.rotations} rotation{'' if metrics.rotations == 1 else 's'})",
+            f"  {cost_line(result)}",
+            f"  path length    {metrics.path_length_m * 100:.2f} cm  (object centre, rolls along their four-bar)",
+            f"  switches       {metrics.switches}  (friction changes)",
+            f"  actions        {metrics.actions}  ({metrics.actions - rolls} slides of one step, "
+            f"{rolls} roll{'' if rolls == 1 else 's'})",
         ]
     lines.append(
         f"  search         {stats.expansions} expanded, {stats.generated} generated, "
@@ -172,10 +225,9 @@ def print_summary(result: PlanResult, problem: Problem, plots: list[Path]) -> No
     )
     if len(result.solutions) > 1:  # an anytime planner: every plan it published
         for i, x in enumerate(result.solutions):
-            bound = "none" if x.bound is None else f"{x.bound:.4g}"
             lines.append(
-                f"  {'plans' if i == 0 else '':14s} {x.time_s * 1000:8.2f} ms  cost {x.cost:.4f}  bound {bound}  "
-                f"({x.expansions} expanded)"
+                f"  {'plans' if i == 0 else '':14s} {x.time_s * 1000:8.2f} ms  cost {_cost_text(result, x.cost)}  "
+                f"({_guarantee(x.bound)}, {x.expansions} expanded)"
             )
     for plot in plots:
         lines.append(f"  wrote          {plot}")

@@ -98,7 +98,8 @@ class ModelSwitch:
         model = self.model_for(width_m)
         goal = goal_configuration(self.problem)
         try:
-            state = model.state_from_position(goal.object.x_m, goal.object.y_m, goal.state.quarter_turns, goal.mode)
+            state = model.state_from_position(goal.object.x_m, goal.object.y_m, goal.state.quarter_turns, goal.mode,
+                                          within_travel=False)  # as before travel was checked there
         except InfeasibleStateError:
             state = self.problem.goal
         hand = model.hand
@@ -164,7 +165,8 @@ def _moved(config: Configuration, model: KinematicModel) -> Configuration:
         return config
     pose = config.object
     try:
-        state = model.state_from_position(pose.x_m, pose.y_m, config.state.quarter_turns, config.mode)
+        state = model.state_from_position(pose.x_m, pose.y_m, config.state.quarter_turns, config.mode,
+                                          within_travel=False)  # as before travel was checked there
     except InfeasibleStateError:
         return config
     if not model.is_feasible(state, config.mode):

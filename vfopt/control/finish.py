@@ -105,7 +105,8 @@ def goal_on(core: ServoCore, chain: Mode) -> FingerState | None:
     """The finger state that puts the object at the goal pose on ``chain`` (the core's model), if feasible."""
     pose = goal_pose(core)
     try:
-        state = core.model.state_from_position(pose.x_m, pose.y_m, core.goal_target.state.quarter_turns, chain)
+        state = core.model.state_from_position(pose.x_m, pose.y_m, core.goal_target.state.quarter_turns, chain,
+                                          within_travel=False)  # as before travel was checked there
     except InfeasibleStateError:
         return None
     return state if core.model.is_feasible(state, chain) else None

@@ -203,7 +203,8 @@ class Servo:
             return None
         model = self.core.model
         try:
-            then = model.state_from_position(seen.pose.x_m, seen.pose.y_m, seen.quarter_turns, seen.seat)
+            then = model.state_from_position(seen.pose.x_m, seen.pose.y_m, seen.quarter_turns, seen.seat,
+                                          within_travel=False)  # as before travel was checked there
         except InfeasibleStateError:
             return None
         believed = model.chain(then, seen.seat)

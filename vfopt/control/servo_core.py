@@ -103,7 +103,7 @@ class ServoCore:
         k = quarter_turns_from(pose.yaw_rad, sticking)
         estimate: FingerState | None
         try:
-            estimate = self.model.state_from_position(pose.x_m, pose.y_m, k, seat)
+            estimate = self.model.state_from_position(pose.x_m, pose.y_m, k, seat, within_travel=False)
         except InfeasibleStateError:
             estimate = None
         if estimate is not None:  # a contact a little beyond the modelled travel (the pads are longer) counts

@@ -49,6 +49,7 @@ import numpy as np
 
 from vfopt.model import FingerState, KinematicModel, Mode
 from vfopt.optimize import casadi_model as cm
+from vfopt.optimize.interrupt import interrupts_kept
 from vfopt.optimize.segments import SegmentKind
 from vfopt.optimize.sequences import allowed_rolls
 
@@ -316,7 +317,7 @@ def solve_minlp(
         bonmin_options["node_limit"] = int(options.node_limit)
     buffer = io.StringIO()
     try:
-        with contextlib.redirect_stdout(buffer), contextlib.redirect_stderr(buffer):
+        with interrupts_kept(), contextlib.redirect_stdout(buffer), contextlib.redirect_stderr(buffer):
             solver = ca.nlpsol(
                 "minlp", "bonmin", {"x": x, "f": cost, "g": ca.vertcat(*g)},
                 {"discrete": discrete, "print_time": False, "bonmin": bonmin_options},
@@ -330,6 +331,8 @@ def solve_minlp(
     log.debug("bonmin output: %s", log_text[-3000:])
     stats = solver.stats()
     status = str(stats.get("return_status", "unknown"))
+    if status == "USER_INTERRUPT":  # Ctrl-C reached bonmin's own SIGINT handler (its B&B), not Python's
+        raise KeyboardInterrupt
     nodes_found = [int(n) for n in _NODES.findall(log_text)]
     nodes = nodes_found[-1] if nodes_found else 0
     nlps = len(_NLPS.findall(log_text))
