@@ -118,3 +118,29 @@ def test_hand_view_draws_the_fingers_at_each_roll_and_at_the_slides_shown(fig4_r
 def test_finger_space_legend_is_outside_the_axes(fig4_result, tmp_path, monkeypatch):
     fig = _drawn(monkeypatch, lambda: plot_finger_space(fig4_result, FIG4, tmp_path / "f.png"))
     assert fig.axes[0].get_legend() is None and len(fig.legends) == 1  # below the axes, not over the bands
+
+
+def test_refined_hand_view_outlines_the_fingers_at_each_roll_and_halfway_through_each_slide(
+        fig4_result, tmp_path, monkeypatch):
+    pytest.importorskip("casadi")
+    from matplotlib.colors import to_rgba
+    from matplotlib.patches import Polygon
+
+    import vfopt.plots.trajectory as trajectory_plots
+    from vfopt.model import Mode
+    from vfopt.optimize.refine import CasadiRefiner
+    from vfopt.plots.common import MODE_COLOURS
+
+    refined = CasadiRefiner().refine(FIG4, fig4_result)
+    assert refined.trajectory.samples
+    caught = []
+    monkeypatch.setattr(trajectory_plots, "save_figure", lambda fig, path: caught.append(fig) or Path(path))
+    trajectory_plots.plot_refined_hand(refined, FIG4, tmp_path / "r.png")
+    (fig,) = caught
+    modes = [s.mode for s in refined.trajectory.samples[1:]]
+    runs = [m for i, m in enumerate(modes) if i == 0 or modes[i - 1] is not m]  # the segments, in order
+    outlines = [p for p in fig.axes[0].patches if isinstance(p, Polygon) and p.get_facecolor()[3] == 0]
+    for mode in set(runs):
+        drawn = [p for p in outlines if p.get_edgecolor() == to_rgba(MODE_COLOURS[mode])]
+        shown = runs.count(mode) * (2 if mode is Mode.ROTATE else 1)  # a roll's start and end; a slide's middle
+        assert len(drawn) == 3 * shown  # two fingers and the object at each

@@ -1,4 +1,4 @@
-"""What every vfopt figure shares: matplotlib loaded lazily, saving, the mode colours.
+"""What every vfopt figure shares: matplotlib loaded lazily, saving, the mode colours, a finger's outline.
 
 Figures use :class:`matplotlib.figure.Figure` directly, never pyplot, so no window opens
 and nothing global is left behind; matplotlib is imported only when a figure is made.
@@ -6,11 +6,14 @@ and nothing global is left behind; matplotlib is imported only when a figure is 
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+import numpy as np
+
 from vfopt.errors import VfoptError
-from vfopt.model import Mode
+from vfopt.model import HandGeometry, Mode
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -54,3 +57,14 @@ def save_figure(fig: Figure, path: str | Path, dpi: int = 130) -> Path:
     finally:
         fig.clear()
     return target
+
+
+def finger_outline_cm(hand: HandGeometry, theta: float, left: bool) -> np.ndarray:
+    """Corners (cm) of a finger at angle ``theta``: from the pivot line to the pad, along u(theta)."""
+    length = hand.travel_max_m
+    u = np.array([math.cos(theta), math.sin(theta)])
+    n = np.array([math.sin(theta), -math.cos(theta)])
+    pivot = np.array([0.0, 0.0]) if left else np.array([hand.palm_width_m, 0.0])
+    offset = hand.finger_width_m * (n if left else -n)
+    corners = [pivot, pivot + length * u, pivot + length * u + offset, pivot + offset]
+    return np.asarray(corners) * CM

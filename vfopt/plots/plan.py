@@ -24,7 +24,15 @@ from vfopt.model.contact import object_vertices
 from vfopt.model.roll import roll_feasible
 from vfopt.model.state import alpha_deg
 from vfopt.planning.base import PlanResult, Waypoint
-from vfopt.plots.common import CM, MODE_COLOURS, MODE_LABELS, figure_class, save_figure, status_words
+from vfopt.plots.common import (
+    CM,
+    MODE_COLOURS,
+    MODE_LABELS,
+    figure_class,
+    finger_outline_cm,
+    save_figure,
+    status_words,
+)
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -565,14 +573,7 @@ def _draw_hand_path(ax: Axes, model: KinematicModel, waypoints: Sequence[Waypoin
 
 def _finger_outline(model: KinematicModel, theta: float, left: bool) -> np.ndarray:
     """Corners (cm) of a finger: from the pivot line to the pad, along u(theta)."""
-    hand = model.hand
-    length = hand.travel_max_m
-    u = np.array([math.cos(theta), math.sin(theta)])
-    n = np.array([math.sin(theta), -math.cos(theta)])
-    pivot = np.array([0.0, 0.0]) if left else np.array([hand.palm_width_m, 0.0])
-    offset = hand.finger_width_m * (n if left else -n)
-    corners = [pivot, pivot + length * u, pivot + length * u + offset, pivot + offset]
-    return np.asarray(corners) * CM
+    return finger_outline_cm(model.hand, theta, left)
 
 
 def _draw_fingers(

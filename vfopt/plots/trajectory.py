@@ -4,8 +4,8 @@
 and the time-parametrised lattice plan dashed, on bands coloured by the friction mode in
 force (with the joint limits), and below them d_L and d_R. :func:`plot_refined_hand` draws
 the hand from above (gripper frame, cm) with the object's centre path before refinement
-(the lattice plan) and after (coloured by mode), and the object and fingers at the start and
-at the end.
+(the lattice plan) and after (coloured by mode), the object and fingers at the start and
+at the end, and their outlines at each roll's start and end and halfway through each slide.
 
 Like :mod:`vfopt.plots.plan`: :class:`matplotlib.figure.Figure` only (no pyplot, no window),
 matplotlib imported inside the functions; without it a :class:`~vfopt.errors.VfoptError`
@@ -15,6 +15,7 @@ names the ``pip install`` to run.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -22,7 +23,7 @@ import numpy as np
 
 from vfopt.model import KinematicModel, Mode
 from vfopt.model.contact import object_vertices
-from vfopt.plots.common import MODE_COLOURS, MODE_LABELS, figure_class, save_figure, status_words
+from vfopt.plots.common import MODE_COLOURS, MODE_LABELS, figure_class, finger_outline_cm, save_figure, status_words
 from vfopt.trajectory import Trajectory, TrajectorySample
 
 if TYPE_CHECKING:
@@ -115,6 +116,7 @@ def plot_refined_hand(
         first, last = refined.samples[0], refined.samples[-1]
         _fingers(ax, model, first, "#d9d9d9", "fingers at start")
         _fingers(ax, model, last, "#737373", "fingers at end")
+        _fingers_along(ax, model, refined.samples)
     if before is not None and before.samples:
         xs = [s.object.x_m * CM for s in before.samples]
         ys = [s.object.y_m * CM for s in before.samples]
@@ -139,23 +141,47 @@ def plot_refined_hand(
     ax.set_ylabel("y (cm): away from the palm")
     ax.grid(True, linewidth=0.4, alpha=0.5)
     fig.suptitle(_title(result, problem), fontsize=9)
-    fig.legend(loc="outside lower center", ncols=3, fontsize=7.5, frameon=False)
+    fig.legend(loc="outside lower center", ncols=2, fontsize=7.5, frameon=False)
     return save_figure(fig, path)
 
 
 def _fingers(ax: Axes, model: KinematicModel, s: TrajectorySample, colour: str, label: str) -> None:
     from matplotlib.patches import Polygon
 
-    hand = model.hand
     for left, theta in ((True, s.theta_left_rad), (False, s.theta_right_rad)):
-        u = np.array([math.cos(theta), math.sin(theta)])
-        n = np.array([math.sin(theta), -math.cos(theta)])
-        pivot = np.array([0.0, 0.0]) if left else np.array([hand.palm_width_m, 0.0])
-        offset = hand.finger_width_m * (n if left else -n)
-        tip = pivot + hand.travel_max_m * u
-        corners = np.asarray([pivot, tip, tip + offset, pivot + offset]) * CM
-        ax.add_patch(Polygon(corners, closed=True, facecolor=colour, edgecolor="black", linewidth=0.6, alpha=0.7,
-                             zorder=2, label=label if left else None))
+        ax.add_patch(Polygon(finger_outline_cm(model.hand, theta, left), closed=True, facecolor=colour,
+                             edgecolor="black", linewidth=0.6, alpha=0.7, zorder=2, label=label if left else None))
+
+
+def _fingers_along(ax: Axes, model: KinematicModel, samples: Sequence[TrajectorySample]) -> None:
+    """Finger outlines (and the object's) where the reader checks contact: at each roll's start
+    and end, and halfway through each slide, in the mode's colour."""
+    from matplotlib.patches import Polygon
+
+    segments: list[tuple[Mode, list[TrajectorySample]]] = []  # (mode, its samples, from the one before it)
+    for a, b in zip(samples, samples[1:]):
+        if segments and segments[-1][0] is b.mode:
+            segments[-1][1].append(b)
+        else:
+            segments.append((b.mode, [a, b]))
+    labelled: set[str] = set()
+    for mode, segment in segments:
+        is_roll = mode is Mode.ROTATE
+        shown = [segment[0], segment[-1]] if is_roll else [segment[len(segment) // 2]]
+        kind = "roll" if is_roll else "slide"
+        for s in shown:
+            label = None if kind in labelled else (
+                "fingers and object at a roll's start and end" if is_roll
+                else "fingers and object halfway through a slide")
+            labelled.add(kind)
+            for left, theta in ((True, s.theta_left_rad), (False, s.theta_right_rad)):
+                ax.add_patch(Polygon(finger_outline_cm(model.hand, theta, left), closed=True, facecolor="none",
+                                     edgecolor=MODE_COLOURS[mode], linewidth=0.8, linestyle="-" if is_roll else ":",
+                                     zorder=3, label=label if left else None))
+            vx, vy = object_vertices(model.obj, s.object.x_m, s.object.y_m, s.object.yaw_rad)
+            ax.add_patch(Polygon(np.column_stack([vx, vy]) * CM, closed=True, facecolor="none",
+                                 edgecolor=MODE_COLOURS[mode], linewidth=0.9, linestyle="-" if is_roll else ":",
+                                 zorder=4))
 
 
 def _object(ax: Axes, model: KinematicModel, s: TrajectorySample, face: str, label: str) -> None:
