@@ -347,7 +347,12 @@ def orderings(rows: list[dict[str, Any]]) -> list[str]:
         lines.append(f"  {ok:>20}  {what}: {mean:.3f} ± {half:.3f}")
 
     def less(a: str, b: str, metric: str, what: str) -> None:
-        difference, half = diff_ci(_values(rows, a, metric), _values(rows, b, metric))
+        left, right = _values(rows, a, metric), _values(rows, b, metric)
+        if not (left and right):
+            not_run = " and ".join(m for m, v in ((a, left), (b, right)) if not v)
+            lines.append(f"  {'n/a':>20}  {what}: {not_run} not run")
+            return
+        difference, half = diff_ci(left, right)
         lines.append(f"  {_verdict(difference, half, True):>20}  {what}: difference {difference:+.2f} ± {half:.2f}")
 
     mean_at_most("hybrid", "error_cm", 0.1, "task 3: hybrid mean accuracy <= 0.1 cm")

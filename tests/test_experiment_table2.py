@@ -96,6 +96,13 @@ def test_the_path_ordering_follows_the_numbers(table2: ModuleType, hybrid_path: 
     assert line.strip().startswith("holds") is holds
 
 
+def test_an_ordering_over_a_controller_not_run_says_so(table2: ModuleType) -> None:
+    rows = [r for r in _rows(table2, {"hybrid": 15.0, "ibvs": 20.0}) if r["job"].method != "ibvs-paper"]
+    lines = table2.orderings(rows)
+    line = next(x for x in lines if "hybrid fewer switches than the paper's IBVS" in x)
+    assert line.split()[0] == "n/a" and line.endswith("ibvs-paper not run") and "nan" not in line
+
+
 @pytest.mark.parametrize(("argv", "message"), [
     (["--pairs", "0"], "argument --pairs: expected an integer >= 1, found '0'"),
     (["--faults", "default,gentle"], "expected --faults among default, hardware, none, found 'default,gentle'"),
