@@ -100,7 +100,7 @@ class MocapPerception:
 
     def measure(self, obs: Observation) -> tuple[Observation, MarkerObservation | None]:
         from vfopt.vision.detect import MarkerObservation
-        from vfopt.vision.features import desired_features
+        from vfopt.vision.features import features_from_corners
         from vfopt.vision.markers import marker_corners_in_plane
 
         assert self._hand is not None and self._frames is not None and self._rng is not None
@@ -116,4 +116,4 @@ class MocapPerception:
                           true.yaw_rad + self.noise_yaw_rad * dyaw)
         u, v = self.camera.project(*marker_corners_in_plane(pose, self.layout.object_marker_m))
         corners = np.stack([u, v], axis=-1)
-        return seen, MarkerObservation(pose, corners, desired_features(self.camera, self.layout, pose))
+        return seen, MarkerObservation(pose, corners, features_from_corners(corners))  # desired_features(pose)

@@ -178,6 +178,7 @@ class SimCamera:
     _last: tuple[int, np.ndarray | None] | None = field(default=None, init=False, repr=False)
     _events: list[OcclusionEvent] = field(default_factory=list, init=False, repr=False)
     _event_rng: np.random.Generator | None = field(default=None, init=False, repr=False)
+    _burst_starts: dict[int, bool] = field(default_factory=dict, init=False, repr=False)
     rendered: int = field(default=0, init=False)
 
     def __post_init__(self) -> None:
@@ -194,6 +195,7 @@ class SimCamera:
         self.seed = seed
         self._history.clear()
         self._last = None
+        self._burst_starts.clear()
         self.rendered = 0
         assert self.camera is not None
         assert self.layout is not None
@@ -247,8 +249,14 @@ class SimCamera:
         settings = self.settings
         if settings.drop_rate <= 0.0:
             return False
-        for start in range(max(0, n - settings.drop_burst + 1), n + 1):
-            if np.random.default_rng((self.seed, start, 0)).random() < settings.drop_rate:
+        first = max(0, n - settings.drop_burst + 1)
+        starts = self._burst_starts  # each frame's draw made once: frames ask about their neighbours' too
+        for old in [k for k in starts if k < first - settings.drop_burst]:  # times move forward: forget the past
+            del starts[old]
+        for start in range(first, n + 1):
+            if start not in starts:
+                starts[start] = bool(np.random.default_rng((self.seed, start, 0)).random() < settings.drop_rate)
+            if starts[start]:
                 return True
         return False
 
