@@ -89,7 +89,8 @@ def _reseat_ok(core: ServoCore, state: ServoState, m: Measurement, at: FingerSta
     here, then = core.model.chain(e, m.seat), core.model.chain(at, m.seat)
     encoder = (m.theta_left_rad + float(then.theta_left) - float(here.theta_left),
                m.theta_right_rad + float(then.theta_right) - float(here.theta_right))
-    chains = chains_at(core.model, at, m.seat, encoder, state.jump_bias, m.creep, m.reseat_spread_rad)
+    chains = chains_at(core.model, at, m.seat, encoder, state.jump_bias, m.creep, m.reseat_spread_rad,
+                           m.reseat_landing_m)
     return chain in chains and chains[chain].reachable
 
 

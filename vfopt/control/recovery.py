@@ -27,6 +27,7 @@ from vfopt.control.slides import (
     SlideChoice,
     chains_at,
     inside_limits,
+    landing_margins,
     reseat_safe,
     sliding_d,
     with_sliding_d,
@@ -68,7 +69,7 @@ def escape_motion(core: ServoCore, m: Measurement) -> Motion | None:
     offset = (m.theta_left_rad - float(here.theta_left), m.theta_right_rad - float(here.theta_right))
     ok = (kinematics.feasible(hand, on_seat, dl, dr) & kinematics.feasible(hand, on_other, dl, dr)
           & reseat_safe(hand, on_seat.theta_left, on_seat.theta_right, on_other.theta_left, on_other.theta_right,
-                        offset, m.reseat_spread_rad))
+                        offset, m.reseat_spread_rad, landing_margins(model, other, dl, dr, k, m.reseat_landing_m)))
     hits = np.flatnonzero(ok)
     if len(hits) == 0:
         return None
@@ -127,10 +128,12 @@ def _route(core: ServoCore, m: Measurement, target: Target, creep: float) -> Mot
             hand, sol.theta_left + offset[0], sol.theta_right + offset[1], margin, margin)
         return sol, ok
 
-    def reseat_ok(frm: ChainArrays, to: ChainArrays, at: slice) -> np.ndarray:
-        """Where re-seating from chain ``frm`` onto ``to`` is safe, at the states ``at`` of both."""
+    def reseat_ok(frm: ChainArrays, to: ChainArrays, mode: Mode, dl: np.ndarray, dr: np.ndarray,
+                  at: slice) -> np.ndarray:
+        """Where re-seating from chain ``frm`` onto ``to`` (of ``mode``) is safe, at the states ``at`` of both."""
+        landing = landing_margins(model, mode, dl[at], dr[at], k, m.reseat_landing_m)
         return reseat_safe(hand, frm.theta_left[at], frm.theta_right[at], to.theta_left[at], to.theta_right[at],
-                           offset, m.reseat_spread_rad)
+                           offset, m.reseat_spread_rad, landing)
 
     best: tuple[float, Motion] | None = None
     for last in (target.chain,) if target.chain in SLIDING_MODES else SLIDING_MODES:
@@ -155,9 +158,9 @@ def _route(core: ServoCore, m: Measurement, target: Target, creep: float) -> Mot
         on_last, ok_last = solve(last, dl, dr, margin)
         on_other, ok_other = solve(other, dl[:-1], dr[:-1], margin[:-1])
         turn2, turn1 = slice(0, n), slice(n, 2 * n)
-        ok = ok_other[turn2] & ok_last[turn2] & ok_last[-1] & reseat_ok(on_other, on_last, turn2)
+        ok = ok_other[turn2] & ok_last[turn2] & ok_last[-1] & reseat_ok(on_other, on_last, last, dl, dr, turn2)
         if seat is last:  # first along the seat to r, then onto the other chain there
-            ok &= ok_last[turn1] & ok_other[turn1] & reseat_ok(on_last, on_other, turn1)
+            ok &= ok_last[turn1] & ok_other[turn1] & reseat_ok(on_last, on_other, other, dl, dr, turn1)
         min_step = core.params.min_step_m
         direct = abs(float(g_o_r[0]) - e_o) < max(min_step, DIRECT_FRACTION * target.tolerance_m)
         if seat is last and direct and bool(ok_last[-1]):
@@ -184,5 +187,5 @@ def dead_end(core: ServoCore, m: Measurement, choice: SlideChoice | None, jump_b
     if m.estimate is None or (choice is not None and (choice.mode is not m.seat or choice.residual <= ESCAPE_RESIDUAL)):
         return False
     chains = chains_at(core.model, m.estimate, m.seat, (m.theta_left_rad, m.theta_right_rad), jump_bias, m.creep,
-                       m.reseat_spread_rad)
+                       m.reseat_spread_rad, m.reseat_landing_m)
     return any(not c.reachable for c in chains.values())

@@ -169,7 +169,8 @@ class Servo:
             state = learn_slip(learn_jump(state, measurement), measurement)
             state = replace(state, size=self.learn_size(state.size, measurement))
             measurement = replace(measurement, creep=state.slip.kappa, creep_budget=state.slip.budget,
-                                  reseat_spread_rad=_quantized(state.reseat_spread_rad))
+                                  reseat_spread_rad=_quantized(state.reseat_spread_rad),
+                                  reseat_landing_m=_quantized_m(state.reseat_landing_m))
         return Fresh(self._seen(state, measurement, obs), measurement, obs, feedback.marker)
 
     def _seen(self, state: ServoState, m: Measurement, obs: Observation) -> ServoState:
@@ -221,7 +222,8 @@ class Servo:
                                estimate.quarter_turns)
         return Measurement(obs.t_s, pose, self.core.features_of(pose), estimate.quarter_turns % 4, state.seat,
                            estimate, obs.theta_left_rad, obs.theta_right_rad, state.slip.kappa, state.slip.budget,
-                           predicted=True, reseat_spread_rad=_quantized(state.reseat_spread_rad))
+                           predicted=True, reseat_spread_rad=_quantized(state.reseat_spread_rad),
+                           reseat_landing_m=_quantized_m(state.reseat_landing_m))
 
     def act(self, decision: Decision, fresh: Fresh) -> ControlOutput[ServoState]:
         """Carry out ``decision`` taken on ``fresh``: end the run with its verdict, or begin its motion."""
@@ -242,15 +244,17 @@ class Servo:
         if (motion.driver is not None and not motion.is_roll and motion.mode is state.seat and m.estimate is not None
                 and not m.predicted):
             slide_from = (m.estimate, motion.mode)  # a slide on the seat's chain: it will teach the slip
-        expected = None
+        expected, gradients = None, None
         if motion.mode in SLIDING_MODES and motion.mode is not state.seat and m.estimate is not None:
             chains = chains_at(self.model, m.estimate, m.seat, (m.theta_left_rad, m.theta_right_rad), state.jump_bias,
-                               m.creep, m.reseat_spread_rad)
+                               m.creep, m.reseat_spread_rad,
+                           m.reseat_landing_m)
             here, there = chains.get(m.seat), chains.get(motion.mode)
             if here is not None and there is not None:  # what the re-seat should do to the fingers
                 expected = (there.theta_left_rad - here.theta_left_rad, there.theta_right_rad - here.theta_right_rad)
+                gradients = there.gradients
         state = replace(state, phase=Phase.MOVE, progress=progress, last_motion=motion, slide_from=slide_from,
-                        reseat_expected=expected)
+                        reseat_expected=expected, reseat_gradients=gradients)
         command, progress = advance(progress, fresh.observation, self.core.model.hand, self.core.settings)
         note = StepNote(object_predicted=m.pose) if m.predicted else None
         return ControlOutput(command, replace(state, progress=progress, commanded=progress.commanded), note=note)
@@ -261,7 +265,8 @@ class Servo:
         if fresh.marker is None:
             return m
         again = self.core.measure(fresh.marker, fresh.observation, m.seat)
-        return replace(again, creep=m.creep, creep_budget=m.creep_budget, reseat_spread_rad=m.reseat_spread_rad)
+        return replace(again, creep=m.creep, creep_budget=m.creep_budget, reseat_spread_rad=m.reseat_spread_rad,
+                       reseat_landing_m=m.reseat_landing_m)
 
     # -- what a decision may ask ----------------------------------------------------
     def at_goal(self, m: Measurement) -> float | None:
@@ -316,7 +321,8 @@ class Servo:
         if m.estimate is None:
             return False
         chains = chains_at(self.model, m.estimate, m.seat, (m.theta_left_rad, m.theta_right_rad), (0.0, 0.0),
-                           m.creep, m.reseat_spread_rad)
+                           m.creep, m.reseat_spread_rad,
+                           m.reseat_landing_m)
         return chain in chains and chains[chain].reachable
 
     def roll_ready(self, m: Measurement, ccw: bool) -> bool:
@@ -378,6 +384,12 @@ def state_from_angles(model: KinematicModel, chain: Mode, start: FingerState, an
     if not bool(sol.closes) or float(np.max(np.abs(theta - target))) > math.radians(0.05):
         return None
     return FingerState(float(d[0]), float(d[1]), start.quarter_turns)
+
+
+def _quantized_m(landing_m: float) -> float:
+    """The landing spread in steps of 0.1 mm (it keys the memo of :func:`chains_at`)."""
+    step = 1e-4
+    return round(landing_m / step) * step
 
 
 def _quantized(spread_rad: float) -> float:

@@ -21,7 +21,7 @@ from vfopt.backends import Finger, Observation
 from vfopt.control.base import goal_configuration
 from vfopt.control.motion import Motion, MotionSettings, driver_of, slide_action
 from vfopt.control.servo_params import IbvsParams
-from vfopt.control.servo_state import Measurement, Target, bias_between
+from vfopt.control.servo_state import RESEAT_LANDING_PRIOR_M, Measurement, Target, bias_between
 from vfopt.control.slides import (
     JOINT_EDGE_RAD,
     JOINT_MARGIN_RAD,
@@ -121,9 +121,15 @@ class ServoCore:
 
         The two chains put the same pose at angles a re-seat apart (a few degrees); the
         servo cannot know where a hand was left, and guessing wrong re-seats the object at
-        the first friction command (random100-83 ran into a joint limit that way).
+        the first friction command (random100-83 ran into a joint limit that way). Where the
+        angles do not tell, the guess is the chain a wrong guess re-seats the object onto
+        safely (:func:`chains_at` from the other chain, with the prior landing spread, else
+        without it), where only one is; else the
+        slide-on-right chain (Table II task 3 pair 6 of set A under ``--faults hardware``
+        started flush on the right pad, and the left-pad guess re-seated it into a joint limit).
         """
-        gaps = {}
+        gaps, harmless = {}, {}
+        encoder = (obs.theta_left_rad, obs.theta_right_rad)
         for chain in SLIDING_MODES:
             estimate = self.measure(marker, obs, chain).estimate
             if estimate is None:  # (a measured state may lie a little beyond the travel: still a candidate)
@@ -131,9 +137,23 @@ class ServoCore:
             believed = self.model.chain(estimate, chain)
             gaps[chain] = max(abs(obs.theta_left_rad - float(believed.theta_left)),
                               abs(obs.theta_right_rad - float(believed.theta_right)))
+            # were the object on this chain, guessing the other one would re-seat it there at the first command
+            other = Mode.SLIDE_LEFT if chain is Mode.SLIDE_RIGHT else Mode.SLIDE_RIGHT
+            for landing in (RESEAT_LANDING_PRIOR_M, 0.0):  # with the landing spread, and without
+                chains = chains_at(self.model, estimate, chain, encoder, landing_m=landing)
+                harmless[(other, landing)] = other in chains and chains[other].reachable
         right, left = gaps.get(Mode.SLIDE_RIGHT, math.inf), gaps.get(Mode.SLIDE_LEFT, math.inf)
-        # where the chains nearly agree either guess is harmless: keep the usual one (flush on the left pad)
-        return Mode.SLIDE_LEFT if left < right - SEAT_EVIDENCE_RAD else Mode.SLIDE_RIGHT
+        if left < right - SEAT_EVIDENCE_RAD:
+            return Mode.SLIDE_LEFT
+        if right < left - SEAT_EVIDENCE_RAD:
+            return Mode.SLIDE_RIGHT
+        # the angles do not tell (a wrong object size blurs them by degrees): the guess whose being wrong is
+        # harmless, where only one is; else the usual one (flush on the left pad)
+        for landing in (RESEAT_LANDING_PRIOR_M, 0.0):  # (the first that tells them apart)
+            safe_left = harmless.get((Mode.SLIDE_LEFT, landing), False)
+            if safe_left != harmless.get((Mode.SLIDE_RIGHT, landing), False):
+                return Mode.SLIDE_LEFT if safe_left else Mode.SLIDE_RIGHT
+        return Mode.SLIDE_RIGHT
 
     def pose_on(self, state: FingerState, chain: Mode) -> ObjectPose | None:
         """The object's pose at ``state`` on ``chain`` (None where that chain is infeasible; memoised)."""
@@ -191,7 +211,8 @@ class ServoCore:
 
         gain = self.params.gain if gain is None else gain
         encoder = (m.theta_left_rad, m.theta_right_rad)
-        chains = chains_at(self.model, m.estimate, m.seat, encoder, jump_bias, m.creep, m.reseat_spread_rad)
+        chains = chains_at(self.model, m.estimate, m.seat, encoder, jump_bias, m.creep, m.reseat_spread_rad,
+                           m.reseat_landing_m)
         v_ref: dict[Mode, np.ndarray] = {}
         for mode, chain in chains.items():
             goal = self.target_pose(target, mode, jump_bias)
@@ -230,7 +251,8 @@ class ServoCore:
         if estimate is None:
             return None
         encoder = (m.theta_left_rad, m.theta_right_rad)
-        chains = chains_at(self.model, estimate, m.seat, encoder, (0.0, 0.0), m.creep, m.reseat_spread_rad)
+        chains = chains_at(self.model, estimate, m.seat, encoder, (0.0, 0.0), m.creep, m.reseat_spread_rad,
+                           m.reseat_landing_m)
         chain, seat_chain = chains.get(mode), chains.get(m.seat)
         if chain is None or not chain.reachable or seat_chain is None:
             return None

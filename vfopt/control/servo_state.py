@@ -70,6 +70,7 @@ class Measurement:
     creep_budget: float = 0.0
     predicted: bool = False  # the marker was not seen: the pose is predicted from the encoders
     reseat_spread_rad: float = 0.0  # how far re-seats have turned the fingers from their prediction (rms)
+    reseat_landing_m: float = 0.0  # how far re-seats land the contacts from where the model says (rms)
 
 
 class Phase(enum.Enum):
@@ -80,7 +81,14 @@ class Phase(enum.Enum):
 RESEAT_SPREAD_PRIOR_RAD = math.radians(0.3)
 """The spread of re-seats about their prediction before one was seen (rms, per finger) ..."""
 RESEAT_SPREAD_RATE = 0.3
-"""... and the weight of each re-seat seen in it (an exponential average of the squares)."""
+"""... and the weight of each re-seat seen in it (an exponential average of the squares; also of
+:data:`RESEAT_LANDING_PRIOR_M`)."""
+RESEAT_LANDING_PRIOR_M = 0.002
+"""How far a re-seat lands the contacts from where the model says (rms, per coordinate) before one was
+seen: on the paper's hand a couple of millimetres (the contacts settle anew). Each re-seat seen gives
+one sample, its finger changes less the belief over the chain's gradients
+(:func:`vfopt.control.slides.landing_gradients`); a hand whose re-seats land where the model says
+loses the margin within a few re-seats."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -142,6 +150,8 @@ class ServoState:
     missing_since_s: float | None = None  # the first frame the servo wanted and found no marker in, since
     reseat_expected: tuple[float, float] | None = None  # the believed finger change of the re-seat under way
     reseat_spread_rad: float = RESEAT_SPREAD_PRIOR_RAD  # rms of re-seats' finger change less the belief
+    reseat_gradients: tuple[float, float] | None = None  # the new chain's gradients of the re-seat under way
+    reseat_landing_m: float = RESEAT_LANDING_PRIOR_M  # rms of where re-seats landed the contacts, less the belief
     finish_tries: int = 0  # re-seats the last approach made (vfopt.control.finish)
     size: SizeEstimate | None = None  # the object's size as the frames show it (vfopt.control.estimate)
     model_width_m: float | None = None  # the object width the servo's model has (None: the believed one)
@@ -281,7 +291,14 @@ def learn_reseat(state: ServoState, jump: tuple[float, float] | None) -> ServoSt
     """Fold how far the re-seat just made turned the fingers from its prediction into the spread."""
     expected = state.reseat_expected
     if jump is None or expected is None:
-        return replace(state, reseat_expected=None)
+        return replace(state, reseat_expected=None, reseat_gradients=None)
     error = max(abs(jump[0] - expected[0]), abs(jump[1] - expected[1]))
     spread2 = (1.0 - RESEAT_SPREAD_RATE) * state.reseat_spread_rad**2 + RESEAT_SPREAD_RATE * error**2
-    return replace(state, reseat_spread_rad=math.sqrt(spread2), reseat_expected=None)
+    landing = state.reseat_landing_m
+    gradients = state.reseat_gradients
+    if gradients is not None and min(gradients) > 0.0:
+        # each finger's error over its gradient is one coordinate's landing error (rms of the two)
+        sample2 = 0.5 * (((jump[0] - expected[0]) / gradients[0]) ** 2 + ((jump[1] - expected[1]) / gradients[1]) ** 2)
+        landing = math.sqrt((1.0 - RESEAT_SPREAD_RATE) * landing**2 + RESEAT_SPREAD_RATE * sample2)
+    return replace(state, reseat_spread_rad=math.sqrt(spread2), reseat_expected=None, reseat_gradients=None,
+                   reseat_landing_m=landing)

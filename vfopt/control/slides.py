@@ -74,6 +74,7 @@ class ChainAt:
     theta_left_rad: float
     theta_right_rad: float
     reachable: bool = True  # False: re-seating onto it here would risk a joint limit
+    gradients: tuple[float, float] = (0.0, 0.0)  # |d theta / d (d_L, d_R)| of each finger on it (rad/m)
 
 
 RESEAT_MARGIN_RAD = math.radians(1.5)
@@ -86,7 +87,13 @@ left finger 7.6 deg where the believed model said 1.9 deg, so 1.5 x (a 4.3 deg m
 run into the joint limit; 2.5 x (6.2 deg) refuses it."""
 RESEAT_SPREAD_SIGMAS = 1.5
 """... plus this many times the spread of the re-seats seen so far about their prediction (the
-contacts settle differently each time; :attr:`vfopt.control.servo_state.ServoState.reseat_spread_rad`)."""
+contacts settle differently each time; :attr:`vfopt.control.servo_state.ServoState.reseat_spread_rad`) ..."""
+RESEAT_LANDING_SIGMAS = 2.0
+"""... plus this many times the angle the landing spread of the contacts
+(:attr:`vfopt.control.servo_state.ServoState.reseat_landing_m`) turns each finger by on the new chain
+(:func:`landing_gradients`): a re-seat lands the contacts a couple of millimetres off at random, and near
+the ends of the workspace the chain turns a finger by several degrees per millimetre (Table II task 3
+under ``--faults hardware``: a re-seat believed to turn the left finger 1.7 deg turned it 13.7 deg)."""
 JOINT_MARGIN_RAD = math.radians(1.0)
 """A slide's end must leave both fingers this far inside their joint limits ..."""
 JOINT_EDGE_RAD = math.radians(0.25)
@@ -192,6 +199,7 @@ def chains_at(
     jump_bias: tuple[float, float] = (0.0, 0.0),
     creep: float = 0.0,
     reseat_spread_rad: float = 0.0,
+    landing_m: float = 0.0,
 ) -> Mapping[Mode, ChainAt]:
     """Each sliding chain that closes at ``estimate`` (the object sitting on ``seat``'s chain).
 
@@ -207,7 +215,8 @@ def chains_at(
     plus the believed change, which stays close even where the believed model's angles
     are off. ``jump_bias`` is added to the believed jump of a slide-on-right ->
     slide-on-left re-seat (and subtracted for the other way): what the servo has learnt
-    about the model's error (see :class:`ServoState`).
+    about the model's error (see :class:`ServoState`). ``landing_m`` is the spread of where a
+    re-seat lands the contacts (:data:`RESEAT_LANDING_SIGMAS`).
     """
     hand, obj = model.hand, model.obj
     k = estimate.quarter_turns
@@ -238,12 +247,15 @@ def chains_at(
         if mode is not seat:
             offset = (0.0, 0.0) if encoder is None else (encoder[0] - float(here.theta_left),
                                                           encoder[1] - float(here.theta_right))
+            grad_l, grad_r = landing_gradients(model, mode, np.array([dl]), np.array([dr]), k)
+            landing = (RESEAT_LANDING_SIGMAS * landing_m * grad_l, RESEAT_LANDING_SIGMAS * landing_m * grad_r)
             reachable = bool(reseat_safe(hand, np.array([float(here.theta_left)]), np.array([float(here.theta_right)]),
-                                         np.array([tl]), np.array([tr]), offset, reseat_spread_rad)[0])
+                                         np.array([tl]), np.array([tr]), offset, reseat_spread_rad, landing)[0])
             sign = 1.0 if mode is Mode.SLIDE_LEFT else -1.0
             jump = np.array([float(sol.x[0] - here.x) + sign * jump_bias[0],
                              float(sol.y[0] - here.y) + sign * jump_bias[1]])
-            chains[mode] = ChainAt(mode, np.asarray(jac), dtheta_dd, jump, tl, tr, reachable)
+            chains[mode] = ChainAt(mode, np.asarray(jac), dtheta_dd, jump, tl, tr, reachable,
+                                   (float(grad_l[0]), float(grad_r[0])))
             continue
         chains[mode] = ChainAt(mode, np.asarray(jac), dtheta_dd, jump, tl, tr)
     return MappingProxyType(chains)
@@ -380,12 +392,46 @@ def inside_limits(hand: HandGeometry, theta_left: np.ndarray, theta_right: np.nd
 
 
 def reseat_safe(hand: HandGeometry, from_left: np.ndarray, from_right: np.ndarray, to_left: np.ndarray,
-                to_right: np.ndarray, offset: tuple[float, float], spread_rad: float = 0.0) -> np.ndarray:
+                to_right: np.ndarray, offset: tuple[float, float], spread_rad: float = 0.0,
+                landing: tuple[np.ndarray | float, np.ndarray | float] = (0.0, 0.0)) -> np.ndarray:
     """Where re-seating from the believed angles ``from_*`` to ``to_*`` keeps the fingers inside their
     joint limits by RESEAT_MARGIN_RAD plus RESEAT_UNCERTAINTY times each finger's believed change plus
     RESEAT_SPREAD_SIGMAS times the ``spread_rad`` the servo has seen between re-seats and their
-    prediction, the fingers after it predicted as ``to_*`` plus ``offset`` (encoders minus believed, here)."""
+    prediction plus the ``landing`` margin of each finger (:func:`landing_margins`), the fingers after it
+    predicted as ``to_*`` plus ``offset`` (encoders minus believed, here)."""
     spread = RESEAT_SPREAD_SIGMAS * spread_rad
-    margin_l = RESEAT_MARGIN_RAD + RESEAT_UNCERTAINTY * np.abs(to_left - from_left) + spread
-    margin_r = RESEAT_MARGIN_RAD + RESEAT_UNCERTAINTY * np.abs(to_right - from_right) + spread
+    margin_l = RESEAT_MARGIN_RAD + RESEAT_UNCERTAINTY * np.abs(to_left - from_left) + spread + landing[0]
+    margin_r = RESEAT_MARGIN_RAD + RESEAT_UNCERTAINTY * np.abs(to_right - from_right) + spread + landing[1]
     return inside_limits(hand, to_left + offset[0], to_right + offset[1], margin_l, margin_r)
+
+
+def landing_gradients(model: KinematicModel, mode: Mode, d_left: np.ndarray, d_right: np.ndarray,
+                      quarter_turns: int) -> tuple[np.ndarray, np.ndarray]:
+    r"""How fast each finger's angle on chain ``mode`` changes with where the contacts are, at (d_L, d_R):
+
+    .. math:: g_i = \left| \left( \partial\theta_i / \partial d_L, \partial\theta_i / \partial d_R \right) \right|
+
+    (rad/m, forward differences; 0 where the chain does not close). A re-seat that lands
+    the contacts sigma off in each coordinate turns finger i by about sigma g_i more or less
+    than the model says.
+    """
+    h = FD_STEP_M
+    d_left, d_right = np.asarray(d_left, dtype=float), np.asarray(d_right, dtype=float)
+    n = len(d_left)
+    sol = kinematics.chain(model.hand, model.obj, mode, np.concatenate([d_left, d_left + h, d_left]),
+                           np.concatenate([d_right, d_right, d_right + h]), quarter_turns)
+    tl, tr = np.reshape(sol.theta_left, (3, n)), np.reshape(sol.theta_right, (3, n))
+    grad_l = np.hypot(tl[1] - tl[0], tl[2] - tl[0]) / h
+    grad_r = np.hypot(tr[1] - tr[0], tr[2] - tr[0]) / h
+    return np.nan_to_num(grad_l), np.nan_to_num(grad_r)
+
+
+def landing_margins(model: KinematicModel, mode: Mode, d_left: np.ndarray, d_right: np.ndarray,
+                    quarter_turns: int, landing_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """The joint-limit margin of each finger for a re-seat onto ``mode`` landing within ``landing_m``:
+    :data:`RESEAT_LANDING_SIGMAS` times ``landing_m`` times :func:`landing_gradients`."""
+    if landing_m == 0.0:
+        zero = np.zeros(len(np.asarray(d_left)))
+        return zero, zero
+    grad_l, grad_r = landing_gradients(model, mode, d_left, d_right, quarter_turns)
+    return RESEAT_LANDING_SIGMAS * landing_m * grad_l, RESEAT_LANDING_SIGMAS * landing_m * grad_r
