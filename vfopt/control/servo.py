@@ -21,7 +21,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
-from vfopt.backends import Observation
+from vfopt.backends import Finger, Observation
 from vfopt.control.base import ControlOutput, Feedback, StepNote, Verdict
 from vfopt.control.estimate import SizeEstimate
 from vfopt.control.finish import finish_step
@@ -45,9 +45,9 @@ from vfopt.control.servo_state import (
     learn_slip,
     track_progress,
 )
-from vfopt.control.slides import SlideChoice, chains_at
+from vfopt.control.slides import JOINT_EDGE_RAD, RESEAT_LANDING_SIGMAS, SlideChoice, chains_at
 from vfopt.errors import InfeasibleStateError
-from vfopt.model import SLIDING_MODES, FingerState, KinematicModel, Mode
+from vfopt.model import SLIDING_MODES, FingerState, HandGeometry, KinematicModel, Mode
 from vfopt.model.state import ObjectPose
 
 if TYPE_CHECKING:
@@ -239,20 +239,21 @@ class Servo:
             # safety rests on where the object is, and that waits for the marker
             return ControlOutput(hold(fresh.state.commanded, capture=True), fresh.state,
                                  note=StepNote(object_predicted=m.pose))
+        expected, gradients = None, None
+        if motion.mode in SLIDING_MODES and motion.mode is not state.seat and m.estimate is not None:
+            chains = chains_at(self.model, m.estimate, m.seat, (m.theta_left_rad, m.theta_right_rad), state.jump_bias,
+                               m.creep, m.reseat_spread_rad, m.reseat_landing_m)
+            here, there = chains.get(m.seat), chains.get(motion.mode)
+            if here is not None and there is not None:  # what the re-seat should do to the fingers
+                expected = (there.theta_left_rad - here.theta_left_rad, there.theta_right_rad - here.theta_right_rad)
+                gradients = there.gradients
+                if not self.params.paper and _reseat_first(self.model.hand, motion, m, expected, gradients):
+                    motion = Motion(motion.mode, None, origin=motion.origin)
         progress = begin(motion, state.commanded, state.seat)
         slide_from = None
         if (motion.driver is not None and not motion.is_roll and motion.mode is state.seat and m.estimate is not None
                 and not m.predicted):
             slide_from = (m.estimate, motion.mode)  # a slide on the seat's chain: it will teach the slip
-        expected, gradients = None, None
-        if motion.mode in SLIDING_MODES and motion.mode is not state.seat and m.estimate is not None:
-            chains = chains_at(self.model, m.estimate, m.seat, (m.theta_left_rad, m.theta_right_rad), state.jump_bias,
-                               m.creep, m.reseat_spread_rad,
-                           m.reseat_landing_m)
-            here, there = chains.get(m.seat), chains.get(motion.mode)
-            if here is not None and there is not None:  # what the re-seat should do to the fingers
-                expected = (there.theta_left_rad - here.theta_left_rad, there.theta_right_rad - here.theta_right_rad)
-                gradients = there.gradients
         state = replace(state, phase=Phase.MOVE, progress=progress, last_motion=motion, slide_from=slide_from,
                         reseat_expected=expected, reseat_gradients=gradients)
         command, progress = advance(progress, fresh.observation, self.core.model.hand, self.core.settings)
@@ -334,6 +335,25 @@ class Servo:
     def roll_start(self, state: FingerState, ccw: bool) -> FingerState | None:
         """``state`` if a roll starts robustly there, else the nearest state where it does."""
         return self.rolls.robust_roll_start(state, ccw)
+
+
+def _reseat_first(hand: HandGeometry, motion: Motion, m: Measurement, expected: tuple[float, float],
+                  gradients: tuple[float, float]) -> bool:
+    """Whether a slide that starts with a re-seat should re-seat alone first (and be decided again).
+
+    The driver's target is relative to its angle after the re-seat, so a re-seat that lands
+    the contacts off (:data:`~vfopt.control.slides.RESEAT_LANDING_SIGMAS` times the learnt
+    landing spread, through the new chain's gradient) carries the driver that much further:
+    where that could take it within :data:`~vfopt.control.slides.JOINT_EDGE_RAD` of its joint
+    limit, the slide is planned again from where the re-seat really landed.
+    """
+    if motion.driver is None or motion.is_roll or math.isnan(motion.delta_rad):
+        return False
+    left = motion.driver is Finger.LEFT
+    limits = hand.left_range if left else hand.right_range
+    end = (m.theta_left_rad if left else m.theta_right_rad) + expected[0 if left else 1] + motion.delta_rad
+    spread = JOINT_EDGE_RAD + RESEAT_LANDING_SIGMAS * m.reseat_landing_m * gradients[0 if left else 1]
+    return not limits.min_rad + spread <= end <= limits.max_rad - spread
 
 
 PREDICT_STEP_M = 1e-5
