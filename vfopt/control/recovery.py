@@ -27,7 +27,6 @@ from vfopt.control.slides import (
     SlideChoice,
     chains_at,
     inside_limits,
-    landing_inside,
     landing_margins,
     reseat_safe,
     sliding_d,
@@ -70,8 +69,7 @@ def escape_motion(core: ServoCore, m: Measurement) -> Motion | None:
     offset = (m.theta_left_rad - float(here.theta_left), m.theta_right_rad - float(here.theta_right))
     ok = (kinematics.feasible(hand, on_seat, dl, dr) & kinematics.feasible(hand, on_other, dl, dr)
           & reseat_safe(hand, on_seat.theta_left, on_seat.theta_right, on_other.theta_left, on_other.theta_right,
-                        offset, m.reseat_spread_rad, landing_margins(model, other, dl, dr, k, m.reseat_landing_m))
-          & landing_inside(hand, dl, dr, m.reseat_landing_m))
+                        offset, m.reseat_spread_rad, landing_margins(model, other, dl, dr, k, m.reseat_landing_m)))
     hits = np.flatnonzero(ok)
     if len(hits) == 0:
         return None
@@ -134,9 +132,8 @@ def _route(core: ServoCore, m: Measurement, target: Target, creep: float) -> Mot
                   at: slice) -> np.ndarray:
         """Where re-seating from chain ``frm`` onto ``to`` (of ``mode``) is safe, at the states ``at`` of both."""
         landing = landing_margins(model, mode, dl[at], dr[at], k, m.reseat_landing_m)
-        safe = reseat_safe(hand, frm.theta_left[at], frm.theta_right[at], to.theta_left[at], to.theta_right[at],
+        return reseat_safe(hand, frm.theta_left[at], frm.theta_right[at], to.theta_left[at], to.theta_right[at],
                            offset, m.reseat_spread_rad, landing)
-        return safe & landing_inside(hand, dl[at], dr[at], m.reseat_landing_m)
 
     best: tuple[float, Motion] | None = None
     for last in (target.chain,) if target.chain in SLIDING_MODES else SLIDING_MODES:

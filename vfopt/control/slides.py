@@ -250,8 +250,7 @@ def chains_at(
             grad_l, grad_r = landing_gradients(model, mode, np.array([dl]), np.array([dr]), k)
             landing = (RESEAT_LANDING_SIGMAS * landing_m * grad_l, RESEAT_LANDING_SIGMAS * landing_m * grad_r)
             reachable = bool(reseat_safe(hand, np.array([float(here.theta_left)]), np.array([float(here.theta_right)]),
-                                         np.array([tl]), np.array([tr]), offset, reseat_spread_rad, landing)[0]
-                             & landing_inside(hand, np.array([dl]), np.array([dr]), landing_m)[0])
+                                         np.array([tl]), np.array([tr]), offset, reseat_spread_rad, landing)[0])
             sign = 1.0 if mode is Mode.SLIDE_LEFT else -1.0
             jump = np.array([float(sol.x[0] - here.x) + sign * jump_bias[0],
                              float(sol.y[0] - here.y) + sign * jump_bias[1]])
@@ -425,15 +424,6 @@ def landing_gradients(model: KinematicModel, mode: Mode, d_left: np.ndarray, d_r
     grad_l = np.hypot(tl[1] - tl[0], tl[2] - tl[0]) / h
     grad_r = np.hypot(tr[1] - tr[0], tr[2] - tr[0]) / h
     return np.nan_to_num(grad_l), np.nan_to_num(grad_r)
-
-
-def landing_inside(hand: HandGeometry, d_left: np.ndarray, d_right: np.ndarray, landing_m: float) -> np.ndarray:
-    """Where a re-seat landing the contacts up to :data:`RESEAT_LANDING_SIGMAS` times ``landing_m`` off
-    keeps them inside the finger travel (a measured state at the end of the travel may lie beyond it:
-    :meth:`~vfopt.control.servo_core.ServoCore.measure` clips it there)."""
-    edge = RESEAT_LANDING_SIGMAS * landing_m
-    return ((np.asarray(d_left) >= hand.travel_min_m + edge) & (np.asarray(d_left) <= hand.travel_max_m - edge)
-            & (np.asarray(d_right) >= hand.travel_min_m + edge) & (np.asarray(d_right) <= hand.travel_max_m - edge))
 
 
 def landing_margins(model: KinematicModel, mode: Mode, d_left: np.ndarray, d_right: np.ndarray,
