@@ -26,7 +26,7 @@ from vfopt.control.base import ControlOutput, Feedback, StepNote, Verdict
 from vfopt.control.estimate import SizeEstimate
 from vfopt.control.finish import finish_step
 from vfopt.control.law import position_step
-from vfopt.control.motion import Motion, MotionSettings, advance, begin, hold
+from vfopt.control.motion import Motion, MotionProgress, MotionSettings, advance, begin, hold
 from vfopt.control.orientation import RollStaging, orientation_step
 from vfopt.control.recovery import escape_motion
 from vfopt.control.servo_core import ServoCore, make_core
@@ -134,6 +134,9 @@ class Servo:
                 seat = motion.mode
             elif motion.seat is not None:
                 seat = motion.seat  # a roll ends flush on the pad it started on
+            if state.seat_unsure and motion.mode is Mode.ROTATE and motion.action is None:
+                seat = _probed_seat(progress, obs)  # the probe's answer; it is no roll
+                state = replace(state, seat_unsure=False, last_motion=None)
             state = replace(state, phase=Phase.MEASURE, progress=None, commanded=progress.commanded, seat=seat,
                             fresh_after_s=obs.t_s + p.settle_s, missed=0, last_frame_s=obs.t_s)
             state = learn_reseat(state, progress.reseat_jump)
@@ -162,8 +165,10 @@ class Servo:
                                      f"no marker in {state.missed} consecutive frames (last: {why})")
             return ControlOutput(waiting, state)
         state = replace(state, missed=0, missing_since_s=None)
-        if state.iteration == 0 and state.last_motion is None:  # nothing moved yet: which pad is the object on?
-            state = replace(state, seat=core.infer_seat(feedback.marker, obs))
+        if state.iteration == 0 and state.last_motion is None and not state.seat_probed:
+            # nothing moved yet: which pad is the object on?
+            seat, sure = core.seat_guess(feedback.marker, obs)
+            state = replace(state, seat=seat, seat_unsure=not sure and not p.paper, seat_probed=True)
         measurement = core.measure(feedback.marker, obs, state.seat)
         if not p.paper:  # what vfopt's servo learns: the re-seat jump's error, the slip, the re-seats' spread
             state = learn_slip(learn_jump(state, measurement), measurement)
@@ -239,6 +244,12 @@ class Servo:
             # safety rests on where the object is, and that waits for the marker
             return ControlOutput(hold(fresh.state.commanded, capture=True), fresh.state,
                                  note=StepNote(object_predicted=m.pose))
+        if state.seat_unsure:  # the first move, where a wrong seat guess would re-seat into a limit
+            probe = self.core.seat_probe(m)
+            if probe is None:
+                state = replace(state, seat_unsure=False)
+            else:
+                motion, state = probe, replace(state, prediction=None)
         expected, gradients = None, None
         if motion.mode in SLIDING_MODES and motion.mode is not state.seat and m.estimate is not None:
             chains = chains_at(self.model, m.estimate, m.seat, (m.theta_left_rad, m.theta_right_rad), state.jump_bias,
@@ -354,6 +365,19 @@ def _reseat_first(hand: HandGeometry, motion: Motion, m: Measurement, expected: 
     end = (m.theta_left_rad if left else m.theta_right_rad) + expected[0 if left else 1] + motion.delta_rad
     spread = JOINT_EDGE_RAD + RESEAT_LANDING_SIGMAS * m.reseat_landing_m * gradients[0 if left else 1]
     return not limits.min_rad + spread <= end <= limits.max_rad - spread
+
+
+def _probed_seat(progress: MotionProgress, obs: Observation) -> Mode:
+    """The seat :meth:`ServoCore.seat_probe` found: the roll's pad if the opened finger moved (half the
+    probe or more), else the other one (the finger was blocked)."""
+    motion = progress.motion
+    driver = motion.driver
+    assert driver is not None
+    moved = abs(obs.theta(driver) - (progress.target_rad - motion.delta_rad))
+    rolls_on = Mode.SLIDE_RIGHT if driver is Finger.RIGHT else Mode.SLIDE_LEFT
+    if moved >= 0.5 * abs(motion.delta_rad):
+        return rolls_on
+    return Mode.SLIDE_LEFT if rolls_on is Mode.SLIDE_RIGHT else Mode.SLIDE_RIGHT
 
 
 PREDICT_STEP_M = 1e-5

@@ -19,7 +19,7 @@ import numpy as np
 
 from vfopt.backends import Finger, Observation
 from vfopt.control.base import goal_configuration
-from vfopt.control.motion import Motion, MotionSettings, driver_of, slide_action
+from vfopt.control.motion import Motion, MotionSettings, driver_of, opening_sign, slide_action
 from vfopt.control.servo_params import IbvsParams
 from vfopt.control.servo_state import RESEAT_LANDING_PRIOR_M, Measurement, Target, bias_between
 from vfopt.control.slides import (
@@ -46,6 +46,8 @@ if TYPE_CHECKING:
     from vfopt.vision.detect import MarkerObservation
     from vfopt.vision.markers import MarkerLayout
 
+PROBE_RAD = math.radians(2.0)
+"""How far :meth:`ServoCore.seat_probe` opens a finger to tell which pad the object is flush on."""
 SEAT_EVIDENCE_RAD = math.radians(0.5)
 """At the start the object is judged flush on the right pad (the slide-on-left chain) only if that
 chain fits the encoders this much better than the other (:meth:`ServoCore.infer_seat`)."""
@@ -114,9 +116,47 @@ class ServoCore:
                            obs.theta_left_rad, obs.theta_right_rad)
 
     def infer_seat(self, marker: MarkerObservation, obs: Observation) -> Mode:
-        """The chain the object sits on, judged from one frame: the slide-on-left chain (flush on
-        the right pad) if its finger angles, at the state the measured pose gives on it
-        (believed model), fit the encoders :data:`SEAT_EVIDENCE_RAD` better than the
+        """The chain the object sits on, judged from one frame (see :meth:`seat_guess`)."""
+        return self.seat_guess(marker, obs)[0]
+
+    def seat_probe(self, m: Measurement) -> Motion | None:
+        """A move that tells which pad the object is flush on, where the angles did not tell and a wrong
+        guess would re-seat it into a limit (see :meth:`seat_guess`); None where none is safe.
+
+        With both surfaces high, opening the right finger rolls the object CCW if it is
+        flush on the left pad (the slide-on-right chain) and is blocked otherwise; opening
+        the left one rolls it CW if flush on the right pad. The probe opens a finger by
+        :data:`PROBE_RAD` where the believed model lets that roll start at the state the
+        pose gives on its chain (and the finger stays inside its joint limit); whether the
+        finger moved says the seat (:meth:`~vfopt.control.servo.Servo.poll`). The roll of a
+        couple of degrees falls back at the next friction switch.
+        """
+        from vfopt.model.roll import roll_feasible
+
+        hand = self.model.hand
+        for driver in (Finger.RIGHT, Finger.LEFT):
+            ccw = driver is Finger.RIGHT
+            chain = Mode.SLIDE_RIGHT if ccw else Mode.SLIDE_LEFT
+            limits = hand.left_range if driver is Finger.LEFT else hand.right_range
+            theta = m.theta_left_rad if driver is Finger.LEFT else m.theta_right_rad
+            opened = theta + opening_sign(driver) * PROBE_RAD
+            if not limits.min_rad + JOINT_MARGIN_RAD <= opened <= limits.max_rad - JOINT_MARGIN_RAD:
+                continue
+            pose = m.pose
+            try:
+                state = self.model.state_from_position(pose.x_m, pose.y_m, m.quarter_turns, chain, within_travel=False)
+            except InfeasibleStateError:
+                continue
+            if bool(np.all(roll_feasible(hand, self.model.obj, ccw, np.array([state.d_left_m]),
+                                         np.array([state.d_right_m]), state.quarter_turns))):
+                return Motion(Mode.ROTATE, driver, delta_rad=opening_sign(driver) * PROBE_RAD)
+        return None
+
+    def seat_guess(self, marker: MarkerObservation, obs: Observation) -> tuple[Mode, bool]:
+        """The chain the object sits on, judged from one frame, and whether a wrong guess is harmless.
+
+        The slide-on-left chain (flush on the right pad) if its finger angles, at the state
+        the measured pose gives on it (believed model), fit the encoders :data:`SEAT_EVIDENCE_RAD` better than the
         slide-on-right chain's; else the slide-on-right chain.
 
         The two chains put the same pose at angles a re-seat apart (a few degrees); the
@@ -124,9 +164,11 @@ class ServoCore:
         the first friction command (random100-83 ran into a joint limit that way). Where the
         angles do not tell, the guess is the chain a wrong guess re-seats the object onto
         safely (:func:`chains_at` from the other chain, with the prior landing spread, else
-        without it), where only one is; else the
-        slide-on-right chain (Table II task 3 pair 6 of set A under ``--faults hardware``
-        started flush on the right pad, and the left-pad guess re-seated it into a joint limit).
+        without it), where only one is; else the slide-on-right chain (Table II task 3 pair 6
+        of set A under ``--faults hardware`` started flush on the right pad, and the
+        left-pad guess re-seated it into a joint limit). The guess is sure where the angles
+        tell, where only one guess is harmless, or where both are; where neither is, the
+        servo probes (:meth:`seat_probe`).
         """
         gaps, harmless = {}, {}
         encoder = (obs.theta_left_rad, obs.theta_right_rad)
@@ -144,16 +186,17 @@ class ServoCore:
                 harmless[(other, landing)] = other in chains and chains[other].reachable
         right, left = gaps.get(Mode.SLIDE_RIGHT, math.inf), gaps.get(Mode.SLIDE_LEFT, math.inf)
         if left < right - SEAT_EVIDENCE_RAD:
-            return Mode.SLIDE_LEFT
+            return Mode.SLIDE_LEFT, True
         if right < left - SEAT_EVIDENCE_RAD:
-            return Mode.SLIDE_RIGHT
+            return Mode.SLIDE_RIGHT, True
         # the angles do not tell (a wrong object size blurs them by degrees): the guess whose being wrong is
         # harmless, where only one is; else the usual one (flush on the left pad)
         for landing in (RESEAT_LANDING_PRIOR_M, 0.0):  # (the first that tells them apart)
             safe_left = harmless.get((Mode.SLIDE_LEFT, landing), False)
             if safe_left != harmless.get((Mode.SLIDE_RIGHT, landing), False):
-                return Mode.SLIDE_LEFT if safe_left else Mode.SLIDE_RIGHT
-        return Mode.SLIDE_RIGHT
+                return (Mode.SLIDE_LEFT if safe_left else Mode.SLIDE_RIGHT), True
+        # either guess is harmless (sure enough), or neither is (then a probe tells: seat_probe)
+        return Mode.SLIDE_RIGHT, bool(harmless.get((Mode.SLIDE_RIGHT, 0.0), False))
 
     def pose_on(self, state: FingerState, chain: Mode) -> ObjectPose | None:
         """The object's pose at ``state`` on ``chain`` (None where that chain is infeasible; memoised)."""

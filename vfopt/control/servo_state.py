@@ -155,6 +155,8 @@ class ServoState:
     finish_tries: int = 0  # re-seats the last approach made (vfopt.control.finish)
     size: SizeEstimate | None = None  # the object's size as the frames show it (vfopt.control.estimate)
     model_width_m: float | None = None  # the object width the servo's model has (None: the believed one)
+    seat_unsure: bool = False  # the start's seat guess could re-seat the object into a limit: probe first
+    seat_probed: bool = False  # the seat was judged at the start (by the frame, or by the probe)
 
 
     @property
