@@ -304,14 +304,20 @@ def test_when_the_extreme_position_is_out_of_reach_the_servo_rolls_where_it_fits
     assert abandoned
 
 
-_MARGIN_REGRESSION = pytest.mark.xfail(strict=True, reason=(
-    "regressed in e5c8b6c (the slip budget both ways, the last approach): random100-21 seed 2 stalls "
-    "2.6 mm short with the goal at the travel's end, random100-15 seed 3 0.96 cm short; open"))
+_GOAL_CLAMPED = pytest.mark.xfail(strict=True, reason=(
+    "random100-21 seed 3 stops 0.4 mm from the goal as measured, 1.02 mm as it is: the size estimate "
+    "wandered to 2.54 cm, and the adapted model's goal state is clamped into the travel, which moves the "
+    "goal pose (vfopt/control/adapt.py, problem_for); seeds 0 to 2 reach (seed 2 stalled 2.6 mm short "
+    "before the re-seat landing margins); open"))
+_ROUTE_STALL = pytest.mark.xfail(strict=True, reason=(
+    "random100-15 seed 2 stalls 0.78 mm short, 1.5 deg from the right finger's joint limit: the route's "
+    "re-seats alternate between the chains and the stall window sees no progress; seeds 0, 1 and 3 reach "
+    "(seed 3 stalled 0.96 cm short before the re-seat landing margins); open"))
 
 
 @pytest.mark.parametrize(("case", "where"), [
-    pytest.param(20, "at the end of the left finger's travel", marks=_MARGIN_REGRESSION),
-    pytest.param(14, "0.87 deg from the right finger's joint limit", marks=_MARGIN_REGRESSION)])
+    pytest.param(20, "at the end of the left finger's travel", marks=_GOAL_CLAMPED),
+    pytest.param(14, "0.87 deg from the right finger's joint limit", marks=_ROUTE_STALL)])
 def test_a_goal_inside_the_servos_margins_is_still_reached(case: int, where: str,
                                                            monkeypatch: pytest.MonkeyPatch) -> None:
     """random100-21 and -15 put the goal closer to the travel's end or a joint limit than the

@@ -1,0 +1,171 @@
+"""Re-seats that land off: the landing spread's margins, learning it, re-seating alone, and the start's seat."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from standin_perception import no_render, truth
+
+from vfopt.backends import Command, Finger, Friction, Observation
+from vfopt.control.base import ControlOutput, Feedback
+from vfopt.control.ibvs import Ibvs
+from vfopt.control.motion import Motion, begin
+from vfopt.control.servo import _probed_seat, _reseat_first
+from vfopt.control.servo_state import (
+    RESEAT_LANDING_PRIOR_M,
+    RESEAT_SPREAD_RATE,
+    Measurement,
+    Phase,
+    ServoState,
+    learn_reseat,
+)
+from vfopt.control.slides import (
+    RESEAT_LANDING_SIGMAS,
+    RESEAT_MARGIN_RAD,
+    RESEAT_UNCERTAINTY,
+    chains_at,
+    landing_gradients,
+)
+from vfopt.execution import RunStatus, run
+from vfopt.model import FingerState, KinematicModel, Mode
+from vfopt.problem import Problem, problems_from_dict
+from vfopt.sim import CameraSettings, Faults, SimHand
+from vfopt.tomlio import read_toml
+
+MODEL = KinematicModel()
+NEAR_END = FingerState(0.1256, 0.0954, 1)
+"""Near the end of the left finger's travel, where the slide-on-right chain turns the left finger by
+over a degree per millimetre of either contact (Table II task 3, set A pair 12, under hardware faults)."""
+
+
+def _task3_pair(case: int) -> Problem:
+    """Pair ``case`` of 30 drawn from Table II task 3 with set A's pair seed (9278 + task 3 - 1)."""
+    data = read_toml("problems/table2_task3.toml", "a problem file (TOML)")
+    data["set"] = {**data["set"], "count": 30, "seed": 9280}
+    return problems_from_dict(data, "problems/table2_task3.toml")[case]
+
+
+def test_the_landing_gradients_are_the_chains_finite_differences() -> None:
+    h = 1e-4
+    grad_l, grad_r = landing_gradients(MODEL, Mode.SLIDE_RIGHT, np.array([NEAR_END.d_left_m]),
+                                       np.array([NEAR_END.d_right_m]), 1)
+    here = MODEL.chain(NEAR_END, Mode.SLIDE_RIGHT)
+    along_l = MODEL.chain(replace(NEAR_END, d_left_m=NEAR_END.d_left_m + h), Mode.SLIDE_RIGHT)
+    along_r = MODEL.chain(replace(NEAR_END, d_right_m=NEAR_END.d_right_m + h), Mode.SLIDE_RIGHT)
+    expected_l = math.hypot(float(along_l.theta_left - here.theta_left), float(along_r.theta_left - here.theta_left))
+    assert grad_l[0] == pytest.approx(expected_l / h, rel=0.02)
+    assert grad_l[0] > math.radians(1.0) / 0.001 and grad_r[0] > 0.0  # over a degree per millimetre
+
+
+def test_a_reseat_that_a_landing_off_could_take_into_a_joint_limit_is_refused() -> None:
+    """The margin grows by RESEAT_LANDING_SIGMAS times the landing spread times the chain's gradient."""
+    seat, other = Mode.SLIDE_LEFT, Mode.SLIDE_RIGHT
+    here, there = MODEL.chain(NEAR_END, seat), MODEL.chain(NEAR_END, other)
+    grad_l, _ = landing_gradients(MODEL, other, np.array([NEAR_END.d_left_m]), np.array([NEAR_END.d_right_m]), 1)
+    change = abs(float(there.theta_left - here.theta_left))
+    without = RESEAT_MARGIN_RAD + RESEAT_UNCERTAINTY * change
+    extra = RESEAT_LANDING_SIGMAS * RESEAT_LANDING_PRIOR_M * float(grad_l[0])
+    # put the left finger, after the re-seat, between the margin without the landing spread and the one with it
+    after = MODEL.hand.left_range.min_rad + without + 0.5 * extra
+    encoder = (after - float(there.theta_left - here.theta_left), float(here.theta_right))
+    assert chains_at(MODEL, NEAR_END, seat, encoder, landing_m=0.0)[other].reachable
+    assert not chains_at(MODEL, NEAR_END, seat, encoder, landing_m=RESEAT_LANDING_PRIOR_M)[other].reachable
+
+
+def _servo_state(**changes: object) -> ServoState:
+    state = ServoState(Phase.MEASURE, Mode.ROTATE.friction, Mode.SLIDE_RIGHT, 0.0)
+    return replace(state, **changes)  # type: ignore[arg-type]
+
+
+def test_the_landing_spread_is_learnt_from_each_reseat_over_the_chains_gradients() -> None:
+    g = math.radians(2.0) / 0.001  # 2 deg per mm
+    state = _servo_state(reseat_expected=(0.01, -0.02), reseat_gradients=(g, g))
+    off = 0.003 * g  # both fingers 3 mm worth off the prediction
+    learnt = learn_reseat(state, (0.01 + off, -0.02 - off))
+    expected = math.sqrt((1.0 - RESEAT_SPREAD_RATE) * RESEAT_LANDING_PRIOR_M**2 + RESEAT_SPREAD_RATE * 0.003**2)
+    assert learnt.reseat_landing_m == pytest.approx(expected)
+    assert learnt.reseat_gradients is None and learnt.reseat_expected is None
+    exact = learn_reseat(state, (0.01, -0.02))  # a hand whose re-seats land where the model says
+    assert exact.reseat_landing_m == pytest.approx(math.sqrt(1.0 - RESEAT_SPREAD_RATE) * RESEAT_LANDING_PRIOR_M)
+    assert learn_reseat(replace(state, reseat_gradients=None), (0.5, 0.5)).reseat_landing_m == RESEAT_LANDING_PRIOR_M
+
+
+def _measurement(theta_left: float, theta_right: float, landing_m: float) -> Measurement:
+    pose = MODEL.configuration(NEAR_END, Mode.SLIDE_RIGHT).object
+    return Measurement(0.0, pose, np.zeros(3), 1, Mode.SLIDE_RIGHT, NEAR_END, theta_left, theta_right,
+                       reseat_landing_m=landing_m)
+
+
+def test_a_slide_whose_driver_a_reseat_landing_off_could_carry_to_its_limit_reseats_alone_first() -> None:
+    """The driver's target is relative to its angle after the re-seat (Table II task 3 set A pair 22: a
+    re-seat turned the left finger 9.5 deg instead of 1.1, and the slide after it hit the joint limit)."""
+    hand = MODEL.hand
+    g = math.radians(3.0) / 0.001
+    slide = Motion(Mode.SLIDE_LEFT, Finger.LEFT, delta_rad=math.radians(10.0))
+    start = hand.left_range.max_rad - math.radians(20.0)  # 10 deg short of the limit after the slide
+    expected = (math.radians(1.0), 0.0)
+    m = _measurement(start, math.radians(90.0), 0.002)
+    assert _reseat_first(hand, slide, m, expected, (g, g))  # 2 x 2 mm x 3 deg/mm = 12 deg > the 9 deg left
+    assert not _reseat_first(hand, slide, replace(m, reseat_landing_m=0.0005), expected, (g, g))
+    assert not _reseat_first(hand, Motion(Mode.SLIDE_LEFT, None), m, expected, (g, g))  # a re-seat alone already
+
+
+def _obs(theta_left: float, theta_right: float, t_s: float = 1.0) -> Observation:
+    return Observation(t_s, theta_left, theta_right, Friction.HIGH, Friction.HIGH)
+
+
+@pytest.mark.parametrize(("driver", "moved", "seat"), [
+    (Finger.RIGHT, True, Mode.SLIDE_RIGHT), (Finger.RIGHT, False, Mode.SLIDE_LEFT),
+    (Finger.LEFT, True, Mode.SLIDE_LEFT), (Finger.LEFT, False, Mode.SLIDE_RIGHT)])
+def test_the_probe_says_the_pad_by_whether_the_opened_finger_moved(driver: Finger, moved: bool, seat: Mode) -> None:
+    """Opening the right finger rolls the object only if it is flush on the left pad (slide-on-right)."""
+    delta = math.radians(2.0) * (1.0 if driver is Finger.LEFT else -1.0)
+    probe = Motion(Mode.ROTATE, driver, delta_rad=delta)
+    progress = replace(begin(probe, Mode.ROTATE.friction), target_rad=1.0 + delta)
+    theta = 1.0 + (0.9 * delta if moved else 0.02 * delta)
+    obs = _obs(theta, 1.5) if driver is Finger.LEFT else _obs(1.5, theta)
+    assert _probed_seat(progress, obs) is seat
+
+
+def test_where_only_one_seat_guess_is_harmless_the_servo_takes_it() -> None:
+    """Set A pair 6 starts flush on the right pad and the angles do not tell; re-seating onto the left pad
+    would take a finger into its limit, re-seating onto the right one would not."""
+    problem = _task3_pair(5)
+    core = Ibvs.for_problem(problem).core
+    with SimHand(problem, Faults(), CameraSettings(drop_rate=0.0)) as hand:
+        hand.reset(0)
+        obs = hand.step(Command(capture=True), 0.2)
+        marker = truth(hand, 0.0)(obs)
+        assert hand.true_state().seat is Mode.SLIDE_LEFT
+    assert marker is not None
+    assert core.seat_guess(marker, obs) == (Mode.SLIDE_LEFT, True)
+
+
+def test_where_neither_guess_is_harmless_a_probe_finds_the_pad_before_any_friction_switch(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Set A pair 3 starts flush on the right pad, where re-seating either way risks a joint limit: the
+    usual guess (the left pad) ended the run at the first friction command."""
+    no_render(monkeypatch)
+    problem = _task3_pair(2)
+    first: list[Motion] = []
+    seats: list[Mode] = []
+    original = Ibvs.step
+
+    def recording(self: Ibvs, state: ServoState, feedback: Feedback) -> ControlOutput[ServoState]:
+        out = original(self, state, feedback)
+        progress = out.state.progress
+        if progress is not None and not first:
+            first.append(progress.motion)
+        if first and not out.state.seat_unsure and not seats:
+            seats.append(out.state.seat)
+        return out
+
+    monkeypatch.setattr(Ibvs, "step", recording)
+    hand = SimHand(problem, Faults(), CameraSettings())
+    result = run(Ibvs.for_problem(problem), hand, problem, seed=0, perceive=truth(hand))
+    assert first and first[0].mode is Mode.ROTATE and first[0].action is None, first
+    assert seats == [Mode.SLIDE_LEFT]
+    assert result.status is not RunStatus.LIMIT, result.message
