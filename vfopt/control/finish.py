@@ -90,7 +90,7 @@ def _reseat_ok(core: ServoCore, state: ServoState, m: Measurement, at: FingerSta
     encoder = (m.theta_left_rad + float(then.theta_left) - float(here.theta_left),
                m.theta_right_rad + float(then.theta_right) - float(here.theta_right))
     chains = chains_at(core.model, at, m.seat, encoder, state.jump_bias, m.creep, m.reseat_spread_rad,
-                           m.reseat_landing_m)
+                       m.reseat_landing_m)
     return chain in chains and chains[chain].reachable
 
 

@@ -333,8 +333,7 @@ class Servo:
         if m.estimate is None:
             return False
         chains = chains_at(self.model, m.estimate, m.seat, (m.theta_left_rad, m.theta_right_rad), (0.0, 0.0),
-                           m.creep, m.reseat_spread_rad,
-                           m.reseat_landing_m)
+                           m.creep, m.reseat_spread_rad, m.reseat_landing_m)
         return chain in chains and chains[chain].reachable
 
     def roll_ready(self, m: Measurement, ccw: bool) -> bool:
