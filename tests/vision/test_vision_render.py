@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import math
 
 import numpy as np
@@ -192,3 +193,61 @@ def test_reference_marker_is_never_covered_and_both_markers_stay_in_view(
     cu, cv = camera.project(x[:, None] + np.cos(yaw)[:, None] * mx - np.sin(yaw)[:, None] * my,
                             y[:, None] + np.sin(yaw)[:, None] * mx + np.cos(yaw)[:, None] * my)
     assert cu.min() > 20 and cu.max() < camera.width_px - 20 and cv.min() > 20 and cv.max() < camera.height_px - 20
+
+
+def test_a_frame_renderer_draws_the_frames_the_renderer_drew_before(camera: Camera, layout: MarkerLayout,
+                                                                   model: KinematicModel,
+                                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    """FrameRenderer (static layer, buffers) against the renderer as it was (render_before.py): the same pixels.
+
+    Seeded configurations across and beyond the joint limits (a left finger over the reference
+    plate among them), with and without blur, noise, the band, each kind of occluder and
+    another thickness, one renderer for all; each frame a new array.
+    """
+    from render_before import render_before
+
+    from vfopt.vision.render import FrameRenderer, Occluder, OccluderKind
+
+    gen = np.random.default_rng(2026)
+    renderer = FrameRenderer(camera, layout, model.hand, model.obj)
+    left, right = model.hand.left_range, model.hand.right_range
+    frames = []
+    for i in range(60):
+        theta_left = 2.9 if i % 10 == 0 else float(gen.uniform(left.min_rad, left.max_rad))  # 2.9: over the plate
+        theta_right = float(gen.uniform(right.min_rad, right.max_rad))
+        pose = ObjectPose(float(gen.uniform(-0.02, 0.07)), float(gen.uniform(0.04, 0.14)), float(gen.uniform(-3, 3)))
+        kind = list(OccluderKind)[i % 3]
+        options = RenderOptions(noise_std=(0.0, 2.0, 3.0)[i % 3], blur_px=(0.0, 0.7, 1.3, 0.8)[i % 4],
+                                occlusion=0.3 if i % 7 == 0 else 0.0,
+                                occluders=(Occluder.random(kind, 0.08, gen),) if i % 2 else (),
+                                object_thickness_m=0.03 if i % 5 == 0 else None)
+        before = render_before(camera, layout, model.hand, model.obj, theta_left, theta_right, pose, options, i)
+        frame = renderer.render(theta_left, theta_right, pose, options, i)
+        assert frame.dtype == np.uint8 and frame.shape == before.shape
+        assert np.array_equal(frame, before), f"frame {i}: {int(np.count_nonzero(frame != before))} pixels differ"
+        frames.append(frame)
+    assert len({id(f) for f in frames}) == len(frames) and not any(np.shares_memory(frames[0], f) for f in frames[1:])
+    # theta_L = 2.9 rad reaches the reference plate: the plate is drawn again over the finger (once more
+    # than the static layer's own drawing), and not for upright fingers
+    render_module = importlib.import_module("vfopt.vision.render")
+    drawn = []
+    real = render_module._draw_plate
+    monkeypatch.setattr(render_module, "_draw_plate", lambda *args: drawn.append(1) or real(*args))
+    for theta_left, times in ((2.9, 2), (UP, 1)):
+        drawn.clear()
+        FrameRenderer(camera, layout, model.hand, model.obj).render(theta_left, UP, CENTRED)
+        assert len(drawn) == times
+
+
+def test_noise_into_buffers_is_the_same_noise_and_leaves_the_generator_where_it_was_left() -> None:
+    from render_before import gaussian_noise_before
+
+    for n in (1, 7, 10_000, 307_200):
+        size = 2 * ((n + 1) // 2)
+        a, b = np.random.default_rng(n), np.random.default_rng(n)
+        out, scratch = np.full(size, np.nan, np.float32), np.full(size, np.nan, np.float32)
+        z = gaussian_noise(a, n, out=out, scratch=scratch)
+        assert np.array_equal(z, gaussian_noise_before(b, n)) and np.shares_memory(z, out)
+        assert a.random() == b.random()
+    with pytest.raises(ValueError, match=r"expected out float32 of shape \(8,\), found float64 \(8,\)"):
+        gaussian_noise(np.random.default_rng(0), 8, out=np.zeros(8))

@@ -41,7 +41,7 @@ from vfopt.sim.faults import Faults
 if TYPE_CHECKING:
     from vfopt.vision.camera import Camera
     from vfopt.vision.markers import MarkerLayout
-    from vfopt.vision.render import Occluder, RenderOptions
+    from vfopt.vision.render import FrameRenderer, Occluder, RenderOptions
 
 HISTORY_S = 2.0
 """How much of the plant's past the camera keeps (must exceed the latency)."""
@@ -179,6 +179,8 @@ class SimCamera:
     _events: list[OcclusionEvent] = field(default_factory=list, init=False, repr=False)
     _event_rng: np.random.Generator | None = field(default=None, init=False, repr=False)
     _burst_starts: dict[int, bool] = field(default_factory=dict, init=False, repr=False)
+    _renderer: FrameRenderer | None = field(default=None, init=False, repr=False)
+    _options: tuple[CameraSettings, RenderOptions] | None = field(default=None, init=False, repr=False)
     rendered: int = field(default=0, init=False)
 
     def __post_init__(self) -> None:
@@ -204,6 +206,17 @@ class SimCamera:
                                              aim)
         self._events = []
         self._event_rng = np.random.default_rng((seed, OCCLUSION_STREAM))
+        self._renderer = None  # made at the first frame, for this run's true camera
+
+    def _frame_renderer(self) -> FrameRenderer:
+        """The renderer of this run's scene (its true camera): the static layer and the buffers kept across frames."""
+        from vfopt.vision.render import FrameRenderer
+
+        renderer = self._renderer
+        if renderer is None or renderer.camera is not self.true_camera:
+            assert self.true_camera is not None and self.layout is not None
+            renderer = self._renderer = FrameRenderer(self.true_camera, self.layout, self.model.hand, self.model.obj)
+        return renderer
 
     def occlusion(self, t_s: float) -> OcclusionEvent | None:
         """The occlusion event in force at exposure time ``t_s`` (None: the marker is clear)."""
@@ -273,21 +286,18 @@ class SimCamera:
         return image, exposed
 
     def _render(self, n: int, t_s: float) -> np.ndarray | None:
-        from vfopt.vision.render import render
-
         snapshot = self._at(t_s)
         if snapshot is None:
             return None
-        assert self.true_camera is not None and self.layout is not None
         self.rendered += 1
-        options = self.settings.render_options()
+        if self._options is None or self._options[0] is not self.settings:
+            self._options = (self.settings, self.settings.render_options())
+        options = self._options[1]
         event = self.occlusion(t_s)
         if event is not None:
             options = replace(options, occluders=(event.occluder,))
-        return render(
-            self.true_camera, self.layout, self.model.hand, self.model.obj, snapshot.theta_left_rad,
-            snapshot.theta_right_rad, snapshot.pose, options, np.random.default_rng((self.seed, n, 1)),
-        )
+        return self._frame_renderer().render(snapshot.theta_left_rad, snapshot.theta_right_rad, snapshot.pose,
+                                             options, np.random.default_rng((self.seed, n, 1)))
 
     def _at(self, t_s: float) -> Snapshot | None:
         best = None

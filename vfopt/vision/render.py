@@ -214,6 +214,144 @@ class RenderOptions:
         return min(obj.width_m, obj.height_m) if self.object_thickness_m is None else self.object_thickness_m
 
 
+class FrameRenderer:
+    """Renders frames of one scene (camera, layout, hand, object), reusing what does not move.
+
+    The same images as drawing every frame from scratch (:func:`render` is one frame of a
+    new renderer), faster for a sequence of frames:
+
+    - the background and the palm, with the reference plate and marker, are drawn once per
+      object thickness and copied into each frame; a finger that reaches the plate (its
+      polygon's box within 2 px of the plate's or the marker's) is drawn under them as
+      before, the plate and the marker over it again;
+    - the blur and the noise write into buffers the renderer keeps, instead of allocating
+      some 5 MB of arrays a frame (a fresh array costs a page fault per 4 kB page, which on
+      a virtual machine cost more than the arithmetic); the noise is the same Box-Muller
+      transform of the same uniforms, operation for operation (:func:`gaussian_noise`).
+
+    Each frame returned is a new array. Not thread-safe (the buffers are shared by calls).
+    """
+
+    def __init__(self, camera: Camera, layout: MarkerLayout, hand: HandGeometry, obj: Rectangle) -> None:
+        self.camera = camera
+        self.layout = layout
+        self.hand = hand
+        self.obj = obj
+        self._static: _StaticLayer | None = None
+        self._work: np.ndarray | None = None
+        self._blurred: np.ndarray | None = None
+        self._noise: tuple[np.ndarray, np.ndarray] | None = None
+        f_w, length = hand.finger_width_m, hand.travel_max_m + FINGER_EXTRA_M
+        finger = ([0.0, length, length, 0.0], [0.0, 0.0, f_w, f_w])  # (along, across) of a finger's corners
+        pad = ([PAD_START_M, length, length, PAD_START_M], [f_w - PAD_WIDTH_M, f_w - PAD_WIDTH_M, f_w, f_w])
+        self._fingers = (np.array([finger[0], pad[0]] * 2), np.array([finger[1], pad[1]] * 2),
+                         np.array([[0.0], [0.0], [hand.palm_width_m], [hand.palm_width_m]]))
+
+    def render(
+        self,
+        theta_left_rad: float,
+        theta_right_rad: float,
+        pose: ObjectPose,
+        options: RenderOptions = RenderOptions(),  # frozen, so a shared default is safe
+        rng: np.random.Generator | int | None = None,
+    ) -> np.ndarray:
+        """A (height_px, width_px) uint8 frame of the hand holding the object at ``pose`` (see :func:`render`)."""
+        import cv2
+
+        if options.noise_std > 0 and rng is None:
+            raise ConfigError(
+                "expected a numpy Generator or a seed for the image noise (noise_std > 0), found rng=None", key="rng"
+            )
+        camera, layout = self.camera, self.layout
+        near = camera.distance_m
+        far = near + options.thickness_m(self.obj)
+        static = self._static_layer(far)
+        if self._work is None:
+            self._work = np.empty_like(static.base)
+        img = self._work
+
+        # Gripper plane: the fingers and their pads over the palm, under the reference plate and marker.
+        # Rows: left finger, its pad, right finger, its pad (u along the finger, n toward the object).
+        cl, sl, cr, sr = math.cos(theta_left_rad), math.sin(theta_left_rad), math.cos(theta_right_rad), \
+            math.sin(theta_right_rad)
+        ux, uy = np.array([[cl], [cl], [cr], [cr]]), np.array([[sl], [sl], [sr], [sr]])
+        nx, ny = np.array([[sl], [sl], [-sr], [-sr]]), np.array([[-cl], [-cl], [cr], [cr]])
+        along, across, pivot_x = self._fingers
+        u, v = camera.project(pivot_x + along * ux + across * nx, along * uy + across * ny, far)
+        polygons = _fixed(u, v).reshape(4, 4, 1, 2)
+        under_plate = _reaches(polygons[0], static.plate_box) or _reaches(polygons[2], static.plate_box)
+        np.copyto(img, static.base if under_plate else static.scene)
+        for points, grey in zip(polygons, (_GREY_FINGER, _GREY_PAD, _GREY_FINGER, _GREY_PAD)):
+            cv2.fillConvexPoly(img, points, grey, cv2.LINE_AA, _SHIFT)
+        if under_plate:
+            _draw_plate(img, camera, layout, far)
+
+        # The object: side walls, top face, marker, and what hides part of it.
+        bx, by = object_vertices(self.obj, pose.x_m, pose.y_m, pose.yaw_rad)
+        u_near, v_near = camera.project(bx, by, near)
+        u_far, v_far = camera.project(bx, by, far)
+        hull = cv2.convexHull(_fixed(np.concatenate([u_near, u_far]), np.concatenate([v_near, v_far])))
+        cv2.fillConvexPoly(img, hull, _GREY_SIDE, cv2.LINE_AA, _SHIFT)
+        cv2.fillConvexPoly(img, _fixed(u_near, v_near), _GREY_WHITE, cv2.LINE_AA, _SHIFT)
+        _paste_marker(img, camera, layout, layout.object_id, pose, layout.object_marker_m, near)
+        if options.occlusion > 0:
+            s_m = layout.object_marker_m
+            e = 0.25 * s_m  # the band reaches past the marker, over the face's margin
+            x0, x1 = -s_m / 2.0 - e, -s_m / 2.0 + options.occlusion * s_m
+            lx = np.array([x0, x1, x1, x0])
+            ly = np.array([s_m / 2.0 + e, s_m / 2.0 + e, -s_m / 2.0 - e, -s_m / 2.0 - e])
+            c, s = math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)
+            _fill(img, camera, pose.x_m + c * lx - s * ly, pose.y_m + s * lx + c * ly, near, _GREY_OCCLUDER)
+        for occluder in options.occluders:
+            _draw_occluder(img, camera, pose, layout.object_marker_m, near, occluder)
+
+        if options.blur_px > 0:
+            if self._blurred is None:
+                self._blurred = np.empty_like(img)
+            img = cv2.GaussianBlur(img, (0, 0), options.blur_px, dst=self._blurred)
+        if options.noise_std <= 0:
+            return img.copy()
+        gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+        if self._noise is None:
+            even = 2 * ((img.size + 1) // 2)
+            self._noise = (np.empty(even, dtype=np.float32), np.empty(even, dtype=np.float32))
+        noisy = gaussian_noise(gen, img.size, out=self._noise[0], scratch=self._noise[1]).reshape(img.shape)
+        noisy *= np.float32(options.noise_std)
+        noisy += img
+        noisy += np.float32(0.5)
+        np.clip(noisy, 0.0, 255.0, out=noisy)
+        frame = np.empty(img.shape, dtype=np.uint8)
+        np.copyto(frame, noisy, casting="unsafe")  # truncation, as astype: round half up of the noisy level
+        return frame
+
+    def _static_layer(self, far: float) -> _StaticLayer:
+        """The background and the palm (``base``), and with the reference plate and marker (``scene``)."""
+        if self._static is not None and self._static.far_m == far:
+            return self._static
+        camera, hand = self.camera, self.hand
+        base = np.full((camera.height_px, camera.width_px), _GREY_BACKGROUND, dtype=np.uint8)
+        w_p, f_w = hand.palm_width_m, hand.finger_width_m
+        palm_x = np.array([-f_w - 0.005, w_p + f_w + 0.005, w_p + f_w + 0.005, -f_w - 0.005])
+        palm_y = np.array([0.0, 0.0, -PALM_DEPTH_M, -PALM_DEPTH_M])
+        _fill(base, camera, palm_x, palm_y, far, _GREY_PALM)
+        base.setflags(write=False)
+        scene = base.copy()
+        box = _draw_plate(scene, camera, self.layout, far)
+        scene.setflags(write=False)
+        self._static = _StaticLayer(far, base, scene, box)
+        return self._static
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class _StaticLayer:
+    """What a renderer draws once per depth of the gripper plane (read-only images)."""
+
+    far_m: float
+    base: np.ndarray
+    scene: np.ndarray
+    plate_box: tuple[int, int, int, int]  # (x0, y0, x1, y1), pixels, the plate's and marker's reach
+
+
 def render(
     camera: Camera,
     layout: MarkerLayout,
@@ -230,85 +368,48 @@ def render(
     ``pose`` is the object's centre and yaw in the gripper frame and the finger angles
     those of the same configuration (the renderer does not check the closed chain: it
     draws what it is given). ``rng`` (a Generator or a seed) drives the noise; it is
-    required when ``options.noise_std > 0``.
+    required when ``options.noise_std > 0``. For a sequence of frames of one scene,
+    :class:`FrameRenderer` gives the same images faster.
     """
-    import cv2
-
-    if options.noise_std > 0 and rng is None:
-        raise ConfigError(
-            "expected a numpy Generator or a seed for the image noise (noise_std > 0), found rng=None", key="rng"
-        )
-    thickness = options.thickness_m(obj)
-    near = camera.distance_m
-    far = near + thickness
-    img: np.ndarray = np.full((camera.height_px, camera.width_px), _GREY_BACKGROUND, dtype=np.uint8)
-
-    # Gripper plane: palm, fingers, pads, reference plate and marker.
-    w_p, f_w = hand.palm_width_m, hand.finger_width_m
-    length = hand.travel_max_m + FINGER_EXTRA_M
-    palm_x = np.array([-f_w - 0.005, w_p + f_w + 0.005, w_p + f_w + 0.005, -f_w - 0.005])
-    palm_y = np.array([0.0, 0.0, -PALM_DEPTH_M, -PALM_DEPTH_M])
-    _fill(img, camera, palm_x, palm_y, far, _GREY_PALM)
-    for pivot_x, theta, side in ((0.0, theta_left_rad, 1.0), (w_p, theta_right_rad, -1.0)):
-        c, s = math.cos(theta), math.sin(theta)
-        ux, uy, nx, ny = c, s, side * s, -side * c  # u along the finger, n toward the object
-        along = np.array([0.0, length, length, 0.0])
-        across = np.array([0.0, 0.0, f_w, f_w])
-        _fill(img, camera, pivot_x + along * ux + across * nx, along * uy + across * ny, far, _GREY_FINGER)
-        along = np.array([PAD_START_M, length, length, PAD_START_M])
-        across = np.array([f_w - PAD_WIDTH_M, f_w - PAD_WIDTH_M, f_w, f_w])
-        _fill(img, camera, pivot_x + along * ux + across * nx, along * uy + across * ny, far, _GREY_PAD)
-    plate = layout.reference_marker_m * (1.0 + 2.0 / layout.cells)  # one white cell around the marker
-    _fill(img, camera, *marker_corners_in_plane(layout.reference_pose, plate), far, _GREY_WHITE)
-    _paste_marker(img, camera, layout, layout.reference_id, layout.reference_pose, layout.reference_marker_m, far)
-
-    # The object: side walls, top face, marker, and what hides part of it.
-    bx, by = object_vertices(obj, pose.x_m, pose.y_m, pose.yaw_rad)
-    u_near, v_near = camera.project(bx, by, near)
-    u_far, v_far = camera.project(bx, by, far)
-    hull = cv2.convexHull(_fixed(np.concatenate([u_near, u_far]), np.concatenate([v_near, v_far])))
-    cv2.fillConvexPoly(img, hull, _GREY_SIDE, cv2.LINE_AA, _SHIFT)
-    cv2.fillConvexPoly(img, _fixed(u_near, v_near), _GREY_WHITE, cv2.LINE_AA, _SHIFT)
-    _paste_marker(img, camera, layout, layout.object_id, pose, layout.object_marker_m, near)
-    if options.occlusion > 0:
-        s_m = layout.object_marker_m
-        e = 0.25 * s_m  # the band reaches past the marker, over the face's margin
-        x0, x1 = -s_m / 2.0 - e, -s_m / 2.0 + options.occlusion * s_m
-        lx = np.array([x0, x1, x1, x0])
-        ly = np.array([s_m / 2.0 + e, s_m / 2.0 + e, -s_m / 2.0 - e, -s_m / 2.0 - e])
-        c, s = math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)
-        _fill(img, camera, pose.x_m + c * lx - s * ly, pose.y_m + s * lx + c * ly, near, _GREY_OCCLUDER)
-    for occluder in options.occluders:
-        _draw_occluder(img, camera, pose, layout.object_marker_m, near, occluder)
-
-    if options.blur_px > 0:
-        img = cv2.GaussianBlur(img, (0, 0), options.blur_px)
-    if options.noise_std > 0:
-        gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
-        noisy = gaussian_noise(gen, img.size).reshape(img.shape)
-        noisy *= np.float32(options.noise_std)
-        noisy += img
-        noisy += np.float32(0.5)
-        np.clip(noisy, 0.0, 255.0, out=noisy)
-        img = noisy.astype(np.uint8)
-    return img
+    return FrameRenderer(camera, layout, hand, obj).render(theta_left_rad, theta_right_rad, pose, options, rng)
 
 
-def gaussian_noise(rng: np.random.Generator, n: int) -> np.ndarray:
-    """``n`` standard normal float32 samples by the Box-Muller transform.
+def gaussian_noise(rng: np.random.Generator, n: int, out: np.ndarray | None = None,
+                   scratch: np.ndarray | None = None) -> np.ndarray:
+    r"""``n`` standard normal float32 samples by the Box-Muller transform.
 
     About 2.5 times faster than ``rng.standard_normal(n, dtype=np.float32)`` for a
     frame's 307,200 pixels, which keeps a noisy frame within its time budget; the
-    uniforms come from ``rng``, so the noise is seeded like everything else.
+    uniforms come from ``rng``, so the noise is seeded like everything else. With
+    ``m = 2 ceil(n / 2)`` uniforms u (float32),
+
+    .. math::
+
+        z_i = \sqrt{-2 \ln(1 - u_i)} \cos(2 \pi u_{i + m/2}), \quad
+        z_{i + m/2} = \sqrt{-2 \ln(1 - u_i)} \sin(2 \pi u_{i + m/2}), \quad i < m / 2.
+
+    ``out`` and ``scratch`` (float32, m elements each, or None: allocated) are written
+    over; the result is a view of ``out``. The same values either way.
     """
     half = (n + 1) // 2
-    uniform = rng.random(2 * half, dtype=np.float32)
-    radius = np.sqrt(np.float32(-2.0) * np.log(np.float32(1.0) - uniform[:half]))
-    angle = uniform[half:] * np.float32(2.0 * math.pi)
-    out = np.empty(2 * half, dtype=np.float32)
-    np.multiply(radius, np.cos(angle), out=out[:half])
-    np.multiply(radius, np.sin(angle), out=out[half:])
-    return out[:n]
+    size = 2 * half
+    for name, buffer in (("out", out), ("scratch", scratch)):
+        if buffer is not None and (buffer.dtype != np.float32 or buffer.shape != (size,)):
+            raise ValueError(f"expected {name} float32 of shape ({size},), found {buffer.dtype} {buffer.shape}")
+    uniform = np.empty(size, dtype=np.float32) if scratch is None else scratch
+    rng.random(dtype=np.float32, out=uniform)
+    radius, angle = uniform[:half], uniform[half:]
+    np.subtract(np.float32(1.0), radius, out=radius)
+    np.log(radius, out=radius)
+    radius *= np.float32(-2.0)
+    np.sqrt(radius, out=radius)
+    angle *= np.float32(2.0 * math.pi)
+    result = np.empty(size, dtype=np.float32) if out is None else out
+    np.cos(angle, out=result[:half])
+    result[:half] *= radius
+    np.sin(angle, out=result[half:])
+    result[half:] *= radius
+    return result[:n]
 
 
 FINGER_REACH = 1.5
@@ -360,11 +461,66 @@ def _fixed(u: FloatArray, v: FloatArray) -> np.ndarray:
     return np.round(pts * _SCALE).astype(np.int32).reshape(-1, 1, 2)
 
 
-def _fill(img: np.ndarray, camera: Camera, x: FloatArray, y: FloatArray, depth: float, grey: int) -> None:
+def _polygon(camera: Camera, x: FloatArray, y: FloatArray, depth: float) -> np.ndarray:
+    """The fixed-point image polygon of the points (x, y) of the plane at ``depth``."""
+    u, v = camera.project(x, y, depth)
+    return _fixed(u, v)
+
+
+def _fill(img: np.ndarray, camera: Camera, x: FloatArray, y: FloatArray, depth: float, grey: int) -> np.ndarray:
+    """Fill the polygon (x, y) of the plane at ``depth`` (antialiased); its fixed-point image points."""
     import cv2
 
-    u, v = camera.project(x, y, depth)
-    cv2.fillConvexPoly(img, _fixed(u, v), grey, cv2.LINE_AA, _SHIFT)
+    points = _polygon(camera, x, y, depth)
+    cv2.fillConvexPoly(img, points, grey, cv2.LINE_AA, _SHIFT)
+    return points
+
+
+BOX_MARGIN_PX = 2
+"""An antialiased polygon touches pixels up to one beyond its points' box: the boxes compared are this much larger."""
+
+
+def _box(points: np.ndarray) -> tuple[int, int, int, int]:
+    """(x0, y0, x1, y1): the pixels a fixed-point polygon can touch, ``BOX_MARGIN_PX`` around its points."""
+    lo = points.reshape(-1, 2).min(axis=0) >> _SHIFT
+    hi = points.reshape(-1, 2).max(axis=0) >> _SHIFT
+    return (int(lo[0]) - BOX_MARGIN_PX, int(lo[1]) - BOX_MARGIN_PX, int(hi[0]) + 1 + BOX_MARGIN_PX,
+            int(hi[1]) + 1 + BOX_MARGIN_PX)
+
+
+def _reaches(points: np.ndarray, box: tuple[int, int, int, int]) -> bool:
+    """Whether an antialiased convex polygon (fixed-point ``points``) can touch a pixel of ``box`` (x0, y0, x1, y1).
+
+    The separating-axis test of the polygon grown by ``BOX_MARGIN_PX`` against the box's
+    pixel square: the box's two axes (the polygon's own box), then each edge's normal.
+    """
+    p = points.reshape(-1, 2) / _SCALE
+    x0, y0, x1, y1 = box
+    m = BOX_MARGIN_PX
+    if p[:, 0].max() + m < x0 or p[:, 0].min() - m > x1 or p[:, 1].max() + m < y0 or p[:, 1].min() - m > y1:
+        return False
+    corners = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], dtype=float)
+    for i in range(len(p)):
+        edge = p[(i + 1) % len(p)] - p[i]
+        length = math.hypot(edge[0], edge[1])
+        if length == 0.0:
+            continue
+        normal = np.array([-edge[1], edge[0]]) / length
+        a, b = p @ normal, corners @ normal
+        if a.max() + m < b.min() or a.min() - m > b.max():
+            return False
+    return True
+
+
+def _draw_plate(img: np.ndarray, camera: Camera, layout: MarkerLayout, far: float) -> tuple[int, int, int, int]:
+    """The reference marker on its white plate (one white cell around it); the box of what was drawn."""
+    plate = layout.reference_marker_m * (1.0 + 2.0 / layout.cells)
+    x0, y0, x1, y1 = _box(_fill(img, camera, *marker_corners_in_plane(layout.reference_pose, plate), far, _GREY_WHITE))
+    roi = _paste_marker(img, camera, layout, layout.reference_id, layout.reference_pose, layout.reference_marker_m,
+                        far)
+    if roi is not None:
+        x0, y0, x1, y1 = min(x0, roi[0]), min(y0, roi[1]), max(x1, roi[2]), max(y1, roi[3])
+    return x0, y0, x1, y1
 
 
 def _paste_marker(
@@ -375,8 +531,8 @@ def _paste_marker(
     pose: ObjectPose,
     side_m: float,
     depth: float,
-) -> None:
-    """Warp marker ``marker_id`` onto the plane at ``depth``, centred at ``pose``."""
+) -> tuple[int, int, int, int] | None:
+    """Warp marker ``marker_id`` onto the plane at ``depth``, centred at ``pose``; the box written (None: none)."""
     import cv2
 
     cells = layout.cells
@@ -397,7 +553,7 @@ def _paste_marker(
     x1 = min(camera.width_px, math.ceil(uv[:, 0].max()) + 1)
     y1 = min(camera.height_px, math.ceil(uv[:, 1].max()) + 1)
     if x1 <= x0 or y1 <= y0:
-        return
+        return None
     shift = np.array([[1.0, 0.0, -x0], [0.0, 1.0, -y0], [0.0, 0.0, 1.0]])
     roi = np.ascontiguousarray(img[y0:y1, x0:x1])
     cv2.warpPerspective(
@@ -409,6 +565,7 @@ def _paste_marker(
         borderMode=cv2.BORDER_TRANSPARENT,
     )
     img[y0:y1, x0:x1] = roi
+    return x0, y0, x1, y1
 
 
 @functools.lru_cache(maxsize=32)
