@@ -275,3 +275,64 @@ def test_stepping_out_of_order_raises() -> None:
             hand.step(SAFE, 0.0)
     with pytest.raises(VfoptError):
         hand.step(SAFE, DT)
+
+
+@pytest.mark.parametrize(("faults", "period"), [("default", True), ("default", False), ("hardware", True),
+                                                 ("hardware", False), ("none", True)])
+def test_a_seeded_episode_is_the_same_to_the_bit_as_with_the_plant_before(faults: str, period: bool,
+                                                                          monkeypatch: pytest.MonkeyPatch) -> None:
+    """The period built with constructors (plant.py's _evolved, _moved, _driven; motors kept when unchanged) and
+    the encoders read with floats give exactly the observations, rewards and true states of the replace-based
+    plant and the numpy readings they replaced (plant_before.py), over seeded random actions of the environment."""
+    from plant_before import PlantBefore, observe_before
+
+    from vfopt.envs.hand_env import VFHandEnv
+    from vfopt.envs.problems import RandomProblems
+    from vfopt.sim import hand as hand_module
+
+    def episode() -> list[str]:
+        env = VFHandEnv(RandomProblems(count=3, seed=4), perception="mocap", faults=faults, period=period,
+                        max_steps=300 if period else 12)
+        env.action_space.seed(3)
+        obs, _ = env.reset(seed=21)
+        trace = [repr(obs)]
+        for _ in range(700 if period else 40):
+            obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+            assert env._hand is not None
+            trace.append(repr((obs, reward.hex(), terminated, truncated, info, env._hand.true_state())))
+            if terminated or truncated:
+                trace.append(repr(env.reset()[0]))
+        return trace
+
+    now = episode()
+    monkeypatch.setattr(hand_module, "Plant", PlantBefore)
+    monkeypatch.setattr(hand_module.SimHand, "_observe", observe_before)
+    before = episode()
+    assert len(now) == len(before)
+    for i, (a, b) in enumerate(zip(now, before)):
+        assert a == b, f"step {i} differs"
+    assert any("right_slide" in t for t in now) and any("rotate" in t for t in now)  # the slides and rolls ran
+
+
+def test_the_constructor_built_states_keep_every_field() -> None:
+    """_evolved, _moved and _driven name every field of PlantState and Motor: one added later must be added there."""
+    from dataclasses import fields
+
+    from vfopt.model.state import ObjectPose
+    from vfopt.sim.chain import roll_table
+    from vfopt.sim.plant import Motor, PlantState, _driven, _evolved, _moved
+
+    motor = Motor(1.1, 0.2, Drive.POSITION, 1.3, 1.4, True, True, 0.5, 1.2)
+    assert all(getattr(motor, f.name) != f.default for f in fields(Motor))  # no field left at its default
+    assert _moved(motor, 0.9) == replace(motor, theta_rad=0.9)
+    assert _driven(motor, 0.9, -0.3) == replace(motor, theta_rad=0.9, velocity_rad_s=-0.3, blocked=False)
+    model = KinematicModel()
+    ps = PlantState(2.0, START, Mode.SLIDE_LEFT, motor, replace(motor, theta_rad=2.0), ObjectPose(0.01, 0.1, 0.2),
+                    HL, LH, HH, 3.0, 4.0, roll_table(model.hand, model.obj, START, True), 0.3, True, Fault.JOINT_LIMIT,
+                    "m", (0.1, 0.2), (0.3, 0.4))
+    assert all(getattr(ps, f.name) != f.default for f in fields(PlantState))
+    assert repr(_evolved(ps)) == repr(ps)
+    changes = {"t_s": 5.0, "state": FingerState(0.1, 0.11, 1), "left": _moved(motor, 0.1),
+               "right": _moved(motor, 0.2), "pose": ObjectPose(0.0, 0.1, 0.0), "reported": LH}
+    for name, value in changes.items():
+        assert repr(_evolved(ps, **{name: value})) == repr(replace(ps, **{name: value}))

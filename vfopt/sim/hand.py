@@ -163,19 +163,21 @@ class SimHand:
     def _observe(self, state: PlantState, capture: bool) -> Observation:
         faults = self.plant.faults
         noise = faults.encoder_noise_rad
-        readings = np.array([state.left.theta_rad + state.encoder_offset(Finger.LEFT),
-                             state.right.theta_rad + state.encoder_offset(Finger.RIGHT)])
+        left = state.left.theta_rad + state.encoder_offset(Finger.LEFT)  # Python floats: numpy's float64 values,
+        right = state.right.theta_rad + state.encoder_offset(Finger.RIGHT)  # without a 2-array's overhead
         if noise > 0:
-            readings = readings + noise * self._rng.standard_normal(2)
-        if faults.quantum_rad > 0:
-            readings = np.round(readings / faults.quantum_rad) * faults.quantum_rad
+            e_left, e_right = self._rng.standard_normal(2)
+            left, right = left + noise * float(e_left), right + noise * float(e_right)
+        quantum = faults.quantum_rad
+        if quantum > 0:
+            left, right = _quantized(left, quantum), _quantized(right, quantum)
         frame, frame_t = (None, None)
         if capture and self._camera is not None:
             frame, frame_t = self._camera.frame(state.t_s)
         return Observation(
             t_s=state.t_s,
-            theta_left_rad=float(readings[0]),
-            theta_right_rad=float(readings[1]),
+            theta_left_rad=left,
+            theta_right_rad=right,
             friction_left=state.reported[0],
             friction_right=state.reported[1],
             moving_left=state.left.moving,
@@ -185,3 +187,10 @@ class SimHand:
             fault=state.fault,
             message=state.message,
         )
+
+
+def _quantized(x: float, quantum: float) -> float:
+    """``np.round(x / quantum) * quantum`` (half to even), to the bit: a zero keeps the sign of x / quantum."""
+    steps = x / quantum
+    k = round(steps)
+    return (k if k else math.copysign(0.0, steps)) * quantum

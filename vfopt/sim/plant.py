@@ -182,13 +182,15 @@ class Plant:
         ps = self._command_friction(ps, command, rng)
         if ps.friction != ps.commanded and ps.t_s >= ps.physical_at_s - 1e-12:
             ps = self._friction_changes(ps, rng)
-        if ps.reported != ps.commanded and ps.t_s >= ps.report_at_s - 1e-12:
-            ps = replace(ps, reported=ps.commanded)
-        ps = replace(ps, left=self._motor_command(ps, Finger.LEFT, command, rng))
-        ps = replace(ps, right=self._motor_command(ps, Finger.RIGHT, command, rng))
-        if ps.fault is None:
-            ps = self._move(ps, dt, rng)
-        return replace(ps, t_s=ps.t_s + dt)
+        reported = ps.reported
+        if reported != ps.commanded and ps.t_s >= ps.report_at_s - 1e-12:
+            reported = ps.commanded
+        left = self._motor_command(ps, Finger.LEFT, command, rng)  # each motor's command reads only its own
+        right = self._motor_command(ps, Finger.RIGHT, command, rng)
+        if ps.fault is None and (left.drive is Drive.POSITION or right.drive is Drive.POSITION):
+            ps = self._move(_evolved(ps, left=left, right=right, reported=reported), dt, rng)
+            return _evolved(ps, t_s=ps.t_s + dt)
+        return _evolved(ps, left=left, right=right, reported=reported, t_s=ps.t_s + dt)  # nothing to move
 
     def _command_friction(self, ps: PlantState, command: Command, rng: np.random.Generator) -> PlantState:
         if command.friction == ps.commanded:
@@ -243,11 +245,15 @@ class Plant:
         motor = ps.motor(which)
         fc = command.finger(which)
         if fc.drive is not Drive.POSITION:
-            return replace(motor, drive=fc.drive, command_rad=math.nan, target_rad=math.nan, clamped=False,
-                           blocked=False, velocity_rad_s=0.0 if fc.drive is Drive.HOLD else motor.velocity_rad_s,
-                           current_a=fc.current_a)
+            velocity = 0.0 if fc.drive is Drive.HOLD else motor.velocity_rad_s
+            if (motor.drive is fc.drive and not motor.clamped and not motor.blocked and motor.current_a == fc.current_a
+                    and math.isnan(motor.command_rad) and math.isnan(motor.target_rad)
+                    and _same_float(motor.velocity_rad_s, velocity)):
+                return motor  # held or squeezing as it was: the same values
+            return Motor(motor.theta_rad, velocity, fc.drive, math.nan, math.nan, False, False, fc.current_a,
+                         motor.grip)
         if motor.drive is Drive.POSITION and fc.target_rad == motor.command_rad:
-            return replace(motor, current_a=fc.current_a)
+            return motor if motor.current_a == fc.current_a else replace(motor, current_a=fc.current_a)
         faults = self.faults
         # the motor servos on its own encoder: its target, in true angles, is off by the encoder's offset
         goal = _quantize(fc.target_rad, faults.quantum_rad) - ps.encoder_offset(which)
@@ -270,12 +276,12 @@ class Plant:
 
     # -- motion ----------------------------------------------------------------------
     def _move(self, ps: PlantState, dt: float, rng: np.random.Generator) -> PlantState:
-        drivers = [f for f in Finger if ps.motor(f).drive is Drive.POSITION]
-        if not drivers:
+        left_drives, right_drives = ps.left.drive is Drive.POSITION, ps.right.drive is Drive.POSITION
+        if not (left_drives or right_drives):
             return ps
-        if len(drivers) == 2:
+        if left_drives and right_drives:
             return replace(ps, left=_blocked(ps.left), right=_blocked(ps.right))
-        driver = drivers[0]
+        driver = Finger.LEFT if left_drives else Finger.RIGHT
         motor = ps.motor(driver)
         squeezer = ps.motor(driver.other)
         if squeezer.drive is not Drive.SQUEEZE or motor.current_a <= squeezer.current_a:
@@ -353,8 +359,8 @@ class Plant:
             weakness = SQUEEZE_CURRENT_A / max(self._squeeze(ps, driver), 1e-9)
             creep = (faults.slip_bias + faults.slip_std * float(rng.standard_normal())) * moved * weakness
             s = solved.state
-            crept = (replace(s, d_left_m=s.d_left_m + creep) if mode is Mode.SLIDE_RIGHT
-                     else replace(s, d_right_m=s.d_right_m + creep))
+            crept = (FingerState(s.d_left_m + creep, s.d_right_m, s.quarter_turns) if mode is Mode.SLIDE_RIGHT
+                     else FingerState(s.d_left_m, s.d_right_m + creep, s.quarter_turns))
             again = drive_slide(hand, obj, mode, crept, driver, theta)
             if again is not None:
                 solved = again
@@ -440,13 +446,13 @@ class Plant:
         return None
 
     def _apply(self, ps: PlantState, solved: Driven, driver: Finger, velocity: float) -> PlantState:
-        left = _moved(ps.left, solved.theta_left_rad)
-        right = _moved(ps.right, solved.theta_right_rad)
         if driver is Finger.LEFT:
-            left = replace(left, velocity_rad_s=velocity, blocked=False)
+            left = _driven(ps.left, solved.theta_left_rad, velocity)
+            right = _moved(ps.right, solved.theta_right_rad)
         else:
-            right = replace(right, velocity_rad_s=velocity, blocked=False)
-        return replace(ps, left=left, right=right, pose=solved.pose, state=solved.state)
+            left = _moved(ps.left, solved.theta_left_rad)
+            right = _driven(ps.right, solved.theta_right_rad, velocity)
+        return _evolved(ps, left=left, right=right, pose=solved.pose, state=solved.state)
 
     def _fault(self, ps: PlantState, fault: Fault, message: str) -> PlantState:
         return replace(
@@ -455,8 +461,38 @@ class Plant:
         )
 
 
+# The plant makes a few new states a period: these build them with the constructor, positionally, about
+# twice as fast as dataclasses.replace (which looks up every field by name). Each takes every field of its
+# class (tests/sim/test_sim_plant.py checks them against replace).
+
 def _moved(motor: Motor, theta: float) -> Motor:
-    return replace(motor, theta_rad=theta)
+    """``motor`` at angle ``theta``: ``replace(motor, theta_rad=theta)``."""
+    return Motor(theta, motor.velocity_rad_s, motor.drive, motor.command_rad, motor.target_rad, motor.clamped,
+                 motor.blocked, motor.current_a, motor.grip)
+
+
+def _driven(motor: Motor, theta: float, velocity: float) -> Motor:
+    """``motor`` driven to ``theta`` at ``velocity``: ``replace(motor, theta_rad=theta, velocity_rad_s=velocity,
+    blocked=False)``."""
+    return Motor(theta, velocity, motor.drive, motor.command_rad, motor.target_rad, motor.clamped, False,
+                 motor.current_a, motor.grip)
+
+
+def _evolved(ps: PlantState, *, t_s: float | None = None, state: FingerState | None = None,
+             left: Motor | None = None, right: Motor | None = None, pose: ObjectPose | None = None,
+             reported: tuple[Friction, Friction] | None = None) -> PlantState:
+    """``replace(ps, ...)`` for the fields a period changes (those given)."""
+    return PlantState(
+        ps.t_s if t_s is None else t_s, ps.state if state is None else state, ps.seat,
+        ps.left if left is None else left, ps.right if right is None else right, ps.pose if pose is None else pose,
+        ps.friction, ps.commanded, ps.reported if reported is None else reported, ps.report_at_s, ps.physical_at_s,
+        ps.roll, ps.roll_phi, ps.rolled, ps.fault, ps.message, ps.encoder_offset_rad, ps.encoder_drift_rad_s,
+    )
+
+
+def _same_float(a: float, b: float) -> bool:
+    """Equal to the bit: 0.0 and -0.0 differ (a held motor's velocity is set to 0.0)."""
+    return a == b and math.copysign(1.0, a) == math.copysign(1.0, b)
 
 
 def _blocked(motor: Motor) -> Motor:
