@@ -20,7 +20,9 @@ step is one control period (a new random action each period, episodes of 1,125 p
 each period's frame rendered and measured in the camera rows.
 
 Wall time with ``time.perf_counter`` in this one process; the first line prints the load
-average, since other processes on the machine inflate single times.
+average, since other processes on the machine inflate single times. ``cpu steps/s`` divides
+by the thread's CPU time instead (``time.thread_time``): what a step costs when the process
+has a core to itself, which on a loaded machine the wall time does not show.
 """
 
 from __future__ import annotations
@@ -83,12 +85,13 @@ def play(perception: str, frame: bool, period: bool, steps: int, problems: Rando
                         max_steps=EPISODE_PERIODS if period else EPISODE_STEPS)
         env.action_space.seed(seed)
         env.reset(seed=seed)
-        step_times, periods, resets = [], 0, 0
+        step_times, cpu_time, periods, resets = [], 0.0, 0, 0
         for _ in range(steps):
             action = env.action_space.sample()
-            started = time.perf_counter()
+            cpu_started, started = time.thread_time(), time.perf_counter()
             _, _, terminated, truncated, _ = env.step(action)
             step_times.append(time.perf_counter() - started)
+            cpu_time += time.thread_time() - cpu_started
             periods += len(env.feedback)
             if terminated or truncated:
                 env.reset()
@@ -106,7 +109,7 @@ def play(perception: str, frame: bool, period: bool, steps: int, problems: Rando
             hand_time += time.perf_counter() - started
         hand_periods += len(commands)
     env_time = sum(step_times)
-    return {"steps": steps, "env_s": env_time, "median_ms": statistics.median(step_times) * 1e3,
+    return {"steps": steps, "env_s": env_time, "cpu_s": cpu_time, "median_ms": statistics.median(step_times) * 1e3,
             "periods": periods, "hand_s": hand_time, "hand_periods": hand_periods, "resets": resets}
 
 
@@ -123,15 +126,16 @@ def main(argv: list[str] | None = None) -> int:
     print(f"vfopt/VFHand-v0, random actions, {args.problems} random problems, default faults, "
           f"episodes of at most {EPISODE_STEPS} steps ({EPISODE_PERIODS} for the period rows: "
           f"vfopt/VFHandPeriod-v0, a new random action every period), {args.steps} steps per row\n")
-    print(f"{'configuration':18} {'steps/s':>8} {'target':>7} {'median ms':>9} {'periods':>8} "
+    print(f"{'configuration':18} {'steps/s':>8} {'cpu steps/s':>11} {'target':>7} {'median ms':>9} {'periods':>8} "
           f"{'env us/period':>13} {'hand us/period':>14} {'x hand':>7}")
     for label, perception, frame, period in CONFIGS:
         r = play(perception, frame, period, args.steps, problems, args.seed)
         rate = r["steps"] / r["env_s"]
         env_us = r["env_s"] / r["periods"] * 1e6
         hand_us = r["hand_s"] / r["hand_periods"] * 1e6
-        print(f"{label:18} {rate:8.0f} {TARGETS[frame]:7.0f} {r['median_ms']:9.2f} {r['periods'] / r['steps']:8.1f} "
-              f"{env_us:13.1f} {hand_us:14.1f} {env_us / hand_us:7.2f}")
+        cpu_rate = r["steps"] / r["cpu_s"]
+        print(f"{label:18} {rate:8.0f} {cpu_rate:11.0f} {TARGETS[frame]:7.0f} {r['median_ms']:9.2f} "
+              f"{r['periods'] / r['steps']:8.1f} {env_us:13.1f} {hand_us:14.1f} {env_us / hand_us:7.2f}")
     return 0
 
 
