@@ -19,6 +19,12 @@ divided by that. The ``period`` rows run ``vfopt/VFHandPeriod-v0`` (``period=Tru
 step is one control period (a new random action each period, episodes of 1,125 periods), with
 each period's frame rendered and measured in the camera rows.
 
+Then the frames alone (``--frames``, 0 to skip): the camera's frames of one recorded period
+episode rendered again, interleaved in rounds, by one :class:`vfopt.vision.render.FrameRenderer`
+(what ``SimCamera`` does: the static scene drawn once, buffers kept) and by :func:`render`
+(a new renderer a frame, every array fresh: the cost before the FrameRenderer), the same images;
+the median ms a frame and the ratio.
+
 Wall time with ``time.perf_counter`` in this one process; the first line prints the load
 average, since other processes on the machine inflate single times. ``cpu steps/s`` divides
 by the thread's CPU time instead (``time.thread_time``): what a step costs when the process
@@ -113,11 +119,52 @@ def play(perception: str, frame: bool, period: bool, steps: int, problems: Rando
             "periods": periods, "hand_s": hand_time, "hand_periods": hand_periods, "resets": resets}
 
 
+def frames(problems: RandomProblems, seed: int, count: int, rounds: int = 5) -> None:
+    """Median ms a frame: one FrameRenderer over an episode's states against render() per frame."""
+    from vfopt.sim import CameraSettings
+    from vfopt.vision import Camera, MarkerLayout
+    from vfopt.vision.render import FrameRenderer, render
+
+    env = VFHandEnv(problems, perception="mocap", period=True)
+    env.action_space.seed(seed)
+    env.reset(seed=seed)
+    states = []
+    for _ in range(count):
+        if any(env.step(env.action_space.sample())[2:4]):
+            env.reset()
+        assert env._hand is not None
+        s = env._hand.true_state()
+        states.append((s.left.theta_rad, s.right.theta_rad, s.pose, env._hand.model))
+    env.close()
+    camera, layout, options = Camera(), MarkerLayout(), CameraSettings().render_options()
+    renderers = {id(m): FrameRenderer(camera, layout, m.hand, m.obj) for *_, m in states}
+    timings: dict[str, list[float]] = {"FrameRenderer": [], "render()": []}
+    cpu: dict[str, list[float]] = {"FrameRenderer": [], "render()": []}
+    for r in range(rounds):
+        for name in (("FrameRenderer", "render()") if r % 2 == 0 else ("render()", "FrameRenderer")):
+            for n, (left, right, pose, model) in enumerate(states):
+                cpu_started, started = time.thread_time(), time.perf_counter()
+                if name == "FrameRenderer":
+                    renderers[id(model)].render(left, right, pose, options, n)
+                else:
+                    render(camera, layout, model.hand, model.obj, left, right, pose, options, n)
+                timings[name].append(time.perf_counter() - started)
+                cpu[name].append(time.thread_time() - cpu_started)
+    new_cpu, old_cpu = statistics.median(cpu["FrameRenderer"]), statistics.median(cpu["render()"])
+    new, old = statistics.median(timings["FrameRenderer"]), statistics.median(timings["render()"])
+    print(f"\nframes: {count} states of a seeded period episode x {rounds} rounds, interleaved; noise "
+          f"{options.noise_std:g}, blur {options.blur_px:g}")
+    print(f"  FrameRenderer {new * 1e3:7.2f} ms a frame (median; cpu {new_cpu * 1e3:5.2f} ms)")
+    print(f"  render()      {old * 1e3:7.2f} ms a frame (median; cpu {old_cpu * 1e3:5.2f} ms): fresh arrays, as every "
+          f"frame before; ratio {old / new:.2f} (cpu {old_cpu / new_cpu:.2f})")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--steps", type=int, default=1000, help="env steps per configuration (default 1000)")
     parser.add_argument("--problems", type=int, default=20, help="random problems (default 20)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the problems, the actions and the hand")
+    parser.add_argument("--frames", type=int, default=100, help="frames of the render comparison (0: skip)")
     args = parser.parse_args(argv)
     load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
     print(f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}; python {sys.version.split()[0]}")
@@ -136,6 +183,8 @@ def main(argv: list[str] | None = None) -> int:
         cpu_rate = r["steps"] / r["cpu_s"]
         print(f"{label:18} {rate:8.0f} {cpu_rate:11.0f} {TARGETS[frame]:7.0f} {r['median_ms']:9.2f} "
               f"{r['periods'] / r['steps']:8.1f} {env_us:13.1f} {hand_us:14.1f} {env_us / hand_us:7.2f}")
+    if args.frames > 0:
+        frames(problems, args.seed, args.frames)
     return 0
 
 
