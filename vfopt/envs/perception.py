@@ -7,8 +7,8 @@ IBVS features), the input the paper's controllers take:
 - :class:`CameraPerception`: the simulated camera (:class:`~vfopt.sim.SimCamera`: latency,
   dropped frames, noise, blur, the fault set's calibration errors and occlusions) renders
   the frame and :class:`~vfopt.vision.track.MarkerTracker` finds the markers in it (looking
-  where they were first), as :func:`vfopt.execution.run` does. About 4 ms a frame here
-  (render and detection).
+  where they were first), as :func:`vfopt.execution.run` does. About 5 ms of CPU a frame
+  here, 3 rendering and 2 detecting (docs/gym.md).
 - :class:`MocapPerception`: a motion-capture stand-in, no image. The true pose plus
   N(0, ``noise_m``) in x and y and N(0, ``noise_yaw_rad``) in yaw (the detector's own error
   on rendered frames is about 0.06 mm), lost on the frames the camera would drop (the same

@@ -16,8 +16,14 @@ edge), which the detector's corner refinement needs. Then blur (the optics), the
 Gaussian noise (the sensor).
 
 The camera is an ideal pinhole: its ``distortion`` coefficients (a real camera's) are
-not drawn. Grey levels are fixed (see the ``_GREY`` names). A frame takes about 0.3 ms
-clean and 3 ms with noise 3 and blur 0.8, mostly the noise (``benchmarks/vision.py``).
+not drawn. Grey levels are fixed (see the ``_GREY`` names).
+
+:class:`FrameRenderer` renders a sequence of frames of one scene (what the simulated
+camera does): the static part drawn once and the buffers kept, the same images as
+:func:`render`, which draws one frame from scratch. With the simulated camera's noise 2
+and blur 0.7 a frame is 2.8-3.5 ms of CPU that way against 6.0-7.3 ms from scratch on this
+shared machine (``benchmarks/gym.py``, its frames section), about 2.2 ms of it the noise:
+the Box-Muller transform of 307,200 float32 uniforms, the same draws whichever way.
 """
 
 from __future__ import annotations
@@ -221,9 +227,9 @@ class FrameRenderer:
     new renderer), faster for a sequence of frames:
 
     - the background and the palm, with the reference plate and marker, are drawn once per
-      object thickness and copied into each frame; a finger that reaches the plate (its
-      polygon's box within 2 px of the plate's or the marker's) is drawn under them as
-      before, the plate and the marker over it again;
+      object thickness and copied into each frame; a finger that reaches them (its polygon,
+      grown by ``BOX_MARGIN_PX``, meets the box they were drawn in: a separating-axis test)
+      is drawn under them as before, the plate and the marker drawn over it again;
     - the blur and the noise write into buffers the renderer keeps, instead of allocating
       some 5 MB of arrays a frame (a fresh array costs a page fault per 4 kB page, which on
       a virtual machine cost more than the arithmetic); the noise is the same Box-Muller
