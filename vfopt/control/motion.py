@@ -249,7 +249,7 @@ def advance(
         if profile_over and (arrived or obs.t_s - since >= settings.still_s):
             done = replace(progress, stage=Stage.DONE, done_s=obs.t_s, blocked=not arrived, still_since_s=since)
             return hold(progress.commanded, capture), done
-        if progress.still_since_s is None:  # (a replace that changes nothing is a period's largest cost here)
+        if progress.still_since_s is None:  # (no replace that would change nothing: one less a period)
             progress = replace(progress, still_since_s=since)
     elif progress.still_since_s is not None:
         progress = replace(progress, still_since_s=None)
