@@ -238,3 +238,32 @@ def test_parallel_and_in_process_runs_agree(tmp_path: Path) -> None:
 def test_bad_bench_settings(kwargs: dict[str, object], match: str) -> None:
     with pytest.raises(ConfigError, match=match):
         BenchConfig(**kwargs)  # type: ignore[arg-type]
+
+
+def _sizes_until_done(sizer: object, total: int, per_run_s: float, slots: int = 2) -> list[int]:
+    """The chunk sizes the runner would send for ``total`` runs of ``per_run_s`` each."""
+    from types import SimpleNamespace
+
+    sizes, remaining = [], total
+    while remaining:
+        size = min(sizer.size(remaining, slots), remaining)  # type: ignore[attr-defined]
+        sizes.append(size)
+        remaining -= size
+        sizer.observe(SimpleNamespace(runs=size, wall_s=size * per_run_s))  # type: ignore[attr-defined]
+    return sizes
+
+
+def test_chunks_grow_to_spread_the_executors_round_trip_and_the_local_pool_keeps_its_sizes() -> None:
+    from vfopt.bench.runner import CHUNK_TARGET_S, DISPATCH_SHARE, MAX_CHUNK, _ChunkSizer
+
+    local = _sizes_until_done(_ChunkSizer(0.0), 400, 0.01)
+    dask = _sizes_until_done(_ChunkSizer(0.02), 400, 0.01)
+    assert sum(local) == sum(dask) == 400
+    assert local[0] == dask[0] == 1  # nothing measured yet: one run
+    assert max(local + dask) <= min(MAX_CHUNK, CHUNK_TARGET_S / 0.01)
+    # the local pool's tail shrinks to single runs so that both slots finish together ...
+    assert local[-3:] == [1, 1, 1]
+    # ... a chunk through a 20 ms round trip is worth at least 20 / (share x 10 ms) runs, down to the last one
+    floor = round(0.02 / (DISPATCH_SHARE * 0.01))
+    assert all(size >= floor for size in dask[1:-1])
+    assert len(dask) < len(local) / 2

@@ -41,6 +41,7 @@ import logging
 import math
 import os
 import signal
+import statistics
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -121,6 +122,10 @@ class Workers(Protocol):
         """How many tasks can run at the same time now (at least 1)."""
         ...
 
+    def dispatch_s(self) -> float:
+        """The executor's own cost of one task: sending it and getting its result back, in seconds."""
+        ...
+
     def lost(self, exc: BaseException) -> bool:
         """Whether ``exc``, raised by a task's future, means its worker process died."""
         ...
@@ -175,6 +180,9 @@ class _InProcess:
     def slots(self) -> int:
         return 1
 
+    def dispatch_s(self) -> float:
+        return 0.0
+
     def lost(self, exc: BaseException) -> bool:
         return False
 
@@ -199,6 +207,9 @@ class _LocalPool:
 
     def slots(self) -> int:
         return self.jobs
+
+    def dispatch_s(self) -> float:
+        return 0.0  # a pipe to a forked process: 0.4 ms for an empty chunk, negligible next to a run
 
     def lost(self, exc: BaseException) -> bool:
         return isinstance(exc, BrokenProcessPool)
@@ -235,6 +246,13 @@ def _quiet_cancelled_race(previous: Callable[[Any], object], args: Any) -> None:
     previous(args)
 
 
+_DISPATCH_PROBES = 3
+
+
+def _empty_task() -> None:
+    """What :meth:`_Dask.dispatch_s` sends: no work, so its round trip is the executor's alone."""
+
+
 class _Dask:
     """A distributed.Client (on a LocalCluster it started, or on a running scheduler)."""
 
@@ -253,6 +271,7 @@ class _Dask:
         self._slots = 1
         self._checked = -math.inf
         self._warned = False
+        self._dispatch_s: float | None = None
 
     def slots(self) -> int:
         now = time.monotonic()
@@ -266,6 +285,21 @@ class _Dask:
                                "of one process; start workers with --nthreads 1", self.description,
                                ", ".join(f"{a} {n}" for a, n in sorted(threads.items()) if n > 1))
         return self._slots
+
+    def dispatch_s(self) -> float:
+        """The median round trip of an empty task, measured on the first call (after one to warm up).
+
+        15 to 35 ms through a LocalCluster on this project's 2-core machine, against 0.4 ms for the
+        local pool: the runner makes chunks large enough to spread it (:mod:`vfopt.bench.runner`).
+        """
+        if self._dispatch_s is None:
+            trips = []
+            for _ in range(_DISPATCH_PROBES + 1):
+                start = time.perf_counter()
+                self.executor.submit(_empty_task).result()
+                trips.append(time.perf_counter() - start)
+            self._dispatch_s = statistics.median(trips[1:])
+        return self._dispatch_s
 
     def lost(self, exc: BaseException) -> bool:
         return isinstance(exc, self._killed)

@@ -57,6 +57,8 @@ META_FILE = "bench.json"
 META_SCHEMA = "vfopt.bench/1"
 MAX_CHUNK = 64
 CHUNK_TARGET_S = 0.5
+DISPATCH_SHARE = 0.05
+"""At most this share of a chunk's time goes to the executor's own round trip (near the end of a run)."""
 _POLL_S = 0.2
 
 
@@ -203,10 +205,18 @@ class _ChunkSizer:
     The median over recent chunks, not the mean since the start: a worker's first run of
     each solver builds its lattice (tenfold the time of a later run), which must not keep
     every later chunk small.
+
+    Near the end a chunk is a quarter of a slot's share of what is left, so that every slot
+    still gets work, but never so small that the executor's own cost of a chunk
+    (:meth:`Workers.dispatch_s <vfopt.bench.executors.Workers.dispatch_s>`, ``d``) is more
+    than :data:`DISPATCH_SHARE` of the chunk's time: at least ``d / (share * t_run)`` runs.
+    On the local pool ``d`` is taken as 0 (today's sizes); through a Dask scheduler
+    (``d`` 15 to 35 ms here) the tail of ever smaller chunks cost about 20 ms each in wall time.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, dispatch_s: float = 0.0) -> None:
         self.per_run_s: deque[float] = deque(maxlen=9)
+        self.dispatch_s = dispatch_s
 
     def observe(self, report: ChunkReport) -> None:
         if report.runs:
@@ -215,11 +225,13 @@ class _ChunkSizer:
     def size(self, remaining: int, slots: int) -> int:
         balance = math.ceil(remaining / (4 * slots))  # near the end every slot still gets a few chunks
         if not self.per_run_s:
-            by_time = 1
-        else:
-            per_run_s = statistics.median(self.per_run_s)
-            by_time = MAX_CHUNK if per_run_s <= 0 else math.floor(CHUNK_TARGET_S / per_run_s)
-        return max(1, min(MAX_CHUNK, by_time, balance))
+            return 1
+        per_run_s = statistics.median(self.per_run_s)
+        if per_run_s <= 0:
+            return max(1, min(MAX_CHUNK, balance))
+        by_time = math.floor(CHUNK_TARGET_S / per_run_s)
+        worth_sending = math.ceil(self.dispatch_s / (DISPATCH_SHARE * per_run_s))
+        return max(1, min(MAX_CHUNK, by_time, max(balance, worth_sending)))
 
 
 class _Loop:
@@ -238,7 +250,7 @@ class _Loop:
         pending: deque[RunTask] = deque(todo)
         suspects: deque[RunTask] = deque()  # runs of lost chunks: each runs alone, so that a crash is its own
         in_flight: dict[Future[ChunkReport], tuple[tuple[RunTask, ...], bool]] = {}
-        sizer = _ChunkSizer()
+        sizer = _ChunkSizer(workers.dispatch_s())
         fd = self.store.open_append()
         try:
             while pending or suspects or in_flight:
