@@ -11,13 +11,15 @@ from standin_perception import no_render, truth
 import vfopt
 from vfopt.backends import SAFE_FRICTION
 from vfopt.control import make_controller
-from vfopt.control.replan import Replan, ReplanParams
+from vfopt.control.replan import Replan, ReplanParams, switches_from
+from vfopt.control.segments import plan_segments
 from vfopt.errors import ConfigError
 from vfopt.execution import RunStatus, run
-from vfopt.model import FingerState
+from vfopt.model import FingerState, Mode
 from vfopt.problem import load_problems
 from vfopt.run_serialize import run_to_json
 from vfopt.sim import CameraSettings, Faults, SimHand
+from vfopt.sim.faults import fault_preset
 
 TASK3 = load_problems("problems/table2_task3.toml")
 
@@ -42,6 +44,37 @@ def test_replan_adapts_the_model_and_reaches_the_goal_with_the_wrong_object_size
     assert {e["reason"] for e in events} <= {"model", "segment", "tube", "stuck"}
     widths = [s["object_width_m"] for s in data["samples"] if "object_width_m" in s]
     assert widths and all(abs(w - 0.025) < 0.001 for w in widths)  # from the first decided frame on
+
+
+def test_a_replan_after_a_segment_keeps_the_plan_in_force_unless_the_new_one_adds_no_switch(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Hardware faults: some segment ends find a plan with more switches than the rest of the one in force."""
+    no_render(monkeypatch)
+    problem = TASK3[1]
+    plan = vfopt.plan(problem, epsilon=2.0, beta=0.1)
+    hand = SimHand(problem, fault_preset("hardware"), CameraSettings())
+    result = run(make_controller("replan", problem, plan=plan), hand, problem, seed=1, perceive=truth(hand))
+    assert result.status is RunStatus.REACHED, result.message
+    events = [e for s in run_to_json(result, problem.name)["samples"] for e in s.get("events", [])]
+    kept = [e for e in events if e["kept_switches"] is not None]
+    assert kept and all(e["reason"] == "segment" for e in kept)
+    refused = [e for e in kept if not e["adopted"]]
+    assert refused and all(e["switches_from_seat"] > e["kept_switches"] for e in refused)
+    for e in events:  # a tube, model or stuck replan (or one where the plan in force no longer held) adopts
+        found = e["switches_from_seat"] is not None
+        assert e["adopted"] == (found and (e["kept_switches"] is None or e["switches_from_seat"] <= e["kept_switches"]))
+
+
+def test_switches_from_a_seat_count_each_change_of_chain_as_the_plan_does() -> None:
+    for problem in TASK3[:3]:
+        plan = vfopt.plan(problem, epsilon=2.0, beta=0.1)
+        segments = plan_segments(plan, problem.model)
+        first = segments[0].seat if segments[0].is_roll else segments[0].mode
+        other = Mode.SLIDE_LEFT if first is Mode.SLIDE_RIGHT else Mode.SLIDE_RIGHT
+        assert switches_from(first, segments) == plan.metrics.switches
+        assert switches_from(other, segments) == plan.metrics.switches + 1  # a re-seat first
+        assert switches_from(first, segments[-1:]) == int(segments[-1].mode is not first)
+    assert switches_from(Mode.SLIDE_LEFT, ()) == 0
 
 
 def test_replans_that_keep_failing_end_the_run_stalled_with_the_planner_status(

@@ -9,7 +9,9 @@ process, so a replan costs milliseconds), whenever what it planned no longer hol
 - after each segment (the next one starts from where the object really went), but for one
   before a roll (the servo stages the roll where it fits; a plan from the roll's doorstep,
   where the planner's roll may no longer fit after a millimetre of slip, can roll elsewhere
-  entirely);
+  entirely); while the measured state is still in the tube of the rest of the plan in
+  force, the new plan replaces it only if it needs no more friction switches from the
+  object's chain (:func:`switches_from`): a replan does not add switches unless it has to;
 - when the measured state leaves a tube around the plan's prediction (the segment under
   way, in finger space: :attr:`ReplanParams.tube_m`), or shows another label;
 - when the model changes: the object's size is estimated online from where the camera,
@@ -43,7 +45,7 @@ from vfopt.control.servo import Fresh, Servo
 from vfopt.control.servo_params import IbvsParams
 from vfopt.control.servo_state import Decision, Measurement, ServoState
 from vfopt.errors import ConfigError
-from vfopt.model import FingerState
+from vfopt.model import FingerState, Mode
 from vfopt.planning.base import Budget, PlanResult
 
 if TYPE_CHECKING:
@@ -250,13 +252,15 @@ class Replan:
             # at a roll's doorstep the servo stages the roll itself: a plan from here may roll elsewhere
             passed = not state.plan.segments[decision.state.goal_index].is_roll
         if decision.verdict is None and passed:
-            # a segment was passed: plan the rest from here, and follow the new plan
+            # a segment was passed: plan the rest from here, and follow the new plan if it is no worse
+            ahead = replace(state, servo=decision.state)
+            keep = None if self._off_plan(ahead, m) else state.plan.segments[decision.state.goal_index:]
             before = replace(state, servo=replace(decision.state, goal_index=state.servo.goal_index))
-            state, event = self._plan(before, servo, m, Reason.SEGMENT)
+            state, event = self._plan(before, servo, m, Reason.SEGMENT, keep)
             events += (event,)
             if self._failed(state):
                 return self._stalled(state), state, events
-            if state.failures == 0:
+            if dict(event.values)["adopted"]:
                 decision = follow_segments(servo, self.hybrid, state.plan.segments, state.servo, m)
         if decision.verdict in (Verdict.STALLED, Verdict.NOT_REACHED) and state.stuck < self.replan.max_failures:
             # the plan leads nowhere from here (a roll start out of reach, a stall): plan again, a fresh window
@@ -297,8 +301,15 @@ class Replan:
         return _distance_to_segment(m.estimate, start, end) > self.replan.tube_m
 
     def _plan(self, state: ReplanState, servo: Servo, m: Measurement,
-              reason: Reason) -> tuple[ReplanState, ControlEvent]:
-        """Plan from the measured state on the servo's model: the new plan in force, or a failure counted."""
+              reason: Reason, keep: tuple[Segment, ...] | None = None) -> tuple[ReplanState, ControlEvent]:
+        """Plan from the measured state on the servo's model: the new plan in force, or a failure counted.
+
+        ``keep``: the rest of the plan in force, where it still holds (after a segment, the
+        measured state in the tube of the next one). The new plan then replaces it only if it
+        needs no more friction switches from the measured seat (:func:`switches_from`): a
+        replan does not add switches unless the plan in force no longer holds. Either way
+        the replan is a sample event (``adopted`` says whether the new plan is in force).
+        """
         import vfopt
 
         p = self.replan
@@ -317,12 +328,18 @@ class Replan:
                                 **dict(p.solver_params))
             status, message = result.status.value, result.message
         elapsed = time.perf_counter() - started
+        adopted = False
+        kept = None if keep is None else switches_from(m.seat, keep)
+        needs = None
         if result is not None and result.success and len(result.waypoints) > 0:
-            plan = Planned(plan_segments(result, servo.model), width,
-                           result.metrics.path_length_m, result.metrics.switches)
-            state = replace(state, plan=plan, failures=0, last_status=f"{status}: {message}",
-                            replans=state.replans + 1,
-                            servo=replace(state.servo, goal_index=0, goal_iterations=0, roll_attempts=0))
+            segments = plan_segments(result, servo.model)
+            needs = switches_from(m.seat, segments)
+            adopted = kept is None or needs <= kept
+            if adopted:
+                plan = Planned(segments, width, result.metrics.path_length_m, result.metrics.switches)
+                state = replace(state, plan=plan, servo=replace(state.servo, goal_index=0, goal_iterations=0,
+                                                                roll_attempts=0))
+            state = replace(state, failures=0, last_status=f"{status}: {message}", replans=state.replans + 1)
         else:
             state = replace(state, failures=state.failures + 1, last_status=f"{status}: {message}",
                             replans=state.replans + 1)
@@ -334,8 +351,25 @@ class Replan:
             ("segments", len(state.plan.segments)),
             ("path_length_m", result.metrics.path_length_m if result is not None and result.success else None),
             ("switches", result.metrics.switches if result is not None and result.success else None),
+            ("switches_from_seat", needs),  # the new plan's, from the measured seat
+            ("kept_switches", kept),  # the rest of the plan in force's (None: it no longer held)
+            ("adopted", adopted),
         ))
         return state, event
+
+
+def switches_from(seat: Mode, segments: tuple[Segment, ...]) -> int:
+    """The friction switches following ``segments`` takes with the object on ``seat``'s chain now.
+
+    One per change of the chain a segment runs on (a roll runs on its own: it counts as a
+    change, and the slide after it as another), the first segment's against ``seat``.
+    """
+    count, chain = 0, seat
+    for segment in segments:
+        runs_on = Mode.ROTATE if segment.is_roll else segment.mode
+        count += runs_on is not chain
+        chain = runs_on
+    return count
 
 
 def _distance_to_segment(state: FingerState, start: FingerState, end: FingerState) -> float:
