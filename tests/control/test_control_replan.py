@@ -9,7 +9,7 @@ import pytest
 from standin_perception import no_render, truth
 
 import vfopt
-from vfopt.backends import SAFE_FRICTION
+from vfopt.backends import SAFE_FRICTION, Observation
 from vfopt.control import make_controller
 from vfopt.control.replan import Replan, ReplanParams, switches_from
 from vfopt.control.segments import plan_segments
@@ -20,6 +20,7 @@ from vfopt.problem import load_problems
 from vfopt.run_serialize import run_to_json
 from vfopt.sim import CameraSettings, Faults, SimHand
 from vfopt.sim.faults import fault_preset
+from vfopt.vision import MarkerObservation
 
 TASK3 = load_problems("problems/table2_task3.toml")
 
@@ -107,3 +108,24 @@ def test_bad_replan_parameters_are_refused() -> None:
         ReplanParams(max_failures=0)
     with pytest.raises(ConfigError, match="expected a plan"):
         make_controller("replan", TASK3[0])
+
+
+def test_with_the_marker_hidden_a_third_of_the_time_replan_plans_only_from_seen_poses(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """The marker hidden 0.5 s of every 1.5 s: a re-seat decided on a predicted pose waits for the marker,
+    and the segment and tube replans wait with it (they were made, dropped and made again every frame)."""
+    no_render(monkeypatch)
+    problem = TASK3[1]
+    plan = vfopt.plan(problem, epsilon=2.0, beta=0.1)
+    hand = SimHand(problem, fault_preset("hardware"), CameraSettings())
+    seen = truth(hand)
+
+    def half_hidden(obs: Observation) -> MarkerObservation | None:
+        return None if obs.t_s > 0.5 and obs.t_s % 1.5 < 0.5 else seen(obs)
+
+    result = run(make_controller("replan", problem, plan=plan), hand, problem, seed=1, perceive=half_hidden)
+    assert result.status is RunStatus.REACHED, result.message
+    samples = run_to_json(result, problem.name)["samples"]
+    assert sum(1 for s in samples if s["object_predicted"] is not None) > 20
+    replans = [(s["object_predicted"] is not None, e["reason"]) for s in samples for e in s.get("events", [])]
+    assert replans and all(not predicted for predicted, reason in replans if reason in ("segment", "tube"))

@@ -20,6 +20,11 @@ process, so a replan costs milliseconds), whenever what it planned no longer hol
   measurements and the planner use the object as estimated (widths rounded to
   :attr:`ReplanParams.width_step_m`, each one lattice).
 
+A plan starts from where the object is seen: on a pose predicted from the encoders (the
+marker hidden) the plan in force goes on, and a re-seat or a roll the servo holds back
+until the marker is seen again leaves the model and the plan as they were, so the same
+replan is not made, dropped and made again on every hidden frame.
+
 Between replans it follows the current plan's segments exactly as hybrid does
 (:func:`vfopt.control.hybrid.follow_segments`). Every replan is a sample event (its
 reason, the planner's status, its planning time, the model's width); every decided
@@ -43,7 +48,7 @@ from vfopt.control.motion import MotionSettings, Origin
 from vfopt.control.segments import Segment, plan_segments
 from vfopt.control.servo import Fresh, Servo
 from vfopt.control.servo_params import IbvsParams
-from vfopt.control.servo_state import Decision, Measurement, ServoState
+from vfopt.control.servo_state import Decision, Measurement, Phase, ServoState
 from vfopt.errors import ConfigError
 from vfopt.model import FingerState, Mode
 from vfopt.planning.base import Budget, PlanResult
@@ -205,9 +210,14 @@ class Replan:
             return ControlOutput(polled.command, replace(state, servo=polled.state), polled.verdict, polled.message)
         early, state = state.pending, replace(state, pending=())
         state, servo, m, events = self._update(replace(state, servo=polled.state), polled)
+        updated = state
         events = early + events
         decision, state, more = self._decide(state, servo, m)
-        out = servo.act(decision, replace(polled, measurement=m))
+        out = servo.act(decision, replace(polled, state=updated.servo, measurement=m))
+        if out.verdict is None and out.state.phase is not Phase.MOVE:
+            # the servo held instead (a re-seat or a roll decided on a predicted pose waits for the marker):
+            # the decision is dropped, and with it what it changed; the model and its plan stay as updated
+            state = updated
         estimate = state.servo.size
         predicted = None if out.note is None else out.note.object_predicted
         note = StepNote(events + more, predicted, None if estimate is None else estimate.width_m,
@@ -241,7 +251,10 @@ class Replan:
         finish = servo.finish(ss, m)  # near the goal: the last approach, no more plans
         if finish is not None:
             return finish, replace(state, servo=finish.state), events
-        if not self._failed(state) and self._off_plan(state, m):  # (a model replan may have failed already)
+        # a plan starts from where the object is seen: on a predicted pose (the marker hidden) the plan in force
+        # goes on (only a stall plans again from there)
+        seen = not m.predicted
+        if seen and not self._failed(state) and self._off_plan(state, m):  # (a model replan may have failed already)
             state, event = self._plan(state, servo, m, Reason.TUBE)
             events += (event,)
         if self._failed(state):
@@ -251,7 +264,7 @@ class Replan:
         if passed and decision.state.goal_index < len(state.plan.segments):
             # at a roll's doorstep the servo stages the roll itself: a plan from here may roll elsewhere
             passed = not state.plan.segments[decision.state.goal_index].is_roll
-        if decision.verdict is None and passed:
+        if decision.verdict is None and passed and seen:
             # a segment was passed: plan the rest from here, and follow the new plan if it is no worse
             ahead = replace(state, servo=decision.state)
             keep = None if self._off_plan(ahead, m) else state.plan.segments[decision.state.goal_index:]
