@@ -48,7 +48,7 @@ from vfopt.control.motion import MotionSettings, Origin
 from vfopt.control.segments import Segment, plan_segments
 from vfopt.control.servo import Fresh, Servo
 from vfopt.control.servo_params import IbvsParams
-from vfopt.control.servo_state import Decision, Measurement, Phase, ServoState
+from vfopt.control.servo_state import Decision, Measurement, ServoState
 from vfopt.errors import ConfigError
 from vfopt.model import FingerState, Mode
 from vfopt.planning.base import Budget, PlanResult
@@ -214,8 +214,8 @@ class Replan:
         events = early + events
         decision, state, more = self._decide(state, servo, m)
         out = servo.act(decision, replace(polled, state=updated.servo, measurement=m))
-        if out.verdict is None and out.state.phase is not Phase.MOVE:
-            # the servo held instead (a re-seat or a roll decided on a predicted pose waits for the marker):
+        if out.verdict is None and out.state.progress is None:
+            # the servo began no motion (a re-seat or a roll decided on a predicted pose waits for the marker):
             # the decision is dropped, and with it what it changed; the model and its plan stay as updated
             state = updated
         estimate = state.servo.size
