@@ -256,6 +256,9 @@ def warm_solve_parts(runs: dict[tuple[str, str], Run], repeats: int) -> None:
     steps = [(w.action, w.configuration.state) for w in result.waypoints[1:] if w.action is not None]
     t = median_time(lambda: build_waypoints(model, FIG4.start, steps), repeats)
     rows.append([f"build_waypoints, astar/paper plan ({len(steps)} actions)", t * 1e3, t / base.warm_s])
+    build_waypoints(model, FIG4.start, steps, lattice)  # fills the tables, as a planner's first plan does
+    t = median_time(lambda: build_waypoints(model, FIG4.start, steps, lattice), repeats)
+    rows.append(["  the same, read from the lattice's chain tables (what planners do)", t * 1e3, t / base.warm_s])
     print()
     print("  parts of a warm solve (outside the search loop); ratio vs the astar/paper warm solve")
     print(table(["part", "ms", "x astar warm"], rows))

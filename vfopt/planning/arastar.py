@@ -146,7 +146,7 @@ class AnytimeRepairingAStar(LatticeSearch):
                 f"reached the goal's lattice node; {len(published)} plan{'s' if len(published) != 1 else ''} "
                 f"of falling cost or bound, {how}" + ends.snap_note()
             )
-        waypoints, metrics = build_waypoints(problem.model, lattice.state(ends.start), steps)
+        waypoints, metrics = build_waypoints(problem.model, lattice.state(ends.start), steps, lattice)
         cost = search.path_cost(steps)
         improvements = tuple(
             Solution(p.time_s, p.cost, None if math.isnan(p.bound) else p.bound, p.expansions) for p in published
@@ -324,13 +324,17 @@ class _Search:
         return sum(roll if a.is_rotation else slide for a, _ in steps)
 
     def steps_to(self, end: int) -> list[tuple[Action, FingerState]]:
-        steps: list[tuple[Action, FingerState]] = []
+        parent, parent_action = self.parent, self.parent_action
+        actions: list[Action] = []
+        keys: list[int] = []
         node = end
-        while self.parent[node] >= 0:
-            steps.append((ACTIONS[self.parent_action[node]], self.lattice.state(node)))
-            node = self.parent[node]
-        steps.reverse()
-        return steps
+        while parent[node] >= 0:
+            actions.append(ACTIONS[parent_action[node]])
+            keys.append(node)
+            node = parent[node]
+        actions.reverse()
+        keys.reverse()
+        return list(zip(actions, self.lattice.states(keys)))
 
 
 def solver_specs() -> list[SolverSpec]:

@@ -186,7 +186,7 @@ class BestFirstSearch(LatticeSearch):
                 expanded=expanded_states,
             )
         steps = tree.steps_to(lattice, end)
-        waypoints, metrics = build_waypoints(model, lattice.state(start), steps)
+        waypoints, metrics = build_waypoints(model, lattice.state(start), steps, lattice)
         cost = sum(
             lattice.roll_cost_m(self.gamma_rotate_m) if a.is_rotation else lattice.step_m for a, _ in steps
         )
@@ -313,13 +313,17 @@ class _Tree:
 
     def steps_to(self, lattice: Lattice, end: int) -> list[tuple[Action, FingerState]]:
         """The (action, state) steps from the start to node ``end``."""
-        steps: list[tuple[Action, FingerState]] = []
+        parent, parent_action, slots = self.parent, self.parent_action, self.slots
+        actions: list[Action] = []
+        keys: list[int] = []
         node = end
-        while self.parent[node] >= 0:
-            steps.append((ACTIONS[self.parent_action[node]], lattice.state(node // self.slots)))
-            node = self.parent[node]
-        steps.reverse()
-        return steps
+        while parent[node] >= 0:
+            actions.append(ACTIONS[parent_action[node]])
+            keys.append(node // slots)
+            node = parent[node]
+        actions.reverse()
+        keys.reverse()
+        return list(zip(actions, lattice.states(keys)))
 
 
 LOWER_BOUND_EXPANSIONS = 20_000

@@ -18,17 +18,19 @@ grid is treated.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
-from dataclasses import dataclass
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
 from functools import partial
 
 import numpy as np
 
 from vfopt.model import Action, FingerState, KinematicModel, Mode, kinematics
+from vfopt.model.direct import direct_constructor
 from vfopt.model.geometry import HandGeometry
 from vfopt.model.roll import roll_feasible, roll_shift
 
 ACTIONS = tuple(Action)
+_finger_state = direct_constructor(FingerState)
 
 
 @dataclass(frozen=True, slots=True)
@@ -81,6 +83,8 @@ class Lattice:
     roll_steps: dict[bool, tuple[tuple[int, int], ...]]  # ccw -> per k: (di_left, di_right)
     roll_rounding_m: float  # largest |roll shift - lattice shift|
     successors: tuple[list[int], ...]  # per action in ACTIONS: successor key, or -1
+    # Memo of node_chains (a pure function of the fields above), filled on first use.
+    _chains: dict[int, NodeChains] = field(default_factory=dict, compare=False, repr=False)
 
     @classmethod
     def build(cls, model: KinematicModel, step_m: float, anchor: FingerState) -> Lattice:
@@ -151,6 +155,17 @@ class Lattice:
         i_left, i_right, k = self.unpack(key)
         return FingerState(self.d0_left_m + i_left * self.step_m, self.d0_right_m + i_right * self.step_m, k)
 
+    def states(self, keys: Sequence[int]) -> list[FingerState]:
+        """``[self.state(key) for key in keys]``, in a quarter of the time (a plan's every step)."""
+        n_left, n_right, step = self.n_left, self.n_right, self.step_m
+        d0_left, d0_right = self.d0_left_m, self.d0_right_m
+        out = []
+        for key in keys:
+            rest, i_right = divmod(key, n_right)
+            k, i_left = divmod(rest, n_left)
+            out.append(_finger_state(d0_left + i_left * step, d0_right + i_right * step, k))
+        return out
+
     def nearest_key(self, state: FingerState) -> tuple[int, float] | None:
         """The key of the lattice node nearest to ``state`` and its distance (max norm, m)."""
         i_left = round((state.d_left_m - self.d0_left_m) / self.step_m)
@@ -172,6 +187,30 @@ class Lattice:
         return bool(
             self.slide_ok[Mode.SLIDE_LEFT][k, i_left, i_right] or self.slide_ok[Mode.SLIDE_RIGHT][k, i_left, i_right]
         )
+
+    def node_chains(self, mode: Mode, quarter_turns: int) -> NodeChains:
+        """The closed chain of every node of label ``quarter_turns`` in sliding ``mode``, computed
+        on first use (one vectorised call over the grid, about 0.3 ms) and kept with the lattice.
+
+        A plan's waypoints on this lattice read their configurations here
+        (:func:`~vfopt.planning.waypoints.build_waypoints`) instead of solving the chain again
+        per plan. numpy computes each element of a ufunc alike whatever else the array holds,
+        so the values are bit for bit those of :func:`~vfopt.model.kinematics.chain` called
+        on the node alone (``tests/planning/test_waypoints.py`` checks it on random plans).
+        """
+        slot = 4 * (mode is Mode.SLIDE_RIGHT) + quarter_turns % 4
+        chains = self._chains.get(slot)
+        if chains is None:
+            hand = self.model.hand
+            d_left = self.d0_left_m + self.step_m * np.arange(self.n_left)
+            d_right = self.d0_right_m + self.step_m * np.arange(self.n_right)
+            grid_left, grid_right = np.meshgrid(d_left, d_right, indexing="ij")
+            sol = kinematics.chain(hand, self.model.obj, mode, grid_left, grid_right, quarter_turns % 4)
+            ok = kinematics.feasible(hand, sol, grid_left, grid_right)
+            table = np.stack([sol.theta_left, sol.theta_right, sol.x, sol.y, sol.yaw, ok]).reshape(6, -1)
+            chains = NodeChains(d_left.tolist(), d_right.tolist(), self.step_m, table)
+            self._chains[slot] = chains  # a race computes the same table twice, harmlessly
+        return chains
 
     # -- edges -----------------------------------------------------------------------
     def roll_cost_m(self, gamma_rotate_m: float) -> float:
@@ -195,6 +234,30 @@ class Lattice:
                         nxt.append(succ)
             frontier = nxt
         return seen
+
+
+@dataclass(frozen=True, slots=True)
+class NodeChains:
+    """One (mode, label) layer of a lattice's sliding chains (:meth:`Lattice.node_chains`).
+
+    ``table[:, i_left * n_right + i_right]`` is (theta_L, theta_R, x, y, yaw, feasible as
+    1.0 / 0.0) of the node at (d_left[i_left], d_right[i_right]).
+    """
+
+    d_left: list[float]
+    d_right: list[float]
+    step_m: float
+    table: np.ndarray
+
+    def column(self, state: FingerState) -> int | None:
+        """The table column of ``state``, or None unless its d are exactly those of a node."""
+        d_left, d_right = self.d_left, self.d_right
+        i_left = round((state.d_left_m - d_left[0]) / self.step_m)
+        i_right = round((state.d_right_m - d_right[0]) / self.step_m)
+        on_grid = 0 <= i_left < len(d_left) and 0 <= i_right < len(d_right)
+        if on_grid and d_left[i_left] == state.d_left_m and d_right[i_right] == state.d_right_m:
+            return i_left * len(d_right) + i_right
+        return None
 
 
 def _slide_feasible(

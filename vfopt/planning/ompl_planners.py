@@ -346,7 +346,7 @@ class OmplControlPlanner:
         if raw_actions != len(actions):
             message += f" (simplified from {raw_actions} to {len(actions)} actions)"
         steps = [(ACTIONS[a], lattice.state(k)) for a, k in zip(actions, keys[1:])]
-        waypoints, metrics = build_waypoints(model, problem.start, steps)
+        waypoints, metrics = build_waypoints(model, problem.start, steps, lattice)
         cost = sum(lattice.roll_cost_m(self.gamma_rotate_m) if a.is_rotation else lattice.step_m for a, _ in steps)
         expanded = _tree_states(lattice, outcome.tree)
         return PlanResult(

@@ -8,15 +8,30 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from vfopt.model import Action, Configuration, FingerState, KinematicModel, Mode, ObjectPose, kinematics, roll
+from vfopt.model.direct import direct_constructor
 from vfopt.planning.base import PlanMetrics, Waypoint, count_switches
 
+if TYPE_CHECKING:
+    from vfopt.planning.lattice import Lattice
 
-def start_configuration(model: KinematicModel, start: FingerState, first: Action | None) -> Configuration:
-    """The start on the chain the first action begins from (slide-on-right if free)."""
+# A plan's waypoints are its hot loop's output: four values per step (docs in vfopt.model.direct).
+_pose = direct_constructor(ObjectPose)
+_configuration = direct_constructor(Configuration)
+_waypoint = direct_constructor(Waypoint)
+
+
+def start_mode(model: KinematicModel, start: FingerState, first: Action | None) -> Mode:
+    """The chain a plan's start is put on: the one its first action begins from, else
+    slide-on-right, else slide-on-left, whichever is feasible first.
+
+    Raises :class:`~vfopt.errors.InfeasibleStateError` naming the violated limits when
+    the start is feasible in neither.
+    """
     preferred: list[Mode] = []
     if first is not None:
         if first.is_rotation:
@@ -26,77 +41,118 @@ def start_configuration(model: KinematicModel, start: FingerState, first: Action
     preferred += [Mode.SLIDE_RIGHT, Mode.SLIDE_LEFT]
     for mode in preferred:
         if model.is_feasible(start, mode):
-            config = model.configuration(start, mode)
-            return Configuration(start, Mode.NONE, config.theta_left_rad, config.theta_right_rad, config.object)
-    return model.configuration(start, preferred[0])  # raises with the violated limits
+            return mode
+    model.configuration(start, preferred[0])  # raises with the violated limits
+    raise AssertionError("unreachable: an infeasible start raised above")
+
+
+def start_configuration(model: KinematicModel, start: FingerState, first: Action | None) -> Configuration:
+    """The start on the chain the first action begins from (slide-on-right if free), mode NONE."""
+    return _alone(model, start, start_mode(model, start, first))
+
+
+def _alone(model: KinematicModel, start: FingerState, mode: Mode) -> Configuration:
+    sol = model.chain(start, mode)
+    pose = ObjectPose(float(sol.x), float(sol.y), float(sol.yaw))
+    return Configuration(start, Mode.NONE, float(sol.theta_left), float(sol.theta_right), pose)
+
+
+def _chain_values(
+    model: KinematicModel, mode: Mode, states: list[FingerState], k0: int, lattice: Lattice | None
+) -> list[list[float]]:
+    """[theta_L, theta_R, x, y, yaw, feasible] lists of ``states`` in ``mode``, all with label ``k0``."""
+    if lattice is not None and (lattice.model is model or lattice.model == model):
+        chains = lattice.node_chains(mode, k0)
+        columns = [chains.column(s) for s in states]
+        if None not in columns:
+            values: list[list[float]] = chains.table[:, np.asarray(columns, dtype=np.intp)].tolist()
+            return values
+    d_left = np.array([s.d_left_m for s in states])
+    d_right = np.array([s.d_right_m for s in states])
+    sol = kinematics.chain(model.hand, model.obj, mode, d_left, d_right, k0)
+    ok = kinematics.feasible(model.hand, sol, d_left, d_right)
+    return [sol.theta_left.tolist(), sol.theta_right.tolist(), sol.x.tolist(), sol.y.tolist(), sol.yaw.tolist(),
+            ok.tolist()]
 
 
 def build_waypoints(
-    model: KinematicModel, start: FingerState, steps: Sequence[tuple[Action, FingerState]]
+    model: KinematicModel,
+    start: FingerState,
+    steps: Sequence[tuple[Action, FingerState]],
+    lattice: Lattice | None = None,
 ) -> tuple[tuple[Waypoint, ...], PlanMetrics]:
     """Waypoints for ``start`` followed by (action, resulting state) ``steps``.
 
     The sliding configurations are computed in one vectorised call per (mode, parity),
-    each roll's four-bar in one call over its samples; raises
+    the start's in the call of its chain when it has the first state's label there
+    (numpy computes each element alike whatever else the array holds, so the values are
+    those of a call of its own), or, when every state of the call is a node of
+    ``lattice`` (a lattice of ``model``), read from the lattice's table of them
+    (:meth:`~vfopt.planning.lattice.Lattice.node_chains`): the same values, bit for bit.
+    Each roll's four-bar takes one call over its samples. Raises
     :class:`~vfopt.errors.InfeasibleStateError` if a step leaves its chain.
     """
     hand, obj = model.hand, model.obj
-    first = steps[0][0] if steps else None
-    configs: list[Configuration | None] = [start_configuration(model, start, first)]
-    configs += [None] * len(steps)
-    rolls = [action is Action.ROTATE_CCW or action is Action.ROTATE_CW for action, _ in steps]
-    groups: dict[tuple[Mode, int], list[int]] = {}
-    for i, ((action, state), is_roll) in enumerate(zip(steps, rolls), start=1):
+    n = len(steps)
+    actions = [a for a, _ in steps]
+    states = [s for _, s in steps]
+    rolls = [a is Action.ROTATE_CCW or a is Action.ROTATE_CW for a in actions]
+    first_mode = start_mode(model, start, actions[0] if actions else None)
+    configs: list[Configuration | None] = [None] * (n + 1)
+    px, py = [0.0] * (n + 1), [0.0] * (n + 1)  # the object's centre at each waypoint
+    groups: dict[int, list[int]] = {}  # 2 * (slide-on-right) + parity -> step numbers, in order of first use
+    for i, (action, state, is_roll) in enumerate(zip(actions, states, rolls), start=1):
         if not is_roll:
-            groups.setdefault((action.mode, state.quarter_turns % 2), []).append(i)
-    for (mode, _), indices in groups.items():
-        states = [steps[i - 1][1] for i in indices]
-        d_left = np.array([s.d_left_m for s in states])
-        d_right = np.array([s.d_right_m for s in states])
-        k0 = states[0].quarter_turns
-        sol = kinematics.chain(hand, obj, mode, d_left, d_right, k0)
-        ok = kinematics.feasible(hand, sol, d_left, d_right).tolist()
-        xs, ys, yaws = sol.x.tolist(), sol.y.tolist(), sol.yaw.tolist()
-        lefts, rights = sol.theta_left.tolist(), sol.theta_right.tolist()
-        for j, (i, state) in enumerate(zip(indices, states)):
+            groups.setdefault(2 * (action.mode is Mode.SLIDE_RIGHT) + state.quarter_turns % 2, []).append(i)
+    start_group = 2 * (first_mode is Mode.SLIDE_RIGHT) + start.quarter_turns % 2
+    for group, indices in groups.items():
+        mode = Mode.SLIDE_RIGHT if group >= 2 else Mode.SLIDE_LEFT
+        members = [states[i - 1] for i in indices]
+        k0 = members[0].quarter_turns
+        with_start = group == start_group and start.quarter_turns == k0
+        if with_start:
+            members.append(start)
+        lefts, rights, xs, ys, yaws, ok = _chain_values(model, mode, members, k0, lattice)
+        for j, (i, state) in enumerate(zip(indices, members)):
             if not ok[j]:
                 model.configuration(state, mode)  # raises, naming the violated limits
             # yaw of a k and a k + 2 state differ by pi; the chain used the first state's k
             turn = (state.quarter_turns - k0) * math.pi / 2
-            configs[i] = Configuration(state, mode, lefts[j], rights[j], ObjectPose(xs[j], ys[j], yaws[j] + turn))
-    phi = np.linspace(0.0, math.pi / 2.0, roll.ROLL_SAMPLES)  # as KinematicModel.roll_path samples it
+            x, y = px[i], py[i] = xs[j], ys[j]
+            configs[i] = _configuration(state, mode, lefts[j], rights[j], _pose(x, y, yaws[j] + turn))
+        if with_start:
+            px[0], py[0] = xs[-1], ys[-1]
+            configs[0] = _configuration(start, Mode.NONE, lefts[-1], rights[-1], _pose(xs[-1], ys[-1], yaws[-1]))
+    if configs[0] is None:
+        alone = configs[0] = _alone(model, start, first_mode)
+        px[0], py[0] = alone.object.x_m, alone.object.y_m
+    phi = np.linspace(0.0, math.pi / 2.0, roll.ROLL_SAMPLES)  # as roll_path samples it
     length = 0.0
-    previous = configs[0]
-    for i, ((action, state), is_roll) in enumerate(zip(steps, rolls), start=1):
-        assert previous is not None
-        here = previous.object
-        if is_roll:
-            before = previous.state
-            sol = roll.roll_chain(
-                hand, obj, action is Action.ROTATE_CCW, before.d_left_m, before.d_right_m, before.quarter_turns, phi
-            )
-            xs, ys = sol.x.tolist(), sol.y.tolist()
-            configs[i] = Configuration(
-                state, Mode.ROTATE, float(sol.theta_left[-1]), float(sol.theta_right[-1]),
-                ObjectPose(xs[-1], ys[-1], float(sol.yaw[-1])),
-            )
-            # the object's path along the four-bar, summed as the roll path's poses were
-            hops = [math.hypot(here.x_m - xs[0], here.y_m - ys[0])]
-            hops += [math.hypot(xs[n] - xs[n + 1], ys[n] - ys[n + 1]) for n in range(len(xs) - 1)]
-            length += sum(hops)
-        else:
-            there = configs[i]
-            assert there is not None
-            length += math.hypot(here.x_m - there.object.x_m, here.y_m - there.object.y_m)
-        previous = configs[i]
-    actions = tuple(a for a, _ in steps)
+    for i in range(1, n + 1):
+        if not rolls[i - 1]:
+            length += math.hypot(px[i - 1] - px[i], py[i - 1] - py[i])
+            continue
+        before = states[i - 2] if i > 1 else start
+        sol = roll.roll_chain(
+            hand, obj, actions[i - 1] is Action.ROTATE_CCW, before.d_left_m, before.d_right_m, before.quarter_turns,
+            phi,
+        )
+        xs, ys = sol.x.tolist(), sol.y.tolist()
+        configs[i] = _configuration(
+            states[i - 1], Mode.ROTATE, float(sol.theta_left[-1]), float(sol.theta_right[-1]),
+            _pose(xs[-1], ys[-1], float(sol.yaw[-1])),
+        )
+        # the object's path along the four-bar, summed as the roll path's poses were
+        hops = [math.hypot(px[i - 1] - xs[0], py[i - 1] - ys[0])]
+        hops += [math.hypot(xs[m] - xs[m + 1], ys[m] - ys[m + 1]) for m in range(len(xs) - 1)]
+        length += sum(hops)
+        px[i], py[i] = xs[-1], ys[-1]
     metrics = PlanMetrics(
         path_length_m=length,
-        switches=count_switches(actions),
-        actions=len(actions),
+        switches=count_switches(tuple(actions)),
+        actions=n,
         rotations=sum(rolls),
     )
-    done = [c for c in configs if c is not None]
-    assert len(done) == len(configs)
-    waypoints = (Waypoint(None, done[0]), *(Waypoint(a, c) for a, c in zip(actions, done[1:])))
-    return waypoints, metrics
+    waypoints = [_waypoint(None, configs[0])]
+    waypoints += [_waypoint(a, c) for a, c in zip(actions, configs[1:])]
+    return tuple(waypoints), metrics
