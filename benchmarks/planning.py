@@ -666,9 +666,19 @@ def bench_cli(runs: int = 7) -> None:
         return elapsed, proc.returncode, last[-1] if last else ""
 
     plan = [command, "plan", str(problem.relative_to(REPO))]
-    with tempfile.TemporaryDirectory() as directory:
-        env = {k: v for k, v in os.environ.items() if k not in ("OPENBLAS_NUM_THREADS", "VFOPT_DISK_CACHE")}
+    with (
+        tempfile.TemporaryDirectory() as directory,
+        tempfile.TemporaryDirectory() as bytecode,
+        tempfile.TemporaryDirectory() as no_bytecode,
+    ):
+        drop = ("OPENBLAS_NUM_THREADS", "VFOPT_DISK_CACHE", "PYTHONDONTWRITEBYTECODE", "PYTHONPYCACHEPREFIX")
+        env = {k: v for k, v in os.environ.items() if k not in drop}
         env["VFOPT_CACHE_DIR"] = directory
+        # Bytecode cached (in a directory of this run's), as an installed package has it; the
+        # environment may forbid writing it (PYTHONDONTWRITEBYTECODE), which recompiles every
+        # vfopt module at every start: that case is its own row.
+        env["PYTHONPYCACHEPREFIX"] = bytecode
+        compiled = {**env, "PYTHONDONTWRITEBYTECODE": "1", "PYTHONPYCACHEPREFIX": no_bytecode}
         landed = {**env, "OPENBLAS_NUM_THREADS": cpus, "VFOPT_DISK_CACHE": "0"}
         cases = [
             ("python -c pass (interpreter start)", [sys.executable, "-c", "pass"], env),
@@ -678,9 +688,11 @@ def bench_cli(runs: int = 7) -> None:
              {**env, "OPENBLAS_NUM_THREADS": "1"}),
             (f"vfopt plan, OPENBLAS_NUM_THREADS={cpus}, lattice built (as landed)", plan, landed),
             ("vfopt plan, lattice built (VFOPT_DISK_CACHE=0)", plan, {**env, "VFOPT_DISK_CACHE": "0"}),
+            ("vfopt plan, lattice from the disk cache, no bytecode cache", plan, compiled),
             ("vfopt plan, lattice from the disk cache (now)", plan, env),
         ]
-        run(plan, env)  # writes the disk cache
+        run(plan, env)  # writes the disk cache and the bytecode
+        run([sys.executable, "-c", "import numpy"], env)
         results: dict[str, list[tuple[float, int, str]]] = {label: [] for label, _, _ in cases}
         for _ in range(runs):  # interleaved, so that a burst of load on the machine hits every row alike
             for label, args, case_env in cases:
@@ -746,9 +758,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--random", type=int, default=20, help="random start/goal pairs (default 20; 0 skips)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the random pairs and states (default 0)")
     parser.add_argument("--states", type=int, default=500, help="states for the root-finder comparison")
+    parser.add_argument(
+        "--sections", default="1,2,3,4,5,6", help="which sections to run, comma-separated (default all: 1,2,3,4,5,6)"
+    )
     args = parser.parse_args(argv)
     if args.repeats < 1:
         parser.error("--repeats must be >= 1")
+    try:
+        sections = {int(part) for part in args.sections.split(",") if part.strip()}
+    except ValueError:
+        parser.error(f"--sections: expected numbers 1-6 separated by commas, found {args.sections!r}")
+    if not sections or not sections <= set(range(1, 7)):
+        parser.error(f"--sections: expected numbers 1-6 separated by commas, found {args.sections!r}")
 
     started = time.perf_counter()
     print(
@@ -760,13 +781,17 @@ def main(argv: Sequence[str] | None = None) -> int:
             f"load average at start (1 min): {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs "
             "(other processes on the machine add noise to every time below)"
         )
-    bench_fig4(args.repeats)
-    if args.random > 0:
-        bench_random(args.random, args.seed, args.repeats)
-    bench_lattice(args.repeats)
-    bench_root_finder(args.states, args.seed)
-    bench_cli()
-    bench_plan_api(args.repeats)
+    runs: list[tuple[int, Callable[[], None]]] = [
+        (1, lambda: bench_fig4(args.repeats)),
+        (2, lambda: bench_random(args.random, args.seed, args.repeats) if args.random > 0 else None),
+        (3, lambda: bench_lattice(args.repeats)),
+        (4, lambda: bench_root_finder(args.states, args.seed)),
+        (5, bench_cli),
+        (6, lambda: bench_plan_api(args.repeats)),
+    ]
+    for number, bench in runs:
+        if number in sections:
+            bench()
     print()
     print(f"total benchmark time {time.perf_counter() - started:.1f} s")
     return 0

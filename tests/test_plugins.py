@@ -128,7 +128,10 @@ def test_a_broken_plugin_leaves_plan_working(tmp_path: Path) -> None:
     done = vfopt_command(tmp_path, "plan", FIG4, "--solver", "astar", "--json")
     assert done.returncode == 0, done.stderr
     assert json.loads(done.stdout)["status"] == "exact"
-    assert done.stderr.count("RuntimeError: boom") == 1
+    assert done.stderr == ""  # a built-in solver loads no plugin (vfopt.plugins.Catalog)
+    done = vfopt_command(tmp_path, "plan", FIG4, "--solver", "no-such-solver")
+    assert done.returncode == 2
+    assert done.stderr.count("RuntimeError: boom") == 1 and "unknown solver 'no-such-solver'" in done.stderr
 
 
 def test_plugins_are_found_once_and_named_after_their_distribution(on_path: Path) -> None:

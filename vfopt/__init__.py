@@ -33,6 +33,8 @@ if TYPE_CHECKING:
     from vfopt.planning.specs import ParamSpec, SolverSpec
     from vfopt.problem import Problem, load_problem, load_problems
 
+    __version__: str  # read on first use (module __getattr__)
+
 
 def _version() -> str:
     """The installed distribution's version: pyproject.toml is the one place it is written."""
@@ -44,7 +46,6 @@ def _version() -> str:
         return "0+unknown"
 
 
-__version__ = _version()
 
 EXTENSION_API = (
     "BackendInputs",
@@ -156,7 +157,10 @@ _LAZY = {
 
 
 def __getattr__(name: str) -> object:
-    """Import the heavier parts on first use, so ``import vfopt`` stays fast."""
+    """Import the heavier parts on first use, so ``import vfopt`` stays fast; ``__version__`` too
+    (importlib.metadata takes longer to import than a plan takes)."""
+    if name == "__version__":
+        return _version()
     if name in _LAZY:
         import importlib
 

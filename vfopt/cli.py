@@ -26,18 +26,43 @@ from vfopt.errors import ConfigError, VfoptError
 _VERBOSE_HELP = "log more (-vv for debug); before or after the subcommand"
 
 
-def build_parser() -> argparse.ArgumentParser:
-    from vfopt import __version__
+def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
+    """The ``vfopt`` parser; given ``argv`` that names a subcommand, with only that one registered.
 
+    Registering a subcommand imports its module (``hw`` imports the backends, ``run`` the
+    controllers' options), so ``vfopt plan`` registers ``plan`` alone; without a subcommand
+    (``vfopt``, ``vfopt --help``, a misspelt name) every one is, for the list and the
+    suggestion.
+    """
     parser = ArgumentParser(prog="vfopt", description="Plan and execute within-hand manipulation with a VF gripper.")
     parser.add_argument("-v", "--verbose", action="count", default=0, help=_VERBOSE_HELP)
-    parser.add_argument("--version", action="version", version=f"vfopt {__version__}")
+    parser.add_argument("--version", action=_Version, nargs=0, help="show program's version number and exit")
     commands = parser.add_subparsers(dest="command", required=True, parser_class=ArgumentParser)
+    named = _named_command(argv)
     for module in COMMAND_MODULES:
-        importlib.import_module(module).register(commands)
+        if named is None or module.rpartition(".")[2] == named:
+            importlib.import_module(module).register(commands)
     for sub in subparsers(parser):  # -v after the subcommand too: `vfopt plan ... -v`
         sub.add_argument("-v", "--verbose", dest="verbose_after", action="count", default=0, help=_VERBOSE_HELP)
     return parser
+
+
+class _Version(argparse.Action):
+    """``--version``: the installed distribution's version, read only when asked (importlib.metadata
+    costs more to import than most commands take)."""
+
+    def __call__(self, parser: argparse.ArgumentParser, *_: object) -> None:
+        from vfopt import __version__
+
+        print(f"vfopt {__version__}")  # to stdout, as argparse's own version action
+        parser.exit()
+
+
+def _named_command(argv: Sequence[str] | None) -> str | None:
+    """The subcommand ``argv`` names (its first word that is not an option), if it is one of ours."""
+    words = [w for w in (sys.argv[1:] if argv is None else argv) if not w.startswith("-")]
+    names = {module.rpartition(".")[2] for module in COMMAND_MODULES}
+    return words[0] if words and words[0] in names else None
 
 
 def subparsers(parser: argparse.ArgumentParser) -> Iterator[argparse.ArgumentParser]:
@@ -52,7 +77,7 @@ def subparsers(parser: argparse.ArgumentParser) -> Iterator[argparse.ArgumentPar
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command; the exit code (usage errors, --help and --version included: argparse's exit is caught)."""
     try:
-        args = build_parser().parse_args(argv)
+        args = build_parser(sys.argv[1:] if argv is None else argv).parse_args(argv)
     except SystemExit as exc:
         return exc.code if isinstance(exc.code, int) else EXIT_BAD_INPUT
     args.verbose += getattr(args, "verbose_after", 0)

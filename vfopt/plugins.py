@@ -11,8 +11,8 @@ that returns one spec or a list of them (docs/extending.md)::
 
 A :class:`Catalog` holds the package's own specs of one kind and, on first use, the specs
 of its :class:`Group`: each process (a bench worker too) discovers them once, the first
-time it looks a name up. Failure is contained, the way pytest treats its plugins'
-metadata: an entry point that fails to import, raises, or returns something else is
+time it looks up a name that is not built in (or lists the names). Failure is contained,
+the way pytest treats its plugins' metadata: an entry point that fails to import, raises, or returns something else is
 skipped with one warning (logged) naming its distribution and the error; a spec whose
 name is already taken (by a built-in, or by an earlier plugin) is refused with a warning
 saying by whom; the rest keep working.
@@ -115,7 +115,11 @@ class Catalog(Generic[T]):
 
     The plugins are loaded the first time a name is looked up (:meth:`names`,
     :meth:`get`, ...), once per catalog: importing the module that holds a catalog
-    imports no plugin.
+    imports no plugin. Looking up a built-in's name loads none either: no plugin can take
+    that name (it would be refused), and finding the entry points costs more than
+    ``vfopt plan`` takes (importlib.metadata and a scan of every installed distribution).
+    A broken plugin is reported when the plugins are first needed: a name that is not
+    built in, a listing, a registration.
 
     Parameters
     ----------
@@ -163,6 +167,7 @@ class Catalog(Generic[T]):
     def unregister(self, name: str) -> None:
         """Remove ``name`` (:class:`UnknownNameError` if there is none)."""
         with self._lock:
+            self._ensure_loaded()  # first: a plugin refused the name while it was taken stays refused
             self.entry(name)
             del self._entries[name]
 
@@ -190,6 +195,10 @@ class Catalog(Generic[T]):
         return self.entry(name).origin
 
     def entry(self, name: str) -> Entry[T]:
+        with self._lock:
+            found = self._entries.get(name)
+        if found is not None and found.origin == BUILTIN:
+            return found  # a plugin cannot take a built-in's name: no need to load them to answer
         entries = self.entries()
         try:
             return entries[name]

@@ -25,7 +25,6 @@ import importlib.util
 import math
 import os
 import sys
-import tempfile
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -207,6 +206,8 @@ def check_writable(path: Path) -> None:
         raise ConfigError(f"cannot write {str(path)!r}: {str(place)!r} is a file, not a directory")
     if path.exists() and not path.is_dir() and not os.access(path, os.W_OK):
         raise ConfigError(f"cannot write {str(path)!r}: {os.strerror(errno.EACCES)}")
+    import tempfile  # here: it imports random, shutil and more, which `vfopt plan` without --out does not need
+
     try:
         fd, probe = tempfile.mkstemp(dir=place, prefix=".vfopt-write-check-")
     except OSError as exc:

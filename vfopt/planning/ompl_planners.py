@@ -76,7 +76,6 @@ import enum
 import logging
 import math
 import os
-import tempfile
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
@@ -424,6 +423,8 @@ def _ompl_messages_to_logging(ou: Any) -> Iterator[None]:
     messages go to a temporary file (``OutputHandlerFile``) and are re-logged, each at its
     level, when planning ends.
     """
+    import tempfile  # here: every `vfopt plan` imports this module, few run OMPL
+
     fd, name = tempfile.mkstemp(prefix="vfopt-ompl-", suffix=".log")
     os.close(fd)
     handler = ou.OutputHandlerFile(name)
