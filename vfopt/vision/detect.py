@@ -465,6 +465,17 @@ MAX_EDGE_RMS_PX = 0.5
 """Largest RMS distance of a side's edge points from its fitted line for a trusted side."""
 
 
+_NEXT = np.array([1, 2, 3, 0])  # corner j + 1 (np.roll(c, -1, axis=1), by indexing: the same values, faster)
+_PREVIOUS = np.array([3, 0, 1, 2])  # corner j - 1
+_UNIT = np.linspace(-1.0, 1.0, PROFILE_SAMPLES)  # a profile's samples, in half-lengths
+_ALONG = np.linspace(0.15, 0.85, EDGE_SAMPLES)  # the profiles' places along a side
+
+
+def _norm(v: FloatArray) -> FloatArray:
+    """np.linalg.norm(v, axis=-1) of 2-vectors: sqrt(x x + y y), the same arithmetic without its checks."""
+    return np.asarray(np.sqrt(np.add.reduce(v * v, axis=-1)))
+
+
 def refine_corners(grey: np.ndarray, corners: FloatArray, cells: int) -> tuple[FloatArray, np.ndarray]:
     """Markers' corners from straight lines fitted to their outer edges: (k, 4, 2) in, ((k, 4, 2), (k,) ok) out.
 
@@ -491,12 +502,12 @@ def refine_corners(grey: np.ndarray, corners: FloatArray, cells: int) -> tuple[F
     """
     c = np.asarray(corners, dtype=float)
     out, ok = _refine_once(grey, c, cells)
-    again = ok & (np.linalg.norm(out - c, axis=-1).max(axis=1) > SECOND_PASS_PX)
+    again = ok & (_norm(out - c).max(axis=1) > SECOND_PASS_PX)
     if again.any():
         out2, ok2 = _refine_once(grey, out[again], cells)
         out[again], ok[again] = out2, ok2
-    cell = np.linalg.norm(np.roll(c, -1, axis=1) - c, axis=-1).min(axis=1) / cells
-    moved = np.linalg.norm(out - c, axis=-1).max(axis=1)
+    cell = _norm(c[:, _NEXT] - c).min(axis=1) / cells
+    moved = _norm(out - c).max(axis=1)
     ok &= (moved <= MAX_CORNER_MOVE_CELLS * cell) & np.isfinite(out).all(axis=(1, 2))
     return np.where(ok[:, None, None], out, c), ok
 
@@ -505,17 +516,17 @@ def _refine_once(grey: np.ndarray, c: FloatArray, cells: int) -> tuple[FloatArra
     import cv2
 
     k = c.shape[0]
-    nxt = np.roll(c, -1, axis=1)
+    nxt = c[:, _NEXT]
     vec = nxt - c  # (k, 4, 2): side j from corner j to corner j + 1
-    length = np.linalg.norm(vec, axis=-1)
+    length = _norm(vec)
     d = vec / length[..., None]
     n = np.stack([d[..., 1], -d[..., 0]], axis=-1)
     outward = np.sign(np.sum(((c + nxt) / 2.0 - c.mean(axis=1, keepdims=True)) * n, axis=-1))
     n = n * outward[..., None]
-    half = np.clip(0.7 * length.min(axis=1) / cells, 1.5, 6.0)  # (k,) profile half-length, px
-    unit = np.linspace(-1.0, 1.0, PROFILE_SAMPLES)
+    half = np.minimum(np.maximum(0.7 * length.min(axis=1) / cells, 1.5), 6.0)  # (k,) profile half-length, px
+    unit = _UNIT
     offsets = half[:, None] * unit  # (k, S)
-    t = np.linspace(0.15, 0.85, EDGE_SAMPLES)
+    t = _ALONG
     base = c[:, :, None, :] + t[None, None, :, None] * vec[:, :, None, :]  # (k, 4, M, 2)
     pts = base[:, :, :, None, :] + offsets[:, None, None, :, None] * n[:, :, None, None, :]  # (k, 4, M, S, 2)
     rows = k * 4 * EDGE_SAMPLES
@@ -547,7 +558,7 @@ def _refine_once(grey: np.ndarray, c: FloatArray, cells: int) -> tuple[FloatArra
     # Side j: p(s) = c_j + a_j n_j + s (vec_j + b_j n_j); corner j joins sides j - 1 and j.
     point = c + a[..., None] * n
     direction = vec + b[..., None] * n
-    pa, da = np.roll(point, 1, axis=1), np.roll(direction, 1, axis=1)
+    pa, da = point[:, _PREVIOUS], direction[:, _PREVIOUS]
     cross = da[..., 0] * direction[..., 1] - da[..., 1] * direction[..., 0]
     diff = point - pa
     s = (diff[..., 0] * direction[..., 1] - diff[..., 1] * direction[..., 0]) / np.where(cross == 0, np.nan, cross)
