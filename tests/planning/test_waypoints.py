@@ -31,9 +31,12 @@ def test_waypoints_from_the_lattice_tables_equal_a_solve_of_their_own(model: Kin
         assert all(a is not None for a, _ in steps)
         typed = [(a, s) for a, s in steps if a is not None]
         lattice = Lattice.build(model, 0.001, start)
+        first = build_waypoints(model, start, typed, lattice)  # a lattice's first plan: solved, not tabled
         from_tables = build_waypoints(model, start, typed, lattice)
+        assert lattice._chains and all(chains is not None for chains in lattice._chains.values())
         solved = build_waypoints(model, start, typed)
-        assert from_tables == solved == (result.waypoints, result.metrics)  # every angle and pose, to the last bit
+        assert from_tables == first == solved  # every angle and pose, to the last bit
+        assert from_tables == (result.waypoints, result.metrics)
         for wp in from_tables[0][1:]:
             if wp.mode is not Mode.ROTATE:
                 alone = model.configuration(wp.configuration.state, wp.mode)
@@ -51,9 +54,10 @@ def test_a_state_off_the_lattice_is_solved_not_looked_up() -> None:
     assert chains.column(FingerState(0.070 + 1e-15, 0.075, 0)) is None
     off = FingerState(0.0705, 0.075, 0)
     step = FingerState(0.0705, 0.076, 0)
-    assert build_waypoints(model, off, [(Action.RIGHT_SLIDE_UP, step)], lattice) == build_waypoints(
-        model, off, [(Action.RIGHT_SLIDE_UP, step)]
-    )
+    for _ in range(2):  # the second time with the lattice's tables built
+        assert build_waypoints(model, off, [(Action.RIGHT_SLIDE_UP, step)], lattice) == build_waypoints(
+            model, off, [(Action.RIGHT_SLIDE_UP, step)]
+        )
 
 
 @pytest.mark.parametrize(

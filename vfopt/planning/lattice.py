@@ -83,8 +83,9 @@ class Lattice:
     roll_steps: dict[bool, tuple[tuple[int, int], ...]]  # ccw -> per k: (di_left, di_right)
     roll_rounding_m: float  # largest |roll shift - lattice shift|
     successors: tuple[list[int], ...]  # per action in ACTIONS: successor key, or -1
-    # Memo of node_chains (a pure function of the fields above), filled on first use.
-    _chains: dict[int, NodeChains] = field(default_factory=dict, compare=False, repr=False)
+    # Memo of node_chains (a pure function of the fields above), filled on first use; None:
+    # asked once by repeated_chains.
+    _chains: dict[int, NodeChains | None] = field(default_factory=dict, compare=False, repr=False)
 
     @classmethod
     def build(cls, model: KinematicModel, step_m: float, anchor: FingerState) -> Lattice:
@@ -200,7 +201,7 @@ class Lattice:
         """
         slot = 4 * (mode is Mode.SLIDE_RIGHT) + quarter_turns % 4
         chains = self._chains.get(slot)
-        if chains is None:
+        if chains is None:  # never asked, or asked once by repeated_chains
             hand = self.model.hand
             d_left = self.d0_left_m + self.step_m * np.arange(self.n_left)
             d_right = self.d0_right_m + self.step_m * np.arange(self.n_right)
@@ -211,6 +212,18 @@ class Lattice:
             chains = NodeChains(d_left.tolist(), d_right.tolist(), self.step_m, table)
             self._chains[slot] = chains  # a race computes the same table twice, harmlessly
         return chains
+
+    def repeated_chains(self, mode: Mode, quarter_turns: int) -> NodeChains | None:
+        """:meth:`node_chains`, from the second time a plan asks for it; None the first time.
+
+        A process that plans once (``vfopt plan``) solves its few states directly instead of
+        the whole grid; a second plan on the lattice (a repeated call, a replan) builds the table.
+        """
+        slot = 4 * (mode is Mode.SLIDE_RIGHT) + quarter_turns % 4
+        if slot not in self._chains:
+            self._chains[slot] = None
+            return None
+        return self.node_chains(mode, quarter_turns)
 
     # -- edges -----------------------------------------------------------------------
     def roll_cost_m(self, gamma_rotate_m: float) -> float:

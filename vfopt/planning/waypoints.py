@@ -61,8 +61,8 @@ def _chain_values(
     model: KinematicModel, mode: Mode, states: list[FingerState], k0: int, lattice: Lattice | None
 ) -> list[list[float]]:
     """[theta_L, theta_R, x, y, yaw, feasible] lists of ``states`` in ``mode``, all with label ``k0``."""
-    if lattice is not None and (lattice.model is model or lattice.model == model):
-        chains = lattice.node_chains(mode, k0)
+    chains = lattice.repeated_chains(mode, k0) if lattice is not None and lattice.model == model else None
+    if chains is not None:
         columns = [chains.column(s) for s in states]
         if None not in columns:
             values: list[list[float]] = chains.table[:, np.asarray(columns, dtype=np.intp)].tolist()
@@ -87,8 +87,9 @@ def build_waypoints(
     the start's in the call of its chain when it has the first state's label there
     (numpy computes each element alike whatever else the array holds, so the values are
     those of a call of its own), or, when every state of the call is a node of
-    ``lattice`` (a lattice of ``model``), read from the lattice's table of them
-    (:meth:`~vfopt.planning.lattice.Lattice.node_chains`): the same values, bit for bit.
+    ``lattice`` (a lattice of ``model``) and this is not the lattice's first plan, read from
+    the lattice's table of them (:meth:`~vfopt.planning.lattice.Lattice.repeated_chains`):
+    the same values, bit for bit.
     Each roll's four-bar takes one call over its samples. Raises
     :class:`~vfopt.errors.InfeasibleStateError` if a step leaves its chain.
     """
