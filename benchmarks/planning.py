@@ -666,19 +666,16 @@ def bench_cli(runs: int = 7) -> None:
         return elapsed, proc.returncode, last[-1] if last else ""
 
     plan = [command, "plan", str(problem.relative_to(REPO))]
-    with (
-        tempfile.TemporaryDirectory() as directory,
-        tempfile.TemporaryDirectory() as bytecode,
-        tempfile.TemporaryDirectory() as no_bytecode,
-    ):
+    with tempfile.TemporaryDirectory() as directory, tempfile.TemporaryDirectory() as bytecode:
         drop = ("OPENBLAS_NUM_THREADS", "VFOPT_DISK_CACHE", "PYTHONDONTWRITEBYTECODE", "PYTHONPYCACHEPREFIX")
         env = {k: v for k, v in os.environ.items() if k not in drop}
         env["VFOPT_CACHE_DIR"] = directory
         # Bytecode cached (in a directory of this run's), as an installed package has it; the
-        # environment may forbid writing it (PYTHONDONTWRITEBYTECODE), which recompiles every
-        # vfopt module at every start: that case is its own row.
+        # environment may forbid writing it (PYTHONDONTWRITEBYTECODE): then a source tree's
+        # modules (vfopt, never byte-compiled there) are compiled at every start, while the
+        # standard library's and numpy's come from their installed caches. Its own row.
+        compiled = {**env, "PYTHONDONTWRITEBYTECODE": "1"}
         env["PYTHONPYCACHEPREFIX"] = bytecode
-        compiled = {**env, "PYTHONDONTWRITEBYTECODE": "1", "PYTHONPYCACHEPREFIX": no_bytecode}
         landed = {**env, "OPENBLAS_NUM_THREADS": cpus, "VFOPT_DISK_CACHE": "0"}
         cases = [
             ("python -c pass (interpreter start)", [sys.executable, "-c", "pass"], env),
@@ -688,7 +685,7 @@ def bench_cli(runs: int = 7) -> None:
              {**env, "OPENBLAS_NUM_THREADS": "1"}),
             (f"vfopt plan, OPENBLAS_NUM_THREADS={cpus}, lattice built (as landed)", plan, landed),
             ("vfopt plan, lattice built (VFOPT_DISK_CACHE=0)", plan, {**env, "VFOPT_DISK_CACHE": "0"}),
-            ("vfopt plan, lattice from the disk cache, no bytecode cache", plan, compiled),
+            ("vfopt plan, lattice from the disk cache, PYTHONDONTWRITEBYTECODE=1", plan, compiled),
             ("vfopt plan, lattice from the disk cache (now)", plan, env),
         ]
         run(plan, env)  # writes the disk cache and the bytecode
