@@ -67,7 +67,8 @@ if TYPE_CHECKING:
 log = logging.getLogger(__name__)
 
 DEFAULT_SIZE = 8
-"""Lattices :data:`SHARED` keeps in memory (about 3 MB each for the reference workspace at 1 mm)."""
+"""Lattices :data:`SHARED` keeps in memory (about 3 MB each for the reference workspace at 1 mm, and
+0.2 MB per chain table its plans have read: :meth:`~vfopt.planning.lattice.Lattice.repeated_chains`)."""
 
 HEURISTIC_TABLES = 8
 """Heuristic tables (one per lattice, goal and heuristic) a store keeps (about 0.6 MB each)."""
