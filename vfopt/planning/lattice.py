@@ -264,13 +264,22 @@ class NodeChains:
 
     def column(self, state: FingerState) -> int | None:
         """The table column of ``state``, or None unless its d are exactly those of a node."""
-        d_left, d_right = self.d_left, self.d_right
-        i_left = round((state.d_left_m - d_left[0]) / self.step_m)
-        i_right = round((state.d_right_m - d_right[0]) / self.step_m)
-        on_grid = 0 <= i_left < len(d_left) and 0 <= i_right < len(d_right)
-        if on_grid and d_left[i_left] == state.d_left_m and d_right[i_right] == state.d_right_m:
-            return i_left * len(d_right) + i_right
-        return None
+        found = self.columns([state])
+        return None if found is None else found[0]
+
+    def columns(self, states: Sequence[FingerState]) -> list[int] | None:
+        """The table columns of ``states``, or None unless every one's d are exactly those of a node."""
+        d_left, d_right, step = self.d_left, self.d_right, self.step_m
+        left0, right0, n_left, n_right = d_left[0], d_right[0], len(d_left), len(d_right)
+        out = []
+        for state in states:
+            dl, dr = state.d_left_m, state.d_right_m
+            i_left, i_right = round((dl - left0) / step), round((dr - right0) / step)
+            on_grid = 0 <= i_left < n_left and 0 <= i_right < n_right
+            if not (on_grid and d_left[i_left] == dl and d_right[i_right] == dr):
+                return None
+            out.append(i_left * n_right + i_right)
+        return out
 
 
 def _slide_feasible(

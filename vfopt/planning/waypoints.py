@@ -62,11 +62,10 @@ def _chain_values(
 ) -> list[list[float]]:
     """[theta_L, theta_R, x, y, yaw, feasible] lists of ``states`` in ``mode``, all with label ``k0``."""
     chains = lattice.repeated_chains(mode, k0) if lattice is not None and lattice.model == model else None
-    if chains is not None:
-        columns = [chains.column(s) for s in states]
-        if None not in columns:
-            values: list[list[float]] = chains.table[:, np.asarray(columns, dtype=np.intp)].tolist()
-            return values
+    columns = chains.columns(states) if chains is not None else None
+    if chains is not None and columns is not None:
+        values: list[list[float]] = chains.table[:, np.asarray(columns, dtype=np.intp)].tolist()
+        return values
     d_left = np.array([s.d_left_m for s in states])
     d_right = np.array([s.d_right_m for s in states])
     sol = kinematics.chain(model.hand, model.obj, mode, d_left, d_right, k0)
