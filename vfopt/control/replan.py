@@ -9,7 +9,9 @@ process, so a replan costs milliseconds), whenever what it planned no longer hol
 - after each segment (the next one starts from where the object really went), but for one
   before a roll (the servo stages the roll where it fits; a plan from the roll's doorstep,
   where the planner's roll may no longer fit after a millimetre of slip, can roll elsewhere
-  entirely);
+  entirely); while the measured state is still in the tube of the rest of the plan in
+  force, the new plan replaces it only if it needs no more friction switches from the
+  object's chain (:func:`switches_from`): a replan does not add switches unless it has to;
 - when the measured state leaves a tube around the plan's prediction (the segment under
   way, in finger space: :attr:`ReplanParams.tube_m`), or shows another label;
 - when the model changes: the object's size is estimated online from where the camera,
@@ -17,6 +19,11 @@ process, so a replan costs milliseconds), whenever what it planned no longer hol
   the estimate is sure enough (:attr:`ReplanParams.adapt_std_m`) the servo, its
   measurements and the planner use the object as estimated (widths rounded to
   :attr:`ReplanParams.width_step_m`, each one lattice).
+
+A plan starts from where the object is seen: on a pose predicted from the encoders (the
+marker hidden) the plan in force goes on, and a re-seat or a roll the servo holds back
+until the marker is seen again leaves the model and the plan as they were, so the same
+replan is not made, dropped and made again on every hidden frame.
 
 Between replans it follows the current plan's segments exactly as hybrid does
 (:func:`vfopt.control.hybrid.follow_segments`). Every replan is a sample event (its
@@ -43,7 +50,7 @@ from vfopt.control.servo import Fresh, Servo
 from vfopt.control.servo_params import IbvsParams
 from vfopt.control.servo_state import Decision, Measurement, ServoState
 from vfopt.errors import ConfigError
-from vfopt.model import FingerState
+from vfopt.model import FingerState, Mode
 from vfopt.planning.base import Budget, PlanResult
 
 if TYPE_CHECKING:
@@ -203,9 +210,14 @@ class Replan:
             return ControlOutput(polled.command, replace(state, servo=polled.state), polled.verdict, polled.message)
         early, state = state.pending, replace(state, pending=())
         state, servo, m, events = self._update(replace(state, servo=polled.state), polled)
+        updated = state
         events = early + events
         decision, state, more = self._decide(state, servo, m)
-        out = servo.act(decision, replace(polled, measurement=m))
+        out = servo.act(decision, replace(polled, state=updated.servo, measurement=m))
+        if out.verdict is None and out.state.progress is None:
+            # the servo began no motion (a re-seat or a roll decided on a predicted pose waits for the marker):
+            # the decision is dropped, and with it what it changed; the model and its plan stay as updated
+            state = updated
         estimate = state.servo.size
         predicted = None if out.note is None else out.note.object_predicted
         note = StepNote(events + more, predicted, None if estimate is None else estimate.width_m,
@@ -239,7 +251,10 @@ class Replan:
         finish = servo.finish(ss, m)  # near the goal: the last approach, no more plans
         if finish is not None:
             return finish, replace(state, servo=finish.state), events
-        if not self._failed(state) and self._off_plan(state, m):  # (a model replan may have failed already)
+        # a plan starts from where the object is seen: on a predicted pose (the marker hidden) the plan in force
+        # goes on (only a stall plans again from there)
+        seen = not m.predicted
+        if seen and not self._failed(state) and self._off_plan(state, m):  # (a model replan may have failed already)
             state, event = self._plan(state, servo, m, Reason.TUBE)
             events += (event,)
         if self._failed(state):
@@ -249,14 +264,16 @@ class Replan:
         if passed and decision.state.goal_index < len(state.plan.segments):
             # at a roll's doorstep the servo stages the roll itself: a plan from here may roll elsewhere
             passed = not state.plan.segments[decision.state.goal_index].is_roll
-        if decision.verdict is None and passed:
-            # a segment was passed: plan the rest from here, and follow the new plan
+        if decision.verdict is None and passed and seen:
+            # a segment was passed: plan the rest from here, and follow the new plan if it is no worse
+            ahead = replace(state, servo=decision.state)
+            keep = None if self._off_plan(ahead, m) else state.plan.segments[decision.state.goal_index:]
             before = replace(state, servo=replace(decision.state, goal_index=state.servo.goal_index))
-            state, event = self._plan(before, servo, m, Reason.SEGMENT)
+            state, event = self._plan(before, servo, m, Reason.SEGMENT, keep)
             events += (event,)
             if self._failed(state):
                 return self._stalled(state), state, events
-            if state.failures == 0:
+            if dict(event.values)["adopted"]:
                 decision = follow_segments(servo, self.hybrid, state.plan.segments, state.servo, m)
         if decision.verdict in (Verdict.STALLED, Verdict.NOT_REACHED) and state.stuck < self.replan.max_failures:
             # the plan leads nowhere from here (a roll start out of reach, a stall): plan again, a fresh window
@@ -297,8 +314,15 @@ class Replan:
         return _distance_to_segment(m.estimate, start, end) > self.replan.tube_m
 
     def _plan(self, state: ReplanState, servo: Servo, m: Measurement,
-              reason: Reason) -> tuple[ReplanState, ControlEvent]:
-        """Plan from the measured state on the servo's model: the new plan in force, or a failure counted."""
+              reason: Reason, keep: tuple[Segment, ...] | None = None) -> tuple[ReplanState, ControlEvent]:
+        """Plan from the measured state on the servo's model: the new plan in force, or a failure counted.
+
+        ``keep``: the rest of the plan in force, where it still holds (after a segment, the
+        measured state in the tube of the next one). The new plan then replaces it only if it
+        needs no more friction switches from the measured seat (:func:`switches_from`): a
+        replan does not add switches unless the plan in force no longer holds. Either way
+        the replan is a sample event (``adopted`` says whether the new plan is in force).
+        """
         import vfopt
 
         p = self.replan
@@ -317,12 +341,18 @@ class Replan:
                                 **dict(p.solver_params))
             status, message = result.status.value, result.message
         elapsed = time.perf_counter() - started
+        adopted = False
+        kept = None if keep is None else switches_from(m.seat, keep)
+        needs = None
         if result is not None and result.success and len(result.waypoints) > 0:
-            plan = Planned(plan_segments(result, servo.model), width,
-                           result.metrics.path_length_m, result.metrics.switches)
-            state = replace(state, plan=plan, failures=0, last_status=f"{status}: {message}",
-                            replans=state.replans + 1,
-                            servo=replace(state.servo, goal_index=0, goal_iterations=0, roll_attempts=0))
+            segments = plan_segments(result, servo.model)
+            needs = switches_from(m.seat, segments)
+            adopted = kept is None or needs <= kept
+            if adopted:
+                plan = Planned(segments, width, result.metrics.path_length_m, result.metrics.switches)
+                state = replace(state, plan=plan, servo=replace(state.servo, goal_index=0, goal_iterations=0,
+                                                                roll_attempts=0))
+            state = replace(state, failures=0, last_status=f"{status}: {message}", replans=state.replans + 1)
         else:
             state = replace(state, failures=state.failures + 1, last_status=f"{status}: {message}",
                             replans=state.replans + 1)
@@ -334,8 +364,25 @@ class Replan:
             ("segments", len(state.plan.segments)),
             ("path_length_m", result.metrics.path_length_m if result is not None and result.success else None),
             ("switches", result.metrics.switches if result is not None and result.success else None),
+            ("switches_from_seat", needs),  # the new plan's, from the measured seat
+            ("kept_switches", kept),  # the rest of the plan in force's (None: it no longer held)
+            ("adopted", adopted),
         ))
         return state, event
+
+
+def switches_from(seat: Mode, segments: tuple[Segment, ...]) -> int:
+    """The friction switches following ``segments`` takes with the object on ``seat``'s chain now.
+
+    One per change of the chain a segment runs on (a roll runs on its own: it counts as a
+    change, and the slide after it as another), the first segment's against ``seat``.
+    """
+    count, chain = 0, seat
+    for segment in segments:
+        runs_on = Mode.ROTATE if segment.is_roll else segment.mode
+        count += runs_on is not chain
+        chain = runs_on
+    return count
 
 
 def _distance_to_segment(state: FingerState, start: FingerState, end: FingerState) -> float:

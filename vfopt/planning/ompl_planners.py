@@ -76,7 +76,6 @@ import enum
 import logging
 import math
 import os
-import tempfile
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
@@ -346,7 +345,7 @@ class OmplControlPlanner:
         if raw_actions != len(actions):
             message += f" (simplified from {raw_actions} to {len(actions)} actions)"
         steps = [(ACTIONS[a], lattice.state(k)) for a, k in zip(actions, keys[1:])]
-        waypoints, metrics = build_waypoints(model, problem.start, steps)
+        waypoints, metrics = build_waypoints(model, problem.start, steps, lattice)
         cost = sum(lattice.roll_cost_m(self.gamma_rotate_m) if a.is_rotation else lattice.step_m for a, _ in steps)
         expanded = _tree_states(lattice, outcome.tree)
         return PlanResult(
@@ -424,6 +423,8 @@ def _ompl_messages_to_logging(ou: Any) -> Iterator[None]:
     messages go to a temporary file (``OutputHandlerFile``) and are re-logged, each at its
     level, when planning ends.
     """
+    import tempfile  # here: every `vfopt plan` imports this module, few run OMPL
+
     fd, name = tempfile.mkstemp(prefix="vfopt-ompl-", suffix=".log")
     os.close(fd)
     handler = ou.OutputHandlerFile(name)
