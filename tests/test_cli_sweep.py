@@ -251,10 +251,14 @@ SWALLOWED = pytest.mark.xfail(strict=False, reason=(
 LONG_RUNS = [
     ["vfopt", "bench", str(ROOT / "problems" / "random100.toml"), "--solvers", "ompl-rrt", "--runs", "3",
      "--jobs", "2", "--no-plots"],
-    ["vfopt", "run", FIG4, "--refine", "--video", "VIDEO"],  # plans, refines (CasADi) and runs: ~6 s
+    # plans, refines (CasADi) and runs: 8.6 s on an idle 2-core machine (3.6 s with default faults, by now
+    # too close to the 3 s the Ctrl-C waits)
+    ["vfopt", "run", FIG4, "--refine", "--faults", "hardware", "--video", "VIDEO"],
     *[pytest.param([str(path)], marks=SWALLOWED) if path.stem == "compare_refinement" else [str(path)]
       for path in EXPERIMENTS if path.stem != "learn"],
 ]
+LONGER = {"calibrate_faults": ["--grid", "slip_bias=0.1,0.2,0.3"]}
+"""Experiments whose default run now ends within the 6 s before the Ctrl-C (calibrate_faults: 5.3 s idle)."""
 
 
 def _interrupt(argv: list[str], cwd: Path, after_s: float) -> tuple[subprocess.CompletedProcess[str], float]:
@@ -280,6 +284,7 @@ def test_ctrl_c_stops_fast_in_one_line(argv: list[str], tmp_path: Path) -> None:
         argv = [*argv, "--out", str(tmp_path / "b")]
     if argv[0].endswith("compare_planners.py"):
         argv = [*argv, str(tmp_path / "cmp")]
+    argv = [*argv, *LONGER.get(Path(argv[0]).stem, [])]
     argv = [str(tmp_path / "run.gif") if a == "VIDEO" else a for a in argv]
     done, stop_s = _interrupt(argv, ROOT, after_s=3.0 if argv[:2] == ["vfopt", "run"] else 6.0)
     assert "Traceback" not in done.stderr, done.stderr[-2000:]
