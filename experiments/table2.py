@@ -389,6 +389,9 @@ def targets(rows: list[dict[str, Any]]) -> list[str]:
 
     for method, bound in (("replan", 0.95), ("hybrid", 0.90), ("ibvs", 0.90)):
         p, k, n = share(method)
+        if not n:
+            lines.append(f"  {'n/a':>8}  {method} reached: {method} not run (target >= {100 * bound:.0f} %)")
+            continue
         low, high = wilson(k, n)
         check(p >= bound, f"{method} reached {k}/{n} = {100 * p:.0f} % [{100 * low:.0f}, {100 * high:.0f}] "
                           f"(target >= {100 * bound:.0f} %)")

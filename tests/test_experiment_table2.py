@@ -124,3 +124,19 @@ def test_the_table_plot_is_written(table2: ModuleType, tmp_path: Path) -> None:
     pytest.importorskip("matplotlib")
     written = table2._plot_table(_rows(table2, {}), tmp_path / "table2.png")
     assert written is not None and written.stat().st_size > 10_000
+
+
+def test_targets_say_n_a_for_a_controller_not_run(table2: ModuleType) -> None:
+    from types import SimpleNamespace
+
+    def row(method: str, status: str) -> dict[str, Any]:
+        return {"job": SimpleNamespace(task="c", method=method, faults="hardware"), "status": status,
+                "error_cm": 0.01, "switches": 5, "plan_switches": 4, "path_cm": 30.0, "plan_path_cm": 28.0,
+                "time_s": 20.0}
+
+    lines = table2.targets([row("replan", "reached"), row("replan", "limit"), row("feedforward", "stopped"),
+                            row("hybrid", "reached")])
+    by_method = {m: next(line for line in lines if f" {m} reached" in line) for m in ("replan", "hybrid", "ibvs")}
+    assert "MISSED" in by_method["replan"] and "1/2 = 50 %" in by_method["replan"]
+    assert "met" in by_method["hybrid"] and "1/1 = 100 %" in by_method["hybrid"]
+    assert "n/a" in by_method["ibvs"] and "not run" in by_method["ibvs"] and "nan" not in by_method["ibvs"]
