@@ -257,8 +257,9 @@ LONG_RUNS = [
     *[pytest.param([str(path)], marks=SWALLOWED) if path.stem == "compare_refinement" else [str(path)]
       for path in EXPERIMENTS if path.stem != "learn"],
 ]
-LONGER = {"calibrate_faults": ["--grid", "slip_bias=0.1,0.2,0.3"]}
-"""Experiments whose default run now ends within the 6 s before the Ctrl-C (calibrate_faults: 5.3 s idle)."""
+LONGER = {"calibrate_faults": ["--pairs", "120", "--grid", "slip_bias=0.1,0.2,0.3"]}
+"""Experiments whose default run now ends within the 6 s before the Ctrl-C (calibrate_faults: 5.3 s idle;
+with a three-value grid 5.7 s, with 120 pairs too 18.8 s)."""
 
 
 def _interrupt(argv: list[str], cwd: Path, after_s: float) -> tuple[subprocess.CompletedProcess[str], float]:
