@@ -1,9 +1,11 @@
-"""Constructors of frozen slotted dataclasses for hot loops: the same object, a quarter of the time.
+"""Constructors of frozen slotted dataclasses for hot loops: the same object, in about 0.6 of the time.
 
 A frozen dataclass's generated ``__init__`` sets each field through
 ``object.__setattr__`` (the frozen class's own ``__setattr__`` refuses), which makes a
-three-field value such as :class:`~vfopt.model.state.ObjectPose` cost about 2 us to
-create. A plan of 97 waypoints creates four values per waypoint, so construction alone
+three-field value such as :class:`~vfopt.model.state.ObjectPose` cost 0.54 us to
+create, against 0.30 us this way (idle 2-core machine, call overhead subtracted; a loop
+over the setters instead of the unrolled 2-, 3- and 5-field versions is no faster than
+``__init__``). A plan of 97 waypoints creates four values per waypoint, so construction alone
 was a third of building its waypoints. :func:`direct_constructor` returns a function
 that creates the instance with ``object.__new__`` and sets its slots through their
 descriptors: an instance equal to, hashing as and printing as ``cls(*values)``. It
