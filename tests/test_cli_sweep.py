@@ -262,11 +262,16 @@ LONGER = {"calibrate_faults": ["--pairs", "120", "--grid", "slip_bias=0.1,0.2,0.
 with a three-value grid 5.7 s, with 120 pairs too 18.8 s)."""
 
 
-def _interrupt(argv: list[str], cwd: Path, after_s: float) -> tuple[subprocess.CompletedProcess[str], float]:
+def _interrupt(argv: list[str], cwd: Path, after_s: float) -> tuple[subprocess.CompletedProcess[str], float | None]:
+    """Run ``argv``, Ctrl-C its process group after ``after_s``; the result and the time it took to stop
+    (None when it had ended by itself before the signal)."""
     command = [sys.executable, "-m", "vfopt", *argv[1:]] if argv[0] == "vfopt" else [sys.executable, *argv]
     proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=cwd,
                             start_new_session=True)  # its own process group, as a terminal's Ctrl-C reaches
     time.sleep(after_s)
+    if proc.poll() is not None:
+        out, err = proc.communicate()
+        return subprocess.CompletedProcess(command, proc.returncode, out, err), None
     sent = time.monotonic()
     os.killpg(proc.pid, signal.SIGINT)
     try:
@@ -287,7 +292,9 @@ def test_ctrl_c_stops_fast_in_one_line(argv: list[str], tmp_path: Path) -> None:
         argv = [*argv, str(tmp_path / "cmp")]
     argv = [*argv, *LONGER.get(Path(argv[0]).stem, [])]
     argv = [str(tmp_path / "run.gif") if a == "VIDEO" else a for a in argv]
-    done, stop_s = _interrupt(argv, ROOT, after_s=3.0 if argv[:2] == ["vfopt", "run"] else 6.0)
+    after_s = 3.0 if argv[:2] == ["vfopt", "run"] else 6.0
+    done, stop_s = _interrupt(argv, ROOT, after_s=after_s)
+    assert stop_s is not None, f"{argv[0]} ended within {after_s} s, before its Ctrl-C: give it more work (LONGER)"
     assert "Traceback" not in done.stderr, done.stderr[-2000:]
     assert done.returncode == 130, (done.returncode, done.stderr[-1000:])
     assert stop_s < 10.0, f"took {stop_s:.1f} s to stop"
