@@ -12,7 +12,7 @@ from vfopt.errors import ConfigError, UnknownNameError
 from vfopt.model import FingerState, HandGeometry, KinematicModel, Rectangle
 from vfopt.planning.lattice import Lattice
 from vfopt.problem import load_problems, problems_from_dict
-from vfopt.problem_sets import Orientation, random_feasible_pairs
+from vfopt.problem_sets import Orientation, goal_pose_fits, random_feasible_pairs
 
 PROBLEMS = Path(__file__).resolve().parents[1] / "problems"
 STEP_M = 0.001
@@ -55,6 +55,12 @@ def assert_pair_valid(
         assert model.feasible_modes(state), state
         if true_model is not None:
             assert true_model.feasible_modes(state), state
+    if true_model is not None:  # the true object can take the goal's pose, on the same chain
+        aim = model.goal_configuration(goal)
+        there = true_model.state_from_position(aim.object.x_m, aim.object.y_m, goal.quarter_turns, aim.mode)
+        assert true_model.is_feasible(there, aim.mode), (goal, there)
+        reached = true_model.configuration(there, aim.mode).object
+        assert math.hypot(reached.x_m - aim.object.x_m, reached.y_m - aim.object.y_m) < 1e-9
     assert abs(goal.d_left_m - start.d_left_m) + abs(goal.d_right_m - start.d_right_m) >= 0.01 - 1e-9
     same = start.quarter_turns == goal.quarter_turns
     assert same is (orientation is Orientation.SAME)
@@ -107,6 +113,20 @@ def test_the_true_model_constraint_matters() -> None:
     constrained = draw(0, "same", model=believed, count=40, true_model=REFERENCE)
     for state in (s for pair in constrained for s in pair):
         assert REFERENCE.feasible_modes(state) and believed.feasible_modes(state)
+
+
+def test_goal_poses_the_true_cube_cannot_take_are_left_out() -> None:
+    """Set D's pair 20 (session 4): the 2.0 cm cube's pose at d_L = 13 cm, the end of travel,
+    needs d_L = 13.2 cm on the true 2.5 cm cube, so no controller could reach it; such goals
+    were about one in ten of task 3's, and the generator now leaves them out."""
+    unreachable = FingerState(0.13, 0.102, 1)
+    assert BELIEVED_2CM.feasible_modes(unreachable) and REFERENCE.feasible_modes(unreachable)
+    assert not goal_pose_fits(BELIEVED_2CM, REFERENCE, unreachable)
+    assert goal_pose_fits(BELIEVED_2CM, REFERENCE, FingerState(0.10, 0.10, 1))
+    pairs = draw(3, "different", model=BELIEVED_2CM, true_model=REFERENCE, count=60)
+    assert all(goal_pose_fits(BELIEVED_2CM, REFERENCE, goal) for _, goal in pairs)
+    believed_only = draw(3, "different", model=BELIEVED_2CM, count=60)
+    assert not all(goal_pose_fits(BELIEVED_2CM, REFERENCE, goal) for _, goal in believed_only)
 
 
 def test_table2_task3_file_is_feasible_for_both_models() -> None:

@@ -8,7 +8,9 @@ from a :class:`numpy.random.Generator`; problem-set files (``[set]`` in
 
 - start and goal are nodes of the lattice with step ``step_m`` anchored at the lower end
   of finger travel, d = travel_min + i * step (lattice indices are drawn, not floats);
-- each is feasible in a sliding mode of ``model`` and, when given, of ``true_model``;
+- each is feasible in a sliding mode of ``model`` and, when given, of ``true_model``; and
+  the true object fits at the goal's pose (:func:`goal_pose_fits`: with a model error the
+  same pose needs other contact distances, which may lie beyond travel);
 - the goal is reachable from the start on :meth:`Lattice.build` ``(model, step_m, start)``
   (:meth:`Lattice.reachable`);
 - they differ by at least ``min_separation_m`` in |dd_L| + |dd_R|;
@@ -23,7 +25,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from vfopt.errors import ConfigError, UnknownNameError
+from vfopt.errors import ConfigError, InfeasibleStateError, UnknownNameError
 from vfopt.model import SLIDING_MODES, FingerState, KinematicModel, kinematics
 from vfopt.names import suggestion
 from vfopt.planning.lattice import Grid, Lattice
@@ -97,7 +99,8 @@ def random_feasible_pairs(
         the start's.
     true_model
         The hand and object as they are (Table II task 3: the model believes a 2.0 cm
-        cube, the true one is 2.5 cm); start and goal must also be feasible in it.
+        cube, the true one is 2.5 cm); start and goal must also be feasible in it, and the
+        goal's pose must be one the true object can take (:func:`goal_pose_fits`).
     step_m
         Lattice step gamma_slide (m).
     min_separation_m
@@ -182,6 +185,8 @@ def random_feasible_pairs(
             m.feasible_modes(s) for m in (model, true_model) if m is not None for s in (start, goal)
         ):
             continue
+        if true_model is not None and not goal_pose_fits(model, true_model, goal):
+            continue
         seen.add((start_key, goal_key))
         pairs.append((start, goal))
     if len(pairs) < count:
@@ -190,6 +195,23 @@ def random_feasible_pairs(
             f"found only {len(pairs)} in {attempts} draws"
         )
     return pairs
+
+
+def goal_pose_fits(model: KinematicModel, true_model: KinematicModel, goal: FingerState) -> bool:
+    """Whether the true object can be put at the pose ``goal`` stands for in ``model``.
+
+    The controllers aim at the goal's pose (:meth:`KinematicModel.goal_configuration` of the
+    believed model), not its finger state: on a larger true object that pose needs other
+    contact distances, which can lie beyond a finger's travel or a joint limit. Such a goal
+    cannot be reached by any controller, so a pair set with a model error leaves it out.
+    The pose must have a feasible finger state of ``true_model`` on the same chain.
+    """
+    aim = model.goal_configuration(goal)
+    try:
+        state = true_model.state_from_position(aim.object.x_m, aim.object.y_m, goal.quarter_turns, aim.mode)
+    except InfeasibleStateError:
+        return False
+    return true_model.is_feasible(state, aim.mode)
 
 
 def _grid_feasible(model: KinematicModel, lattice: Lattice) -> np.ndarray:

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Generic, Protocol, TypeVar, runtime_checkable
 
 from vfopt.backends import Command, Observation
-from vfopt.model import SLIDING_MODES, Configuration, Mode
+from vfopt.model import Configuration
 from vfopt.model.state import ObjectPose
 
 if TYPE_CHECKING:
@@ -100,18 +100,9 @@ class ControlOutput(Generic[S]):
 
 
 def goal_configuration(problem: Problem) -> Configuration:
-    """The goal as a configuration of the believed model: what every controller aims at.
-
-    A finger state has one object pose per sliding chain (they differ by a few mm);
-    the goal is the slide-on-right chain's, as for a Cartesian goal in a problem file
-    (``mode = "slide_right"``, the default), or the slide-on-left chain's where only that
-    one is feasible. Raises :class:`InfeasibleStateError` when neither is.
-    """
-    model, goal = problem.model, problem.goal
-    for mode in SLIDING_MODES:
-        if model.is_feasible(goal, mode):
-            return model.configuration(goal, mode)
-    return model.configuration(goal, Mode.SLIDE_RIGHT)  # raises, naming the violated limits
+    """The goal as a configuration of the believed model: what every controller aims at
+    (:meth:`~vfopt.model.KinematicModel.goal_configuration`)."""
+    return problem.model.goal_configuration(problem.goal)
 
 
 @runtime_checkable

@@ -93,6 +93,19 @@ class KinematicModel:
             raise InfeasibleStateError(f"state {_describe(state)} is infeasible: " + "; ".join(problems))
         return _configuration(self.chain(state, mode), state, mode)
 
+    def goal_configuration(self, state: FingerState) -> Configuration:
+        """The configuration a goal finger state stands for: what every controller aims at.
+
+        A finger state has one object pose per sliding chain (they differ by a few mm);
+        a goal's is the slide-on-right chain's, as for a Cartesian goal in a problem file
+        (``mode = "slide_right"``, the default), or the slide-on-left chain's where only
+        that one is feasible. Raises :class:`InfeasibleStateError` when neither is.
+        """
+        for mode in SLIDING_MODES:
+            if self.is_feasible(state, mode):
+                return self.configuration(state, mode)
+        return self.configuration(state, Mode.SLIDE_RIGHT)  # raises, naming the violated limits
+
     def feasible_modes(self, state: FingerState) -> tuple[Mode, ...]:
         return tuple(m for m in SLIDING_MODES if self.is_feasible(state, m))
 
