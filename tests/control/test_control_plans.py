@@ -124,13 +124,11 @@ def test_hybrid_hands_a_roll_it_cannot_stage_to_the_servos_orientation_step(case
     "no slide moves the object toward the roll N start"); the servo's own orientation step fixes the label."""
     from dataclasses import replace
 
-    from vfopt.problem import problems_from_dict
-    from vfopt.sim.faults import fault_preset
-    from vfopt.tomlio import read_toml
+    from task3_pairs import set_a_pair
 
-    data = read_toml("problems/table2_task3.toml", "a problem file (TOML)")
-    data["set"] = {**data["set"], "count": 30, "seed": 9280}
-    problem = problems_from_dict(data, "problems/table2_task3.toml")[case]
+    from vfopt.sim.faults import fault_preset
+
+    problem = set_a_pair(case)
     plan = vfopt.plan(problem, epsilon=2.0, beta=0.1)
     assert any(s.is_roll for s in plan_segments(plan, problem.model))
     hand = SimHand(problem, replace(fault_preset("hardware"), occlusion_rate_hz=0.0), CameraSettings())

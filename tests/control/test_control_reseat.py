@@ -8,6 +8,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 from standin_perception import no_render, truth
+from task3_pairs import set_a_pair
 
 from vfopt.backends import Command, Finger, Friction, Observation
 from vfopt.control.base import ControlOutput, Feedback
@@ -31,21 +32,12 @@ from vfopt.control.slides import (
 )
 from vfopt.execution import RunStatus, run
 from vfopt.model import FingerState, KinematicModel, Mode
-from vfopt.problem import Problem, problems_from_dict
 from vfopt.sim import CameraSettings, Faults, SimHand
-from vfopt.tomlio import read_toml
 
 MODEL = KinematicModel()
 NEAR_END = FingerState(0.1256, 0.0954, 1)
 """Near the end of the left finger's travel, where the slide-on-right chain turns the left finger by
 over a degree per millimetre of either contact (Table II task 3, set A pair 12, under hardware faults)."""
-
-
-def _task3_pair(case: int) -> Problem:
-    """Pair ``case`` of 30 drawn from Table II task 3 with set A's pair seed (9278 + task 3 - 1)."""
-    data = read_toml("problems/table2_task3.toml", "a problem file (TOML)")
-    data["set"] = {**data["set"], "count": 30, "seed": 9280}
-    return problems_from_dict(data, "problems/table2_task3.toml")[case]
 
 
 def test_the_landing_gradients_are_the_chains_finite_differences() -> None:
@@ -133,7 +125,7 @@ def test_the_probe_says_the_pad_by_whether_the_opened_finger_moved(driver: Finge
 def test_where_only_one_seat_guess_is_harmless_the_servo_takes_it() -> None:
     """Set A pair 6 starts flush on the right pad and the angles do not tell; re-seating onto the left pad
     would take a finger into its limit, re-seating onto the right one would not."""
-    problem = _task3_pair(5)
+    problem = set_a_pair(5)
     core = Ibvs.for_problem(problem).core
     with SimHand(problem, Faults(), CameraSettings(drop_rate=0.0)) as hand:
         hand.reset(0)
@@ -149,7 +141,7 @@ def test_where_neither_guess_is_harmless_a_probe_finds_the_pad_before_any_fricti
     """Set A pair 3 starts flush on the right pad, where re-seating either way risks a joint limit: the
     usual guess (the left pad) ended the run at the first friction command."""
     no_render(monkeypatch)
-    problem = _task3_pair(2)
+    problem = set_a_pair(2)
     first: list[Motion] = []
     seats: list[Mode] = []
     original = Ibvs.step

@@ -1,0 +1,27 @@
+"""Table II task 3 pairs the control tests are about, pinned as states.
+
+They were drawn (30 pairs, set A's pair seed 9278 + task 3 - 1 = 9280) before the generator
+learnt to leave out goal poses the true cube cannot take (vfopt.problem_sets.goal_pose_fits),
+which redrew the set from the first such goal on; a change to the generator must not move them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+from vfopt.model import FingerState
+from vfopt.problem import Problem, load_problems
+
+SET_A = {  # case (0-based) -> (start, goal)
+    2: (FingerState(0.116, 0.077, 1), FingerState(0.076, 0.098, 0)),
+    5: (FingerState(0.13, 0.094, 0), FingerState(0.093, 0.104, 3)),
+    10: (FingerState(0.076, 0.102, 2), FingerState(0.091, 0.069, 1)),
+    12: (FingerState(0.081, 0.093, 1), FingerState(0.104, 0.122, 3)),
+}
+
+
+def set_a_pair(case: int) -> Problem:
+    """Set A's task 3 pair ``case`` (0-based), as drawn then."""
+    start, goal = SET_A[case]
+    return replace(load_problems("problems/table2_task3.toml")[0], start=start, goal=goal,
+                   name=f"table2_task3-setA-{case + 1}")
