@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from standin_perception import no_render, truth
@@ -10,11 +12,12 @@ import vfopt
 from vfopt.backends import Command, Drive, Finger
 from vfopt.control.hybrid import Hybrid
 from vfopt.control.motion import Motion, MotionSettings, advance, begin
-from vfopt.control.slides import chains_at, creep_clear, slide_ends
+from vfopt.control.servo_state import Measurement, Phase, ServoState, learn_slip
+from vfopt.control.slides import chains_at, clamp_to_travel, creep_clear, slide_ends
 from vfopt.control.slip import PRIOR_KAPPA, SlipEstimate
 from vfopt.execution import RunStatus, run
 from vfopt.model import FingerState, KinematicModel, Mode
-from vfopt.model.state import Friction
+from vfopt.model.state import Friction, ObjectPose
 from vfopt.problem import load_problem, load_problems
 from vfopt.sim import CameraSettings, Faults, SimHand
 
@@ -124,3 +127,43 @@ def test_hybrid_slides_under_hardware_like_slip_do_not_run_off_the_fingers(monke
         result = run(Hybrid.from_plan(plan, problem), hand, problem, seed=seed, perceive=truth(hand))
         assert result.status is not RunStatus.LIMIT, result.message
         assert result.status is RunStatus.REACHED, result.message
+
+
+BEYOND = FingerState(0.1325, 0.12, 0)
+"""A sticking contact (d_L, slide on right) measured 2.5 mm past the end of the left pad's travel (13 cm):
+dragged there by slip, as set E1's pair 10 was (session 5), 2.5 mm from where the plant drops the object."""
+
+
+def test_a_measurement_clamps_contacts_into_the_travel_but_keeps_where_they_are() -> None:
+    clamped, unclamped = clamp_to_travel(MODEL.hand, BEYOND)
+    assert clamped == FingerState(0.13, 0.12, 0) and unclamped == BEYOND
+    assert clamp_to_travel(MODEL.hand, clamped) == (clamped, None)
+    m = Measurement(0.0, ObjectPose(0.0, 0.0, 0.0), np.zeros(8), 0, Mode.SLIDE_RIGHT, clamped, 0.0, 0.0,
+                    unclamped=unclamped)
+    assert m.contacts == BEYOND
+    assert replace(m, unclamped=None).contacts == clamped
+
+
+def test_the_slip_budget_does_not_drag_a_contact_beyond_the_travel_further_out() -> None:
+    """With kappa -0.3 (the hardware faults' median), sliding d_R down drags d_L up, further out; up
+    brings it back. From the clamped estimate the outward slide looked safe, and the servo made it,
+    step after step, until the object fell off the pad."""
+    down, up = np.array([0.116]), np.array([0.124])
+    seat = chains_at(MODEL, FingerState(0.13, 0.12, 0), Mode.SLIDE_RIGHT)[Mode.SLIDE_RIGHT]
+    clamped = FingerState(0.13, 0.12, 0)
+    assert creep_clear(MODEL, clamped, Mode.SLIDE_RIGHT, down, -0.3, 0.1, None, seat).tolist() == [True]
+    assert creep_clear(MODEL, BEYOND, Mode.SLIDE_RIGHT, down, -0.3, 0.1, None, seat).tolist() == [False]
+    assert creep_clear(MODEL, BEYOND, Mode.SLIDE_RIGHT, up, -0.3, 0.1, None, seat).tolist() == [True]
+
+
+def test_slip_is_learnt_from_the_contacts_as_measured_not_as_clamped() -> None:
+    before = FingerState(0.129, 0.127, 0)
+    clamped, unclamped = clamp_to_travel(MODEL.hand, BEYOND)
+    m = Measurement(0.0, ObjectPose(0.0, 0.0, 0.0), np.zeros(8), 0, Mode.SLIDE_RIGHT, clamped, 0.0, 0.0,
+                    unclamped=unclamped)
+    state = ServoState(Phase.MEASURE, (Friction.HIGH, Friction.LOW), Mode.SLIDE_RIGHT, 0.0,
+                       slide_from=(before, Mode.SLIDE_RIGHT))
+    learnt = learn_slip(state, m).slip
+    assert learnt.samples == 1
+    assert learnt.kappa == pytest.approx(SlipEstimate().learn(before, BEYOND, Mode.SLIDE_RIGHT).kappa)
+    assert learnt.kappa < SlipEstimate().learn(before, clamped, Mode.SLIDE_RIGHT).kappa - 0.1

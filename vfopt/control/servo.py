@@ -45,7 +45,7 @@ from vfopt.control.servo_state import (
     learn_slip,
     track_progress,
 )
-from vfopt.control.slides import JOINT_EDGE_RAD, RESEAT_LANDING_SIGMAS, SlideChoice, chains_at
+from vfopt.control.slides import JOINT_EDGE_RAD, RESEAT_LANDING_SIGMAS, SlideChoice, chains_at, clamp_to_travel
 from vfopt.errors import InfeasibleStateError
 from vfopt.model import SLIDING_MODES, FingerState, HandGeometry, KinematicModel, Mode
 from vfopt.model.state import ObjectPose
@@ -221,14 +221,11 @@ class Servo:
             return None
         sol = model.chain(estimate, state.seat)  # (a state a little beyond the travel still has a pose)
         pose = ObjectPose(float(sol.x), float(sol.y), float(sol.yaw))
-        hand = model.hand
-        estimate = FingerState(min(max(estimate.d_left_m, hand.travel_min_m), hand.travel_max_m),
-                               min(max(estimate.d_right_m, hand.travel_min_m), hand.travel_max_m),
-                               estimate.quarter_turns)
+        estimate, unclamped = clamp_to_travel(model.hand, estimate)
         return Measurement(obs.t_s, pose, self.core.features_of(pose), estimate.quarter_turns % 4, state.seat,
                            estimate, obs.theta_left_rad, obs.theta_right_rad, state.slip.kappa, state.slip.budget,
                            predicted=True, reseat_spread_rad=_quantized(state.reseat_spread_rad),
-                           reseat_landing_m=_quantized_m(state.reseat_landing_m))
+                           reseat_landing_m=_quantized_m(state.reseat_landing_m), unclamped=unclamped)
 
     def act(self, decision: Decision, fresh: Fresh) -> ControlOutput[ServoState]:
         """Carry out ``decision`` taken on ``fresh``: end the run with its verdict, or begin its motion."""
@@ -262,9 +259,9 @@ class Servo:
                     motion = Motion(motion.mode, None, origin=motion.origin)
         progress = begin(motion, state.commanded, state.seat)
         slide_from = None
-        if (motion.driver is not None and not motion.is_roll and motion.mode is state.seat and m.estimate is not None
+        if (motion.driver is not None and not motion.is_roll and motion.mode is state.seat and m.contacts is not None
                 and not m.predicted):
-            slide_from = (m.estimate, motion.mode)  # a slide on the seat's chain: it will teach the slip
+            slide_from = (m.contacts, motion.mode)  # a slide on the seat's chain: it will teach the slip
         state = replace(state, phase=Phase.MOVE, progress=progress, last_motion=motion, slide_from=slide_from,
                         reseat_expected=expected, reseat_gradients=gradients)
         command, progress = advance(progress, fresh.observation, self.core.model.hand, self.core.settings)

@@ -29,6 +29,7 @@ from vfopt.control.slides import (
     TRAVEL_MARGIN_M,
     SlideChoice,
     chains_at,
+    clamp_to_travel,
     creep_clear,
     inside_limits,
     quarter_turns_from,
@@ -108,12 +109,11 @@ class ServoCore:
             estimate = self.model.state_from_position(pose.x_m, pose.y_m, k, seat, within_travel=False)
         except InfeasibleStateError:
             estimate = None
+        unclamped = None
         if estimate is not None:  # a contact a little beyond the modelled travel (the pads are longer) counts
-            hand = self.model.hand  # as at its end, so that slides back into the travel are still offered
-            estimate = FingerState(min(max(estimate.d_left_m, hand.travel_min_m), hand.travel_max_m),
-                                   min(max(estimate.d_right_m, hand.travel_min_m), hand.travel_max_m), k)
-        return Measurement(obs.t_s, pose, np.asarray(marker.features, dtype=float), k, seat, estimate,
-                           obs.theta_left_rad, obs.theta_right_rad)
+            estimate, unclamped = clamp_to_travel(self.model.hand, estimate)  # as at its end, so that slides back
+        return Measurement(obs.t_s, pose, np.asarray(marker.features, dtype=float), k, seat, estimate,  # are offered
+                           obs.theta_left_rad, obs.theta_right_rad, unclamped=unclamped)
 
     def infer_seat(self, marker: MarkerObservation, obs: Observation) -> Mode:
         """The chain the object sits on, judged from one frame (see :meth:`seat_guess`)."""
@@ -270,7 +270,7 @@ class ServoCore:
         return select_slide(self.model, m.estimate, m.seat, v_ref, modes=modes, switch_penalty=penalty,
                             max_step_m=p.max_step_m, min_step_m=p.min_step_m, chains=chains, encoder=encoder,
                             rule=p.step_rule if rule is None else rule, creep=m.creep,
-                            creep_budget=m.creep_budget)
+                            creep_budget=m.creep_budget, contacts=m.contacts)
 
     def slide_motion(self, choice: SlideChoice) -> Motion:
         return Motion(choice.mode, choice.driver, delta_rad=choice.delta_driver_rad, action=choice.action)
@@ -320,7 +320,7 @@ class ServoCore:
             margin[0] = JOINT_EDGE_RAD
         ok = kinematics.feasible(hand, ends, dl, dr) & inside_limits(hand, after_l, after_r, margin, margin)
         # the slip budget; a slide onto the goal may end at the joint limit itself in the worst case
-        ok &= creep_clear(self.model, estimate, mode, d, m.creep, m.creep_budget, encoder, seat_chain,
+        ok &= creep_clear(self.model, m.contacts or estimate, mode, d, m.creep, m.creep_budget, encoder, seat_chain,
                           0.0 if goal else JOINT_EDGE_RAD)
         hits = np.flatnonzero(ok)
         if len(hits) == 0:

@@ -71,6 +71,17 @@ class Measurement:
     predicted: bool = False  # the marker was not seen: the pose is predicted from the encoders
     reseat_spread_rad: float = 0.0  # how far re-seats have turned the fingers from their prediction (rms)
     reseat_landing_m: float = 0.0  # how far re-seats land the contacts from where the model says (rms)
+    unclamped: FingerState | None = None  # the estimate before clamping to the travel (None: the same)
+
+    @property
+    def contacts(self) -> FingerState | None:
+        """Where the contacts are by the measurement, also beyond the modelled travel.
+
+        ``estimate`` counts a contact a little beyond the travel as at its end, so that slides
+        back into the travel are offered; the slip is learnt from, and the slip budget checked
+        on, the contacts as measured: a sticking contact dragged past the end must show.
+        """
+        return self.estimate if self.unclamped is None else self.unclamped
 
 
 class Phase(enum.Enum):
@@ -284,8 +295,8 @@ def learn_slip(state: ServoState, m: Measurement) -> ServoState:
         return state
     before, chain = state.slide_from
     slip = state.slip
-    if m.estimate is not None and m.seat is chain:
-        slip = slip.learn(before, m.estimate, chain)
+    if m.contacts is not None and m.seat is chain:
+        slip = slip.learn(before, m.contacts, chain)
     return replace(state, slip=slip, slide_from=None)
 
 

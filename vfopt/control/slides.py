@@ -146,7 +146,9 @@ def creep_clear(model: KinematicModel, estimate: FingerState, mode: Mode, d: np.
     sticking contact is dragged further back (toward its end of the travel); and a move
     may overshoot its angle by :data:`STEP_BUDGET`. Both worst cases are checked: every
     state the object passes on the way to the worst end must
-    close, lie within the finger travel (give or take :data:`BUDGET_TRAVEL_SLACK_M`) and
+    close, lie within the finger travel (give or take :data:`BUDGET_TRAVEL_SLACK_M`, or no further
+    outside it than ``estimate``, a contact measured beyond it: a slide that brings it back is
+    offered, one that drags it further out is not) and
     (the fingers predicted as the ``encoder`` angles plus the believed change) keep
     ``joint_margin_rad`` from the joint limits.
     """
@@ -164,10 +166,14 @@ def creep_clear(model: KinematicModel, estimate: FingerState, mode: Mode, d: np.
     factors = np.linspace(0.0, BUDGET_MAX_FACTOR, BUDGET_FACTORS)
     wide = d0 + np.outer(delta, factors)  # (n, F): the way there, and beyond
     clear = np.ones(len(d), dtype=bool)
+    outside_left = float(_beyond_travel(hand, np.asarray(estimate.d_left_m)))
+    outside_right = float(_beyond_travel(hand, np.asarray(estimate.d_right_m)))
     for worst_creep in (creep + budget, creep - budget):  # further along the slide, or the sticking contact
         worst, dl, dr = slide_ends(model, estimate, mode, wide.ravel(), worst_creep)  # dragged further back
         turned = np.abs((worst.theta_left if driver is Finger.LEFT else worst.theta_right) - start)
-        ok = (worst.closes & kinematics.within_travel(hand, dl, dr, BUDGET_TRAVEL_SLACK_M)).reshape(wide.shape)
+        ok = (worst.closes
+              & (_beyond_travel(hand, dl) <= max(BUDGET_TRAVEL_SLACK_M, outside_left) + 1e-12)
+              & (_beyond_travel(hand, dr) <= max(BUDGET_TRAVEL_SLACK_M, outside_right) + 1e-12)).reshape(wide.shape)
         if encoder is not None and seat_chain is not None:
             after_l = encoder[0] + worst.theta_left - seat_chain.theta_left_rad
             after_r = encoder[1] + worst.theta_right - seat_chain.theta_right_rad
@@ -178,6 +184,22 @@ def creep_clear(model: KinematicModel, estimate: FingerState, mode: Mode, d: np.
         passed = np.arange(len(factors))[None, :] <= beyond[:, None]
         clear &= np.all(ok | ~passed, axis=1)
     return clear
+
+
+def clamp_to_travel(hand: HandGeometry, state: FingerState) -> tuple[FingerState, FingerState | None]:
+    """``state`` with each contact clamped to the finger travel, and ``state`` itself where that moved
+    it (else None): a measured contact a little beyond the travel (the pads are longer) counts as at
+    its end for the slides offered, but the slip budget looks at where it is
+    (:attr:`~vfopt.control.servo_state.Measurement.contacts`)."""
+    low, high = hand.travel_min_m, hand.travel_max_m
+    clamped = FingerState(min(max(state.d_left_m, low), high), min(max(state.d_right_m, low), high),
+                          state.quarter_turns)
+    return clamped, (None if clamped == state else state)
+
+
+def _beyond_travel(hand: HandGeometry, d: np.ndarray) -> np.ndarray:
+    """How far contacts ``d`` lie outside the finger travel (0 inside)."""
+    return np.maximum(np.maximum(hand.travel_min_m - d, d - hand.travel_max_m), 0.0)
 
 
 def slides_reach(hand: HandGeometry, d: np.ndarray) -> np.ndarray:
@@ -276,6 +298,7 @@ def select_slide(
     rule: str = "decompose",
     creep: float = 0.0,
     creep_budget: float = 0.0,
+    contacts: FingerState | None = None,
 ) -> SlideChoice | None:
     r"""The slide whose predicted object velocity is closest to ``v_ref`` (paper section V-A).
 
@@ -304,8 +327,8 @@ def select_slide(
     joint limits). With ``creep`` kappa the sticking contact is predicted to creep by kappa
     times the slide (:mod:`vfopt.control.slip`; ``chains`` must be computed with it), and a
     step must also pass the slip budget (:func:`creep_clear`, kappa up to ``creep +
-    creep_budget``). None if no chain gives a
-    feasible step.
+    creep_budget``), checked from ``contacts``, the contacts as measured where they lie beyond
+    the travel ``estimate`` is clamped to. None if no chain gives a feasible step.
     """
     if chains is None:
         chains = chains_at(model, estimate, seat, encoder, creep=creep)
@@ -347,7 +370,7 @@ def select_slide(
             continue
         d = d0 + deltas
         ends, dl, dr = slide_ends(model, estimate, mode, d, creep)
-        ok = kinematics.feasible(model.hand, ends, dl, dr) & creep_clear(model, estimate, mode, d, creep,
+        ok = kinematics.feasible(model.hand, ends, dl, dr) & creep_clear(model, contacts or estimate, mode, d, creep,
                                                                          creep_budget, encoder, seat_chain)
         if encoder is not None and seat_chain is not None:
             hand = model.hand
