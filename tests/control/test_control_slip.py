@@ -12,6 +12,8 @@ import vfopt
 from vfopt.backends import Command, Drive, Finger
 from vfopt.control.hybrid import Hybrid
 from vfopt.control.motion import Motion, MotionSettings, advance, begin
+from vfopt.control.orientation import RollStaging
+from vfopt.control.servo_params import IbvsParams
 from vfopt.control.servo_state import Measurement, Phase, ServoState, learn_slip
 from vfopt.control.slides import chains_at, clamp_to_travel, creep_clear, slide_ends
 from vfopt.control.slip import PRIOR_KAPPA, SlipEstimate
@@ -167,3 +169,24 @@ def test_slip_is_learnt_from_the_contacts_as_measured_not_as_clamped() -> None:
     assert learnt.samples == 1
     assert learnt.kappa == pytest.approx(SlipEstimate().learn(before, BEYOND, Mode.SLIDE_RIGHT).kappa)
     assert learnt.kappa < SlipEstimate().learn(before, clamped, Mode.SLIDE_RIGHT).kappa - 0.1
+
+
+def test_no_re_seat_or_roll_from_a_contact_measured_beyond_the_travel() -> None:
+    """A re-seat (and the re-seat at a roll's end) lands the object at the contacts it has, give or take
+    its spread: from d_R = 13.33 cm, 3.3 mm past the pad's modelled end, set E1's pair 22 re-seated and
+    rolled off the right pad. Within the slip budget's slack (2 mm) both are still offered."""
+    start = FingerState(0.104, 0.128, 0)
+    near = chains_at(MODEL, start, Mode.SLIDE_LEFT)
+    assert near[Mode.SLIDE_RIGHT].reachable
+    far = chains_at(MODEL, start, Mode.SLIDE_LEFT, beyond_travel_m=0.0033)
+    assert not far[Mode.SLIDE_RIGHT].reachable
+    assert chains_at(MODEL, start, Mode.SLIDE_LEFT, beyond_travel_m=0.0015)[Mode.SLIDE_RIGHT].reachable
+    staging = RollStaging(MODEL, IbvsParams())
+    grid = (FingerState(dl / 1000, dr / 1000, 0) for dl in range(70, 130, 2) for dr in range(70, 130, 2))
+    ready = next(s for s in grid if staging.roll_robust(s, ccw=True))
+    seen = Measurement(0.0, ObjectPose(0.0, 0.0, 0.0), np.zeros(8), 0, Mode.SLIDE_RIGHT, ready, 0.0, 0.0)
+    assert staging.roll_ready(seen, ccw=True)
+    past = replace(ready, d_left_m=MODEL.hand.travel_min_m - 0.003)
+    assert not staging.roll_ready(replace(seen, unclamped=past), ccw=True)
+    clamped, unclamped = clamp_to_travel(MODEL.hand, BEYOND)
+    assert replace(seen, estimate=clamped, unclamped=unclamped).beyond_travel_m == pytest.approx(0.0025)

@@ -250,7 +250,7 @@ class Servo:
         expected, gradients = None, None
         if motion.mode in SLIDING_MODES and motion.mode is not state.seat and m.estimate is not None:
             chains = chains_at(self.model, m.estimate, m.seat, (m.theta_left_rad, m.theta_right_rad), state.jump_bias,
-                               m.creep, m.reseat_spread_rad, m.reseat_landing_m)
+                               m.creep, m.reseat_spread_rad, m.reseat_landing_m, m.beyond_travel_m)
             here, there = chains.get(m.seat), chains.get(motion.mode)
             if here is not None and there is not None:  # what the re-seat should do to the fingers
                 expected = (there.theta_left_rad - here.theta_left_rad, there.theta_right_rad - here.theta_right_rad)
@@ -330,7 +330,7 @@ class Servo:
         if m.estimate is None:
             return False
         chains = chains_at(self.model, m.estimate, m.seat, (m.theta_left_rad, m.theta_right_rad), (0.0, 0.0),
-                           m.creep, m.reseat_spread_rad, m.reseat_landing_m)
+                           m.creep, m.reseat_spread_rad, m.reseat_landing_m, m.beyond_travel_m)
         return chain in chains and chains[chain].reachable
 
     def roll_ready(self, m: Measurement, ccw: bool) -> bool:

@@ -255,7 +255,7 @@ class ServoCore:
         gain = self.params.gain if gain is None else gain
         encoder = (m.theta_left_rad, m.theta_right_rad)
         chains = chains_at(self.model, m.estimate, m.seat, encoder, jump_bias, m.creep, m.reseat_spread_rad,
-                           m.reseat_landing_m)
+                           m.reseat_landing_m, m.beyond_travel_m)
         v_ref: dict[Mode, np.ndarray] = {}
         for mode, chain in chains.items():
             goal = self.target_pose(target, mode, jump_bias)
@@ -295,7 +295,7 @@ class ServoCore:
             return None
         encoder = (m.theta_left_rad, m.theta_right_rad)
         chains = chains_at(self.model, estimate, m.seat, encoder, (0.0, 0.0), m.creep, m.reseat_spread_rad,
-                           m.reseat_landing_m)
+                           m.reseat_landing_m, m.beyond_travel_m)
         chain, seat_chain = chains.get(mode), chains.get(m.seat)
         if chain is None or not chain.reachable or seat_chain is None:
             return None

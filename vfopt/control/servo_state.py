@@ -83,6 +83,14 @@ class Measurement:
         """
         return self.estimate if self.unclamped is None else self.unclamped
 
+    @property
+    def beyond_travel_m(self) -> float:
+        """How far the farthest contact lies outside the finger travel by the measurement (0 inside)."""
+        if self.unclamped is None or self.estimate is None:
+            return 0.0
+        return max(abs(self.unclamped.d_left_m - self.estimate.d_left_m),
+                   abs(self.unclamped.d_right_m - self.estimate.d_right_m))
+
 
 class Phase(enum.Enum):
     MEASURE = "measure"

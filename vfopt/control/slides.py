@@ -222,6 +222,7 @@ def chains_at(
     creep: float = 0.0,
     reseat_spread_rad: float = 0.0,
     landing_m: float = 0.0,
+    beyond_travel_m: float = 0.0,
 ) -> Mapping[Mode, ChainAt]:
     """Each sliding chain that closes at ``estimate`` (the object sitting on ``seat``'s chain).
 
@@ -238,7 +239,10 @@ def chains_at(
     are off. ``jump_bias`` is added to the believed jump of a slide-on-right ->
     slide-on-left re-seat (and subtracted for the other way): what the servo has learnt
     about the model's error (see :class:`ServoState`). ``landing_m`` is the spread of where a
-    re-seat lands the contacts (:data:`RESEAT_LANDING_SIGMAS`).
+    re-seat lands the contacts (:data:`RESEAT_LANDING_SIGMAS`). Nor is it reachable where a contact
+    is measured ``beyond_travel_m`` outside the finger travel, more than :data:`BUDGET_TRAVEL_SLACK_M`
+    (``estimate`` is then clamped to the end): the re-seat lands there, give or take its spread, and
+    set E1's pair 22 (session 5) re-seated from d_R = 13.33 cm off the right pad.
     """
     hand, obj = model.hand, model.obj
     k = estimate.quarter_turns
@@ -271,8 +275,9 @@ def chains_at(
                                                           encoder[1] - float(here.theta_right))
             grad_l, grad_r = landing_gradients(model, mode, np.array([dl]), np.array([dr]), k)
             landing = (RESEAT_LANDING_SIGMAS * landing_m * grad_l, RESEAT_LANDING_SIGMAS * landing_m * grad_r)
-            reachable = bool(reseat_safe(hand, np.array([float(here.theta_left)]), np.array([float(here.theta_right)]),
-                                         np.array([tl]), np.array([tr]), offset, reseat_spread_rad, landing)[0])
+            reachable = beyond_travel_m <= BUDGET_TRAVEL_SLACK_M and bool(
+                reseat_safe(hand, np.array([float(here.theta_left)]), np.array([float(here.theta_right)]),
+                            np.array([tl]), np.array([tr]), offset, reseat_spread_rad, landing)[0])
             sign = 1.0 if mode is Mode.SLIDE_LEFT else -1.0
             jump = np.array([float(sol.x[0] - here.x) + sign * jump_bias[0],
                              float(sol.y[0] - here.y) + sign * jump_bias[1]])
