@@ -45,6 +45,7 @@ The script measures and prints; it asserts nothing.
 
 from __future__ import annotations
 
+import functools
 import math
 import statistics
 import sys
@@ -110,6 +111,13 @@ class Job:
 
 def task_problem(path: str, case: int, pairs: int, pair_seed: int | None) -> Any:
     """Pair ``case`` of ``pairs`` drawn from the problem-set file ``path`` (with ``pair_seed``: a fresh set)."""
+    return _task_problems(path, pairs, pair_seed)[case]
+
+
+@functools.lru_cache(maxsize=8)
+def _task_problems(path: str, pairs: int, pair_seed: int | None) -> tuple[Any, ...]:
+    """The pair set, drawn once per worker process: drawing 30 pairs costs about 1 s (the lattice's
+    reachability from each start), as much as one run, and every run of the set asks for it."""
     from vfopt.problem import problems_from_dict
     from vfopt.tomlio import read_toml
 
@@ -117,7 +125,7 @@ def task_problem(path: str, case: int, pairs: int, pair_seed: int | None) -> Any
     data["set"] = {**data["set"], "count": pairs}
     if pair_seed is not None:
         data["set"]["seed"] = pair_seed
-    return problems_from_dict(data, str(REPO / path))[case]
+    return tuple(problems_from_dict(data, str(REPO / path)))
 
 
 def run_job(job: Job) -> dict[str, Any]:
