@@ -48,8 +48,7 @@ def position_step(core: ServoCore, state: ServoState, m: Measurement, target: Ta
     error = m.pose.distance_to(here)
     if target.chain is not None and target.chain is not m.seat and error <= target.tolerance_m and m.estimate:
         chains = chains_at(core.model, m.estimate, m.seat, (m.theta_left_rad, m.theta_right_rad), bias, m.creep,
-                           m.reseat_spread_rad, m.reseat_landing_m,
-                           m.beyond_travel_m)
+                           m.reseat_spread_rad, m.reseat_landing_m, m.beyond_travel_m)
         if target.chain in chains and chains[target.chain].reachable:
             state = expect(state, m, reseat=(target.chain, chains[target.chain].jump))
             return Decision.move(state, Motion(target.chain, None))

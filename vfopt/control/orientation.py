@@ -86,12 +86,8 @@ class RollStaging:
         """Whether the believed model lets the roll start here, with the clearance around, and no contact is
         measured beyond the finger travel by more than the slip budget's slack (the roll's end re-seats the
         object there: set E1's pair 22 rolled from d_R = 13.33 cm and fell off the right pad)."""
-        if m.estimate is None or m.contacts is None:
-            return False
-        hand = self.model.hand
-        low, high = hand.travel_min_m - BUDGET_TRAVEL_SLACK_M, hand.travel_max_m + BUDGET_TRAVEL_SLACK_M
-        inside = all(low <= d <= high for d in (m.contacts.d_left_m, m.contacts.d_right_m))
-        return inside and self.roll_robust(m.estimate, ccw)
+        return (m.estimate is not None and m.beyond_travel_m <= BUDGET_TRAVEL_SLACK_M
+                and self.roll_robust(m.estimate, ccw))
 
     def roll_motion(self, m: Measurement, ccw: bool) -> Motion:
         """The roll: its driver opened past the believed end angle, relative to where it is now."""

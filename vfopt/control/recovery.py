@@ -187,6 +187,5 @@ def dead_end(core: ServoCore, m: Measurement, choice: SlideChoice | None, jump_b
     if m.estimate is None or (choice is not None and (choice.mode is not m.seat or choice.residual <= ESCAPE_RESIDUAL)):
         return False
     chains = chains_at(core.model, m.estimate, m.seat, (m.theta_left_rad, m.theta_right_rad), jump_bias, m.creep,
-                       m.reseat_spread_rad, m.reseat_landing_m,
-                           m.beyond_travel_m)
+                       m.reseat_spread_rad, m.reseat_landing_m, m.beyond_travel_m)
     return any(not c.reachable for c in chains.values())

@@ -110,9 +110,9 @@ class ServoCore:
         except InfeasibleStateError:
             estimate = None
         unclamped = None
-        if estimate is not None:  # a contact a little beyond the modelled travel (the pads are longer) counts
-            estimate, unclamped = clamp_to_travel(self.model.hand, estimate)  # as at its end, so that slides back
-        return Measurement(obs.t_s, pose, np.asarray(marker.features, dtype=float), k, seat, estimate,  # are offered
+        if estimate is not None:  # a contact a little beyond the modelled travel (the pads are longer)
+            estimate, unclamped = clamp_to_travel(self.model.hand, estimate)  # counts as at its end
+        return Measurement(obs.t_s, pose, np.asarray(marker.features, dtype=float), k, seat, estimate,
                            obs.theta_left_rad, obs.theta_right_rad, unclamped=unclamped)
 
     def infer_seat(self, marker: MarkerObservation, obs: Observation) -> Mode:
