@@ -1,7 +1,9 @@
 """The renderer as it was before :class:`vfopt.vision.render.FrameRenderer` (2026-12-17): the reference its frames are
 compared with (tests/vision/test_vision_render.py). Every frame drawn from scratch into new arrays, in this order:
 background, palm, fingers and pads, reference plate and marker, object sides, face, marker, band, occluders; then the
-blur, then the noise (the Box-Muller transform of fresh uniforms). Not used by the library."""
+blur, then the noise. The noise is the library's own (:func:`vfopt.vision.noise.add_noise`, the same helper the
+renderer calls; it replaced the Box-Muller transform this renderer drew), so a comparison checks everything but the
+noise draw. Not used by the library."""
 
 from __future__ import annotations
 
@@ -14,6 +16,7 @@ from vfopt.model.geometry import HandGeometry, Rectangle
 from vfopt.model.state import ObjectPose
 from vfopt.vision.camera import Camera
 from vfopt.vision.markers import MarkerLayout, marker_corners_in_plane
+from vfopt.vision.noise import add_noise
 from vfopt.vision.render import (
     _GREY_BACKGROUND,
     _GREY_FINGER,
@@ -82,21 +85,5 @@ def render_before(camera: Camera, layout: MarkerLayout, hand: HandGeometry, obj:
         img = cv2.GaussianBlur(img, (0, 0), options.blur_px)
     if options.noise_std > 0:
         gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
-        noisy = gaussian_noise_before(gen, img.size).reshape(img.shape)
-        noisy *= np.float32(options.noise_std)
-        noisy += img
-        noisy += np.float32(0.5)
-        np.clip(noisy, 0.0, 255.0, out=noisy)
-        img = noisy.astype(np.uint8)
+        img = add_noise(img, options.noise_std, gen)
     return img
-
-
-def gaussian_noise_before(rng: np.random.Generator, n: int) -> np.ndarray:
-    half = (n + 1) // 2
-    uniform = rng.random(2 * half, dtype=np.float32)
-    radius = np.sqrt(np.float32(-2.0) * np.log(np.float32(1.0) - uniform[:half]))
-    angle = uniform[half:] * np.float32(2.0 * math.pi)
-    out = np.empty(2 * half, dtype=np.float32)
-    np.multiply(radius, np.cos(angle), out=out[:half])
-    np.multiply(radius, np.sin(angle), out=out[half:])
-    return out[:n]

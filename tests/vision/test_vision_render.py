@@ -14,7 +14,7 @@ from vfopt.model.contact import object_vertices
 from vfopt.model.state import Configuration, ObjectPose
 from vfopt.vision import Camera, MarkerLayout, RenderOptions, render
 from vfopt.vision.markers import marker_corners_in_plane
-from vfopt.vision.render import FINGER_EXTRA_M, gaussian_noise
+from vfopt.vision.render import FINGER_EXTRA_M
 
 pytest.importorskip("cv2", reason="rendering needs OpenCV: pip install 'vfopt[vision]'")
 
@@ -91,10 +91,7 @@ def test_noise_is_gaussian_with_the_asked_std(camera: Camera, layout: MarkerLayo
     noisy = _frame(camera, layout, model, options=RenderOptions(noise_std=4.0), rng=1)
     patch = (noisy[:80, 400:].astype(float) - clean[:80, 400:])  # flat background, far from clipping
     assert abs(patch.mean()) < 0.1 and patch.std() == pytest.approx(4.0, rel=0.03)
-    z = gaussian_noise(np.random.default_rng(0), 200_001)
-    assert z.shape == (200_001,) and z.dtype == np.float32
-    assert abs(float(z.mean())) < 0.01 and float(z.std()) == pytest.approx(1.0, abs=0.01)
-    assert float(np.mean(z.astype(float) ** 4)) == pytest.approx(3.0, abs=0.1)  # a normal's kurtosis
+    # the noise itself (vfopt.vision.noise) is tested in test_vision_noise.py
 
 
 def test_noise_needs_a_generator(camera: Camera, layout: MarkerLayout, model: KinematicModel) -> None:
@@ -237,17 +234,3 @@ def test_a_frame_renderer_draws_the_frames_the_renderer_drew_before(camera: Came
         drawn.clear()
         FrameRenderer(camera, layout, model.hand, model.obj).render(theta_left, UP, CENTRED)
         assert len(drawn) == times
-
-
-def test_noise_into_buffers_is_the_same_noise_and_leaves_the_generator_where_it_was_left() -> None:
-    from render_before import gaussian_noise_before
-
-    for n in (1, 7, 10_000, 307_200):
-        size = 2 * ((n + 1) // 2)
-        a, b = np.random.default_rng(n), np.random.default_rng(n)
-        out, scratch = np.full(size, np.nan, np.float32), np.full(size, np.nan, np.float32)
-        z = gaussian_noise(a, n, out=out, scratch=scratch)
-        assert np.array_equal(z, gaussian_noise_before(b, n)) and np.shares_memory(z, out)
-        assert a.random() == b.random()
-    with pytest.raises(ValueError, match=r"expected out float32 of shape \(8,\), found float64 \(8,\)"):
-        gaussian_noise(np.random.default_rng(0), 8, out=np.zeros(8))

@@ -13,17 +13,17 @@ A marker is pasted by one ``cv2.warpPerspective`` of a cached marker image (abou
 source pixel per image pixel) into the bounding box of its projection, with bilinear
 interpolation: its edges get sub-pixel positions (a grey ramp crossing 50 % at the true
 edge), which the detector's corner refinement needs. Then blur (the optics), then
-Gaussian noise (the sensor).
+the sensor's noise: a seeded, nearly Gaussian noise of standard deviation ``noise_std``,
+rounded to whole grey levels and clipped (:mod:`vfopt.vision.noise`: a 65,536-level
+quantised normal, its tails cut at +-4.32 sigma).
 
 The camera is an ideal pinhole: its ``distortion`` coefficients (a real camera's) are
 not drawn. Grey levels are fixed (see the ``_GREY`` names).
 
 :class:`FrameRenderer` renders a sequence of frames of one scene (what the simulated
 camera does): the static part drawn once and the buffers kept, the same images as
-:func:`render`, which draws one frame from scratch. With the simulated camera's noise 2
-and blur 0.7 a frame is 2.8-3.5 ms of CPU that way against 6.0-7.3 ms from scratch on this
-shared machine (``benchmarks/gym.py``, its frames section), about 2.2 ms of it the noise:
-the Box-Muller transform of 307,200 float32 uniforms, the same draws whichever way.
+:func:`render`, which draws one frame from scratch (``benchmarks/gym.py``, its frames
+section, times both).
 """
 
 from __future__ import annotations
@@ -41,6 +41,7 @@ from vfopt.model.geometry import HandGeometry, Rectangle
 from vfopt.model.state import ObjectPose
 from vfopt.vision.camera import Camera, FloatArray, is_finite_real
 from vfopt.vision.markers import MarkerLayout, marker_corners_in_plane, marker_image
+from vfopt.vision.noise import add_noise
 
 _GREY_BACKGROUND = 60
 _GREY_PALM = 95
@@ -183,7 +184,8 @@ class RenderOptions:
     Parameters
     ----------
     noise_std
-        Standard deviation of additive Gaussian noise, grey levels (0..255 scale).
+        Standard deviation of the additive sensor noise, grey levels (0..255 scale): a
+        quantised normal, seeded, rounded and clipped (:mod:`vfopt.vision.noise`).
     blur_px
         Sigma of a Gaussian blur, pixels.
     occlusion
@@ -232,8 +234,8 @@ class FrameRenderer:
       is drawn under them as before, the plate and the marker drawn over it again;
     - the blur and the noise write into buffers the renderer keeps, instead of allocating
       some 5 MB of arrays a frame (a fresh array costs a page fault per 4 kB page, which on
-      a virtual machine cost more than the arithmetic); the noise is the same Box-Muller
-      transform of the same uniforms, operation for operation (:func:`gaussian_noise`).
+      a virtual machine cost more than the arithmetic); the noise is
+      :func:`vfopt.vision.noise.add_noise` into a buffer kept, the same noise.
 
     Each frame returned is a new array. Not thread-safe (the buffers are shared by calls).
     """
@@ -246,7 +248,7 @@ class FrameRenderer:
         self._static: _StaticLayer | None = None
         self._work: np.ndarray | None = None
         self._blurred: np.ndarray | None = None
-        self._noise: tuple[np.ndarray, np.ndarray] | None = None
+        self._noise: np.ndarray | None = None
         f_w, length = hand.finger_width_m, hand.travel_max_m + FINGER_EXTRA_M
         finger = ([0.0, length, length, 0.0], [0.0, 0.0, f_w, f_w])  # (along, across) of a finger's corners
         pad = ([PAD_START_M, length, length, PAD_START_M], [f_w - PAD_WIDTH_M, f_w - PAD_WIDTH_M, f_w, f_w])
@@ -319,16 +321,8 @@ class FrameRenderer:
             return img.copy()
         gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
         if self._noise is None:
-            even = 2 * ((img.size + 1) // 2)
-            self._noise = (np.empty(even, dtype=np.float32), np.empty(even, dtype=np.float32))
-        noisy = gaussian_noise(gen, img.size, out=self._noise[0], scratch=self._noise[1]).reshape(img.shape)
-        noisy *= np.float32(options.noise_std)
-        noisy += img
-        noisy += np.float32(0.5)
-        np.clip(noisy, 0.0, 255.0, out=noisy)
-        frame = np.empty(img.shape, dtype=np.uint8)
-        np.copyto(frame, noisy, casting="unsafe")  # truncation, as astype: round half up of the noisy level
-        return frame
+            self._noise = np.empty(img.shape, dtype=np.int16)
+        return add_noise(img, options.noise_std, gen, work=self._noise)
 
     def _static_layer(self, far: float) -> _StaticLayer:
         """The background and the palm (``base``), and with the reference plate and marker (``scene``)."""
@@ -378,44 +372,6 @@ def render(
     :class:`FrameRenderer` gives the same images faster.
     """
     return FrameRenderer(camera, layout, hand, obj).render(theta_left_rad, theta_right_rad, pose, options, rng)
-
-
-def gaussian_noise(rng: np.random.Generator, n: int, out: np.ndarray | None = None,
-                   scratch: np.ndarray | None = None) -> np.ndarray:
-    r"""``n`` standard normal float32 samples by the Box-Muller transform.
-
-    About 2.5 times faster than ``rng.standard_normal(n, dtype=np.float32)`` for a
-    frame's 307,200 pixels, which keeps a noisy frame within its time budget; the
-    uniforms come from ``rng``, so the noise is seeded like everything else. With
-    ``m = 2 ceil(n / 2)`` uniforms u (float32),
-
-    .. math::
-
-        z_i = \sqrt{-2 \ln(1 - u_i)} \cos(2 \pi u_{i + m/2}), \quad
-        z_{i + m/2} = \sqrt{-2 \ln(1 - u_i)} \sin(2 \pi u_{i + m/2}), \quad i < m / 2.
-
-    ``out`` and ``scratch`` (float32, m elements each, or None: allocated) are written
-    over; the result is a view of ``out``. The same values either way.
-    """
-    half = (n + 1) // 2
-    size = 2 * half
-    for name, buffer in (("out", out), ("scratch", scratch)):
-        if buffer is not None and (buffer.dtype != np.float32 or buffer.shape != (size,)):
-            raise ValueError(f"expected {name} float32 of shape ({size},), found {buffer.dtype} {buffer.shape}")
-    uniform = np.empty(size, dtype=np.float32) if scratch is None else scratch
-    rng.random(dtype=np.float32, out=uniform)
-    radius, angle = uniform[:half], uniform[half:]
-    np.subtract(np.float32(1.0), radius, out=radius)
-    np.log(radius, out=radius)
-    radius *= np.float32(-2.0)
-    np.sqrt(radius, out=radius)
-    angle *= np.float32(2.0 * math.pi)
-    result = np.empty(size, dtype=np.float32) if out is None else out
-    np.cos(angle, out=result[:half])
-    result[:half] *= radius
-    np.sin(angle, out=result[half:])
-    result[half:] *= radius
-    return result[:n]
 
 
 FINGER_REACH = 1.5
