@@ -2,7 +2,7 @@
 
 Run from the repository root::
 
-    .venv/bin/python benchmarks/gym.py [--steps 1000] [--problems 20] [--seed 0]
+    .venv/bin/python benchmarks/gym.py [--steps 1000] [--problems 20] [--seed 0] [--rounds 1]
 
 For each configuration (the motion-capture stand-in without a frame; the rendered camera with ArUco
 detection, without and with the frame in the observation), a seeded random policy plays
@@ -19,11 +19,20 @@ divided by that. The ``period`` rows run ``vfopt/VFHandPeriod-v0`` (``period=Tru
 step is one control period (a new random action each period, episodes of 1,125 periods), with
 each period's frame rendered and measured in the camera rows.
 
+The ``old noise`` rows run the same env with the renderer's noise as it was before
+:mod:`vfopt.vision.noise` (:class:`BoxMullerNoise`, kept here for this comparison: the
+Box-Muller transform of float32 uniforms in buffers kept across frames, patched into
+:mod:`vfopt.vision.render` for the env and its hand replay), so ``x old`` (old noise time /
+this noise's) compares the two in the same process. With ``--rounds N`` every row is played
+N times, the rows interleaved within each round, and the medians are printed with every
+round's cpu steps/s.
+
 Then the frames alone (``--frames``, 0 to skip): the camera's frames of one recorded period
 episode rendered again, interleaved in rounds, by one :class:`vfopt.vision.render.FrameRenderer`
-(what ``SimCamera`` does: the static scene drawn once, buffers kept) and by :func:`render`
-(a new renderer a frame, every array fresh: the cost before the FrameRenderer), the same images;
-the median ms a frame and the ratio.
+(what ``SimCamera`` does: the static scene drawn once, buffers kept), by one with the old noise,
+and by :func:`render` (a new renderer a frame, every array fresh); the median ms a frame and the
+ratios. And the noise alone on those frames' blurred images: :func:`vfopt.vision.noise.add_noise`
+against :class:`BoxMullerNoise`.
 
 Wall time with ``time.perf_counter`` in this one process; the first line prints the load
 average, since other processes on the machine inflate single times. ``cpu steps/s`` divides
@@ -34,6 +43,8 @@ has a core to itself, which on a loaded machine the wall time does not show.
 from __future__ import annotations
 
 import argparse
+import importlib
+import math
 import os
 import statistics
 import sys
@@ -41,6 +52,8 @@ import time
 from pathlib import Path
 from typing import Any
 from unittest import mock
+
+import numpy as np
 
 REPO = Path(__file__).resolve().parent.parent
 if str(REPO) not in sys.path:  # run as a script from anywhere, without installing
@@ -53,14 +66,58 @@ from vfopt.envs.problems import RandomProblems  # noqa: E402
 from vfopt.problem import Problem  # noqa: E402
 from vfopt.sim import SimHand  # noqa: E402
 
-CONFIGS = (("mocap, no frame", "mocap", False, False), ("camera, no frame", "camera", False, False),
-           ("camera, frame", "camera", True, False), ("period, mocap", "mocap", False, True),
-           ("period, camera", "camera", False, True), ("period, frame", "camera", True, True))
-"""(label, perception, frame in the observation, one control period per step: vfopt/VFHandPeriod-v0)."""
+CONFIGS = (("mocap, no frame", "mocap", False, False, False), ("camera, no frame", "camera", False, False, False),
+           ("camera, frame", "camera", True, False, False), ("camera, frame, old noise", "camera", True, False, True),
+           ("period, mocap", "mocap", False, True, False), ("period, camera", "camera", False, True, False),
+           ("period, frame", "camera", True, True, False), ("period, frame, old noise", "camera", True, True, True))
+"""(label, perception, frame in the observation, one control period per step: vfopt/VFHandPeriod-v0, the old noise)."""
+render_module = importlib.import_module("vfopt.vision.render")  # the module (vfopt.vision.render is also a function)
 TARGETS = {False: 2000.0, True: 200.0}  # the issue's steps/s without and with the frame
 EPISODE_STEPS = 25
 EPISODE_PERIODS = 1125
 """Episodes of the period env: 37.5 s of hand time, about the 25 action steps' (45 periods each)."""
+
+
+class BoxMullerNoise:
+    """The renderer's noise before vfopt.vision.noise (kept for the comparison): Box-Muller, float32, buffers kept.
+
+    Called like :func:`vfopt.vision.noise.add_noise` (``work`` is ignored: it keeps its own
+    float32 buffers, as the FrameRenderer did): ``m = 2 ceil(n / 2)`` float32 uniforms u,
+    z_i = sqrt(-2 ln(1 - u_i)) cos(2 pi u_{i + m/2}), z_{i + m/2} = the same with sin, then
+    the frame trunc(clip(image + sigma z + 1/2, 0, 255)).
+    """
+
+    def __init__(self) -> None:
+        self._out: np.ndarray | None = None
+        self._scratch: np.ndarray | None = None
+
+    def __call__(self, image: np.ndarray, noise_std: float, rng: np.random.Generator,
+                 work: np.ndarray | None = None) -> np.ndarray:
+        n = image.size
+        half = (n + 1) // 2
+        if self._out is None or self._out.size != 2 * half:
+            self._out, self._scratch = np.empty(2 * half, np.float32), np.empty(2 * half, np.float32)
+        uniform, result = self._scratch, self._out
+        assert uniform is not None
+        rng.random(dtype=np.float32, out=uniform)
+        radius, angle = uniform[:half], uniform[half:]
+        np.subtract(np.float32(1.0), radius, out=radius)
+        np.log(radius, out=radius)
+        radius *= np.float32(-2.0)
+        np.sqrt(radius, out=radius)
+        angle *= np.float32(2.0 * math.pi)
+        np.cos(angle, out=result[:half])
+        result[:half] *= radius
+        np.sin(angle, out=result[half:])
+        result[half:] *= radius
+        noisy = result[:n].reshape(image.shape)
+        noisy *= np.float32(noise_std)
+        noisy += image
+        noisy += np.float32(0.5)
+        np.clip(noisy, 0.0, 255.0, out=noisy)
+        frame = np.empty(image.shape, dtype=np.uint8)
+        np.copyto(frame, noisy, casting="unsafe")
+        return frame
 
 
 class RecordingHand(SimHand):
@@ -83,8 +140,11 @@ class RecordingHand(SimHand):
 
 
 def play(perception: str, frame: bool, period: bool, steps: int, problems: RandomProblems,
-         seed: int) -> dict[str, float]:
+         seed: int, old_noise: bool = False) -> dict[str, float]:
     """Random actions on the env; the env's step times, then the same commands on bare hands."""
+    if old_noise:
+        with mock.patch.object(render_module, "add_noise", BoxMullerNoise()):
+            return play(perception, frame, period, steps, problems, seed)
     RecordingHand.episodes = []
     with mock.patch.object(hand_env, "SimHand", RecordingHand):
         env = VFHandEnv(problems, perception=perception, frame=frame, period=period,
@@ -120,10 +180,13 @@ def play(perception: str, frame: bool, period: bool, steps: int, problems: Rando
 
 
 def frames(problems: RandomProblems, seed: int, count: int, rounds: int = 5) -> None:
-    """Median ms a frame: one FrameRenderer over an episode's states against render() per frame."""
+    """Median ms a frame: one FrameRenderer over an episode's states, with either noise, against render() per frame."""
+    import cv2
+
     from vfopt.sim import CameraSettings
     from vfopt.vision import Camera, MarkerLayout
-    from vfopt.vision.render import FrameRenderer, render
+    from vfopt.vision.noise import add_noise
+    from vfopt.vision.render import FrameRenderer, RenderOptions, render
 
     env = VFHandEnv(problems, perception="mocap", period=True)
     env.action_space.seed(seed)
@@ -138,25 +201,50 @@ def frames(problems: RandomProblems, seed: int, count: int, rounds: int = 5) -> 
     env.close()
     camera, layout, options = Camera(), MarkerLayout(), CameraSettings().render_options()
     renderers = {id(m): FrameRenderer(camera, layout, m.hand, m.obj) for *_, m in states}
-    timings: dict[str, list[float]] = {"FrameRenderer": [], "render()": []}
-    cpu: dict[str, list[float]] = {"FrameRenderer": [], "render()": []}
+    old_renderers = {id(m): FrameRenderer(camera, layout, m.hand, m.obj) for *_, m in states}
+    old_noise = BoxMullerNoise()
+    clean = RenderOptions(blur_px=options.blur_px)
+    blurred = [renderers[id(m)].render(left, right, pose, clean) for left, right, pose, m in states]
+    work = np.empty(blurred[0].shape, np.int16)
+
+    def one(name: str, n: int) -> None:
+        left, right, pose, model = states[n]
+        if name == "FrameRenderer":
+            renderers[id(model)].render(left, right, pose, options, n)
+        elif name == "old noise":
+            with mock.patch.object(render_module, "add_noise", old_noise):
+                old_renderers[id(model)].render(left, right, pose, options, n)
+        elif name == "render()":
+            render(camera, layout, model.hand, model.obj, left, right, pose, options, n)
+        elif name == "add_noise":
+            add_noise(blurred[n], options.noise_std, np.random.default_rng(n), work=work)
+        elif name == "BoxMullerNoise":
+            old_noise(blurred[n], options.noise_std, np.random.default_rng(n))
+        else:
+            cv2.GaussianBlur(blurred[n], (0, 0), options.blur_px)
+
+    names = ("FrameRenderer", "old noise", "render()", "add_noise", "BoxMullerNoise", "blur")
+    timings: dict[str, list[float]] = {name: [] for name in names}
+    cpu: dict[str, list[float]] = {name: [] for name in names}
     for r in range(rounds):
-        for name in (("FrameRenderer", "render()") if r % 2 == 0 else ("render()", "FrameRenderer")):
-            for n, (left, right, pose, model) in enumerate(states):
+        for name in (names if r % 2 == 0 else names[::-1]):
+            for n in range(len(states)):
                 cpu_started, started = time.thread_time(), time.perf_counter()
-                if name == "FrameRenderer":
-                    renderers[id(model)].render(left, right, pose, options, n)
-                else:
-                    render(camera, layout, model.hand, model.obj, left, right, pose, options, n)
+                one(name, n)
                 timings[name].append(time.perf_counter() - started)
                 cpu[name].append(time.thread_time() - cpu_started)
-    new_cpu, old_cpu = statistics.median(cpu["FrameRenderer"]), statistics.median(cpu["render()"])
-    new, old = statistics.median(timings["FrameRenderer"]), statistics.median(timings["render()"])
+    wall = {name: statistics.median(timings[name]) for name in names}
+    med = {name: statistics.median(cpu[name]) for name in names}
     print(f"\nframes: {count} states of a seeded period episode x {rounds} rounds, interleaved; noise "
-          f"{options.noise_std:g}, blur {options.blur_px:g}")
-    print(f"  FrameRenderer {new * 1e3:7.2f} ms a frame (median; cpu {new_cpu * 1e3:5.2f} ms)")
-    print(f"  render()      {old * 1e3:7.2f} ms a frame (median; cpu {old_cpu * 1e3:5.2f} ms): fresh arrays, as every "
-          f"frame before; ratio {old / new:.2f} (cpu {old_cpu / new_cpu:.2f})")
+          f"{options.noise_std:g}, blur {options.blur_px:g}; median ms a frame, wall (cpu)")
+    print(f"  FrameRenderer     {wall['FrameRenderer'] * 1e3:6.2f} ({med['FrameRenderer'] * 1e3:5.2f})")
+    print(f"  ... old noise     {wall['old noise'] * 1e3:6.2f} ({med['old noise'] * 1e3:5.2f}): the Box-Muller "
+          f"noise, as before vfopt.vision.noise; ratio {med['old noise'] / med['FrameRenderer']:.2f} (cpu)")
+    print(f"  render()          {wall['render()'] * 1e3:6.2f} ({med['render()'] * 1e3:5.2f}): a new renderer a frame, "
+          f"fresh arrays; ratio {med['render()'] / med['FrameRenderer']:.2f} (cpu)")
+    print(f"  noise alone: add_noise {wall['add_noise'] * 1e3:.2f} ({med['add_noise'] * 1e3:.2f}), BoxMullerNoise "
+          f"{wall['BoxMullerNoise'] * 1e3:.2f} ({med['BoxMullerNoise'] * 1e3:.2f}): ratio "
+          f"{med['BoxMullerNoise'] / med['add_noise']:.2f} (cpu); the blur alone {med['blur'] * 1e3:.2f} (cpu)")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -165,6 +253,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--problems", type=int, default=20, help="random problems (default 20)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the problems, the actions and the hand")
     parser.add_argument("--frames", type=int, default=100, help="frames of the render comparison (0: skip)")
+    parser.add_argument("--rounds", type=int, default=1, help="rounds of every row, interleaved (default 1)")
     args = parser.parse_args(argv)
     load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
     print(f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}; python {sys.version.split()[0]}")
@@ -172,17 +261,30 @@ def main(argv: list[str] | None = None) -> int:
     problems.problems()  # drawn once here, not timed
     print(f"vfopt/VFHand-v0, random actions, {args.problems} random problems, default faults, "
           f"episodes of at most {EPISODE_STEPS} steps ({EPISODE_PERIODS} for the period rows: "
-          f"vfopt/VFHandPeriod-v0, a new random action every period), {args.steps} steps per row\n")
-    print(f"{'configuration':18} {'steps/s':>8} {'cpu steps/s':>11} {'target':>7} {'median ms':>9} {'periods':>8} "
-          f"{'env us/period':>13} {'hand us/period':>14} {'x hand':>7}")
-    for label, perception, frame, period in CONFIGS:
-        r = play(perception, frame, period, args.steps, problems, args.seed)
-        rate = r["steps"] / r["env_s"]
-        env_us = r["env_s"] / r["periods"] * 1e6
-        hand_us = r["hand_s"] / r["hand_periods"] * 1e6
-        cpu_rate = r["steps"] / r["cpu_s"]
-        print(f"{label:18} {rate:8.0f} {cpu_rate:11.0f} {TARGETS[frame]:7.0f} {r['median_ms']:9.2f} "
-              f"{r['periods'] / r['steps']:8.1f} {env_us:13.1f} {hand_us:14.1f} {env_us / hand_us:7.2f}")
+          f"vfopt/VFHandPeriod-v0, a new random action every period), {args.steps} steps per row, "
+          f"{args.rounds} round(s)\n")
+    results: dict[str, list[dict[str, float]]] = {label: [] for label, *_ in CONFIGS}
+    for r in range(args.rounds):
+        for label, perception, frame, period, old in (CONFIGS if r % 2 == 0 else CONFIGS[::-1]):
+            results[label].append(play(perception, frame, period, args.steps, problems, args.seed, old))
+    print(f"{'configuration':25} {'steps/s':>8} {'cpu steps/s':>11} {'target':>7} {'median ms':>9} {'periods':>8} "
+          f"{'env us/period':>13} {'hand us/period':>14} {'x hand':>7} {'x old':>6}"
+          + ("  cpu steps/s of each round" if args.rounds > 1 else ""))
+    cpu_rates: dict[str, float] = {}
+    for label, perception, frame, period, old in CONFIGS:
+        runs = results[label]
+        rate = statistics.median(x["steps"] / x["env_s"] for x in runs)
+        cpu_rate = cpu_rates[label] = statistics.median(x["steps"] / x["cpu_s"] for x in runs)
+        env_us = statistics.median(x["env_s"] / x["periods"] * 1e6 for x in runs)
+        hand_us = statistics.median(x["hand_s"] / x["hand_periods"] * 1e6 for x in runs)
+        x_hand = statistics.median((x["env_s"] / x["periods"]) / (x["hand_s"] / x["hand_periods"]) for x in runs)
+        x_old = f"{cpu_rates[label[: -len(', old noise')]] / cpu_rate:6.2f}" if old else ""
+        each = " ".join(f"{x['steps'] / x['cpu_s']:.0f}" for x in runs) if args.rounds > 1 else ""
+        print(f"{label:25} {rate:8.0f} {cpu_rate:11.0f} {TARGETS[frame]:7.0f} "
+              f"{statistics.median(x['median_ms'] for x in runs):9.2f} {runs[0]['periods'] / runs[0]['steps']:8.1f} "
+              f"{env_us:13.1f} {hand_us:14.1f} {x_hand:7.2f} {x_old:>6}  {each}")
+    load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
+    print(f"load average at the end {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}")
     if args.frames > 0:
         frames(problems, args.seed, args.frames)
     return 0

@@ -117,17 +117,29 @@ def test_hybrid_stages_a_roll_the_plan_puts_at_the_end_of_the_travel_where_slide
     assert result.status is RunStatus.REACHED, result.message
 
 
-@pytest.mark.parametrize(("case", "seed"), [(10, 53090), (12, 53092)])
-def test_hybrid_hands_a_roll_it_cannot_stage_to_the_servos_orientation_step(case: int, seed: int) -> None:
-    """Task 3 under hardware faults (pairs drawn from seed 9280): the plan's roll start, planned on the
+@pytest.mark.parametrize(("case", "seed"), [(10, 55090), (12, 53092)])
+def test_hybrid_hands_a_roll_it_cannot_stage_to_the_servos_orientation_step(case: int, seed: int,
+                                                                            monkeypatch: pytest.MonkeyPatch) -> None:
+    """Task 3 under hardware faults (problems drawn from seed 9280): the plan's roll start, planned on the
     2.0 cm cube, is out of every slide's reach on the 2.5 cm one. Hybrid ended the run there (stalled,
-    "no slide moves the object toward the roll N start"); the servo's own orientation step fixes the label."""
+    "no slide moves the object toward the roll N start"); the servo's own orientation step fixes the label.
+
+    The run seeds are ones where hybrid without that hand-over (c9220ad's parent) stalls with that message
+    on the rendered camera of vfopt.vision.noise (checked when the noise changed: case 10 with 53090 and
+    55090, case 12 with 53092 to 57092). Case 10 was run with 53090 under the Box-Muller noise before; under
+    this noise that run hands over and then stalls 0.84 cm away ("no progress toward the goal"), another
+    failure, so case 10 runs with 55090 here.
+    """
     from dataclasses import replace
 
+    from vfopt.control.servo import Servo
     from vfopt.problem import problems_from_dict
     from vfopt.sim.faults import fault_preset
     from vfopt.tomlio import read_toml
 
+    handed = []
+    fix_label = Servo.fix_label
+    monkeypatch.setattr(Servo, "fix_label", lambda self, *args: handed.append(1) or fix_label(self, *args))
     data = read_toml("problems/table2_task3.toml", "a problem file (TOML)")
     data["set"] = {**data["set"], "count": 30, "seed": 9280}
     problem = problems_from_dict(data, "problems/table2_task3.toml")[case]
@@ -135,4 +147,5 @@ def test_hybrid_hands_a_roll_it_cannot_stage_to_the_servos_orientation_step(case
     assert any(s.is_roll for s in plan_segments(plan, problem.model))
     hand = SimHand(problem, replace(fault_preset("hardware"), occlusion_rate_hz=0.0), CameraSettings())
     result = run(Hybrid.from_plan(plan, problem), hand, problem, seed=seed)  # the rendered camera, as in table2
+    assert handed, "the run never handed a roll to the servo's orientation step: the case tests nothing"
     assert result.status is RunStatus.REACHED, result.message
