@@ -271,7 +271,7 @@ def main(argv: list[str] | None = None) -> int:
           f"{'env us/period':>13} {'hand us/period':>14} {'x hand':>7} {'x old':>6}"
           + ("  cpu steps/s of each round" if args.rounds > 1 else ""))
     cpu_rates: dict[str, float] = {}
-    for label, perception, frame, period, old in CONFIGS:
+    for label, _, frame, _, old in CONFIGS:
         runs = results[label]
         rate = statistics.median(x["steps"] / x["env_s"] for x in runs)
         cpu_rate = cpu_rates[label] = statistics.median(x["steps"] / x["cpu_s"] for x in runs)

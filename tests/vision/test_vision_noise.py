@@ -90,5 +90,5 @@ def test_a_work_buffer_gives_the_same_frame_and_bad_input_says_what_was_expected
     assert a.dtype == np.uint8 and not np.shares_memory(a, work) and not np.shares_memory(a, image)
     with pytest.raises(ValueError, match=r"^expected work int16 of shape \(30, 40\), found float32 \(30, 40\)$"):
         add_noise(image, 3.0, np.random.default_rng(9), work=np.zeros(image.shape, np.float32))
-    with pytest.raises(ValueError, match="^expected a uint8 image, found float64$"):
+    with pytest.raises(ValueError, match=r"^expected a uint8 image, found float64$"):
         add_noise(image.astype(float), 3.0, np.random.default_rng(9))
