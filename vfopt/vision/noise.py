@@ -26,12 +26,12 @@ The rounding to whole levels (round half up) and the clipping to 0..255 are thos
 deviation sqrt(sigma^2 + 1/12) to within 0.01 % for sigma >= 1 (2.0207 at sigma = 2), mean 0
 away from the clipping.
 
-Why a table: drawing a frame's 307,200 standard normals (numpy's ziggurat, or the Box-Muller
-transform the renderer used before) and the float arithmetic around them took about 2.5 ms,
-most of a frame's time; 16 random bits a pixel and one table look-up of the whole
-integer offset ``floor(sigma z + 1/2)`` (:func:`grey_offsets`) take about 1 ms
-(``benchmarks/gym.py``, its noise section). The draw is seeded like everything else: the
-same generator state gives the same frame on every platform (the bits are read little-endian).
+Why a table: drawing a frame's 307,200 standard normals (the Box-Muller transform of float32
+uniforms the renderer used before) and the float arithmetic around them took 1.95 ms of CPU a
+frame; 16 random bits a pixel and one table look-up of the whole integer offset
+``floor(sigma z + 1/2)`` (:func:`grey_offsets`) take 0.77 ms (``benchmarks/gym.py``, its frames section, 2026-12-17 at load 4). The draw is seeded
+like everything else: the same generator state gives the same frame on every platform (the
+bits are read little-endian).
 """
 
 from __future__ import annotations
