@@ -3,6 +3,7 @@
 - :mod:`~vfopt.vision.camera`: :class:`Camera`, a pinhole looking straight down (eye-to-hand);
 - :mod:`~vfopt.vision.markers`: :class:`MarkerLayout`, the object and reference markers;
 - :mod:`~vfopt.vision.render`: :func:`render`, a 640x480 frame with noise, blur, occluders;
+- :mod:`~vfopt.vision.noise`: the sensor noise the renderer adds (a seeded, quantised normal);
 - :mod:`~vfopt.vision.detect`: :class:`MarkerDetector`, the object pose relative to the
   reference marker, from any frame (rendered or real);
 - :mod:`~vfopt.vision.track`: :class:`MarkerTracker`, detection over a sequence of frames,
