@@ -132,17 +132,15 @@ def test_hybrid_hands_a_roll_it_cannot_stage_to_the_servos_orientation_step(case
     """
     from dataclasses import replace
 
+    from task3_pairs import set_a_pair
+
     from vfopt.control.servo import Servo
-    from vfopt.problem import problems_from_dict
     from vfopt.sim.faults import fault_preset
-    from vfopt.tomlio import read_toml
 
     handed = []
     fix_label = Servo.fix_label
     monkeypatch.setattr(Servo, "fix_label", lambda self, *args: handed.append(1) or fix_label(self, *args))
-    data = read_toml("problems/table2_task3.toml", "a problem file (TOML)")
-    data["set"] = {**data["set"], "count": 30, "seed": 9280}
-    problem = problems_from_dict(data, "problems/table2_task3.toml")[case]
+    problem = set_a_pair(case)
     plan = vfopt.plan(problem, epsilon=2.0, beta=0.1)
     assert any(s.is_roll for s in plan_segments(plan, problem.model))
     hand = SimHand(problem, replace(fault_preset("hardware"), occlusion_rate_hz=0.0), CameraSettings())
