@@ -29,9 +29,9 @@ away from the clipping.
 Why a table: drawing a frame's 307,200 standard normals (the Box-Muller transform of float32
 uniforms the renderer used before) and the float arithmetic around them took 1.95 ms of CPU a
 frame; 16 random bits a pixel and one table look-up of the whole integer offset
-``floor(sigma z + 1/2)`` (:func:`grey_offsets`) take 0.77 ms (``benchmarks/gym.py``, its frames section, 2026-12-17 at load 4). The draw is seeded
-like everything else: the same generator state gives the same frame on every platform (the
-bits are read little-endian).
+``floor(sigma z + 1/2)`` (:func:`grey_offsets`) take 0.77 ms (``benchmarks/gym.py``, its
+frames section, 2026-12-17 at load 4). The draw is seeded like everything else: the same
+generator state gives the same frame on every platform (the bits are read little-endian).
 """
 
 from __future__ import annotations
