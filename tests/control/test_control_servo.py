@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import ast
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -14,13 +15,15 @@ from vfopt.backends import Command, Observation
 from vfopt.control.base import Feedback, Verdict
 from vfopt.control.hybrid import Hybrid
 from vfopt.control.ibvs import Ibvs, IbvsParams
+from vfopt.control.law import position_step
 from vfopt.control.motion import Motion, Origin
 from vfopt.control.servo import Fresh, Servo, state_from_angles
 from vfopt.control.servo_params import ServoKind
-from vfopt.control.servo_state import Decision, ServoState
+from vfopt.control.servo_state import Decision, Measurement, Phase, ServoState
 from vfopt.errors import ConfigError
 from vfopt.execution import RunStatus, run
 from vfopt.model import FingerState, KinematicModel, Mode
+from vfopt.model.state import Friction, ObjectPose
 from vfopt.problem import load_problem, load_problems
 from vfopt.run_serialize import run_to_json
 from vfopt.sim import CameraSettings, Faults, SimHand
@@ -146,3 +149,33 @@ def test_the_papers_servo_never_predicts_and_gives_up_on_a_hidden_marker(monkeyp
     assert not any(s.note is not None and s.note.object_predicted is not None for s in result.samples)
     assert result.status is RunStatus.LOST_MARKER and math.isfinite(result.metrics.time_s)
     assert np.isfinite(result.samples[-1].theta_left_rad)
+
+
+def test_the_goal_is_reached_on_two_frames_that_agree_not_on_one() -> None:
+    """Under occlusion one stray detection can be millimetres off (set E1, pair 17, with 1 Hz / 1 s / 10 %
+    occlusion: 3.1 mm off, 0.15 mm from the goal, and replan ended 2.3 mm away); the servo waits for the
+    next frame, and a predicted pose never says the goal is reached."""
+    problem = load_problem("problems/fig5.toml")
+    servo = Servo.for_problem(problem, IbvsParams())
+    goal = servo.core.final_pose(servo.goal, servo.goal.chain or Mode.SLIDE_RIGHT)
+    assert goal is not None
+
+    def frame(dx_m: float, predicted: bool = False) -> Measurement:
+        pose = ObjectPose(goal.x_m + dx_m, goal.y_m, goal.yaw_rad)
+        return Measurement(0.0, pose, servo.core.features_of(pose),
+                           servo.goal.state.quarter_turns % 4, servo.goal.chain or Mode.SLIDE_RIGHT,
+                           servo.goal.state, 0.0, 0.0, predicted=predicted)
+
+    state = ServoState(Phase.MEASURE, (Friction.HIGH, Friction.LOW), Mode.SLIDE_RIGHT, 0.0)
+    state, confirmed = servo._confirm_goal(state, frame(0.0002))
+    assert not confirmed and state.goal_check is not None
+    moved, confirmed = servo._confirm_goal(state, frame(-0.0002))  # 0.4 mm from the first: a new first
+    assert not confirmed and moved.goal_check is not None and moved.goal_check != state.goal_check
+    state, confirmed = servo._confirm_goal(moved, frame(-0.0001))
+    assert confirmed and state.goal_check is None
+    away, confirmed = servo._confirm_goal(replace(state, goal_check=(goal.x_m, goal.y_m)), frame(0.003))
+    assert confirmed and away.goal_check is None  # not at the goal: decided on as before
+    assert servo.at_goal(frame(0.0, predicted=True)) is None
+    on_a_prediction = position_step(servo.core, state, frame(0.0, predicted=True), servo.goal)
+    assert on_a_prediction.verdict is not Verdict.REACHED
+    assert position_step(servo.core, state, frame(0.0), servo.goal).verdict is Verdict.REACHED

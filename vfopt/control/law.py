@@ -42,7 +42,7 @@ def position_step(core: ServoCore, state: ServoState, m: Measurement, target: Ta
     here = core.target_pose(target, m.seat, bias)
     if final is None or here is None:
         return Decision.end(Verdict.NOT_REACHED, state, f"the {target.label} is infeasible in the believed model")
-    if m.pose.distance_to(final) <= target.tolerance_m:
+    if m.pose.distance_to(final) <= target.tolerance_m and not m.predicted:  # (never on a prediction)
         distance = m.pose.distance_to(final) * 100
         return Decision.end(Verdict.REACHED, state, f"measured {distance:.3f} cm from the {target.label}")
     error = m.pose.distance_to(here)

@@ -170,6 +170,10 @@ class Servo:
             seat, sure = core.seat_guess(feedback.marker, obs)
             state = replace(state, seat=seat, seat_unsure=not sure and not p.paper, seat_probed=True)
         measurement = core.measure(feedback.marker, obs, state.seat)
+        if not p.paper:
+            state, confirmed = self._confirm_goal(state, measurement)
+            if not confirmed:  # wait for the next frame before believing this one (nor learning from it)
+                return ControlOutput(waiting, state)
         if not p.paper:  # what vfopt's servo learns: the re-seat jump's error, the slip, the re-seats' spread
             state = learn_slip(learn_jump(state, measurement), measurement)
             state = replace(state, size=self.learn_size(state.size, measurement))
@@ -177,6 +181,23 @@ class Servo:
                                   reseat_spread_rad=_quantized(state.reseat_spread_rad),
                                   reseat_landing_m=_quantized_m(state.reseat_landing_m))
         return Fresh(self._seen(state, measurement, obs), measurement, obs, feedback.marker)
+
+    def _confirm_goal(self, state: ServoState, m: Measurement) -> tuple[ServoState, bool]:
+        """Whether a frame that puts the object at the goal is confirmed by the one after it.
+
+        The goal is reached on two fresh frames in a row within :data:`GOAL_CONFIRM_M` of each
+        other, not on one: under occlusion a single frame can be millimetres off (set E1 with
+        the 1 Hz / 1 s / 10 % occlusion, pair 17: one detection in 3.4 s of a hidden marker,
+        3.1 mm and 3.8 deg off, said 0.15 mm from the goal, and replan ended there, 2.3 mm
+        away). A frame that does not put it at the goal is decided on as before.
+        """
+        if self.at_goal(m) is None:
+            return (state if state.goal_check is None else replace(state, goal_check=None)), True
+        here = (m.pose.x_m, m.pose.y_m)
+        first = state.goal_check
+        if first is not None and math.hypot(here[0] - first[0], here[1] - first[1]) <= GOAL_CONFIRM_M:
+            return replace(state, goal_check=None), True
+        return replace(state, goal_check=here), False
 
     def _seen(self, state: ServoState, m: Measurement, obs: Observation) -> ServoState:
         """``state`` with ``m`` as the last frame the marker was seen in."""
@@ -376,6 +397,9 @@ def _probed_seat(progress: MotionProgress, obs: Observation) -> Mode:
     return Mode.SLIDE_LEFT if rolls_on is Mode.SLIDE_RIGHT else Mode.SLIDE_RIGHT
 
 
+GOAL_CONFIRM_M = 0.0003
+"""Two frames that put the object at the goal confirm each other within this (a frame's noise is
+about 0.05 mm; an occluded marker's stray detection, millimetres)."""
 PREDICT_STEP_M = 1e-5
 """Finite-difference step of :func:`state_from_angles`."""
 

@@ -166,6 +166,7 @@ class ServoState:
     slip: SlipEstimate = field(default_factory=SlipEstimate)  # the learnt creep of the sticking contact
     slide_from: tuple[FingerState, Mode] | None = None  # where the slide under way started, on its chain
     seen: Seen | None = None  # the last frame the marker was seen in
+    goal_check: tuple[float, float] | None = None  # (x, y) of a frame that put the object at the goal, unconfirmed
     missing_since_s: float | None = None  # the first frame the servo wanted and found no marker in, since
     reseat_expected: tuple[float, float] | None = None  # the believed finger change of the re-seat under way
     reseat_spread_rad: float = RESEAT_SPREAD_PRIOR_RAD  # rms of re-seats' finger change less the belief
