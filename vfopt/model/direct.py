@@ -4,7 +4,7 @@ A frozen dataclass's generated ``__init__`` sets each field through
 ``object.__setattr__`` (the frozen class's own ``__setattr__`` refuses), which makes a
 three-field value such as :class:`~vfopt.model.state.ObjectPose` cost 0.54 us to
 create, against 0.30 us this way (idle 2-core machine, call overhead subtracted; a loop
-over the setters instead of the unrolled 2-, 3- and 5-field versions is no faster than
+over the setters instead of the unrolled 2-, 3-, 5- and 6-field versions is no faster than
 ``__init__``). A plan of 97 waypoints creates four values per waypoint, so construction alone
 was a third of building its waypoints. :func:`direct_constructor` returns a function
 that creates the instance with ``object.__new__`` and sets its slots through their
@@ -23,7 +23,7 @@ T = TypeVar("T")
 
 
 def direct_constructor(cls: type[T]) -> Callable[..., T]:
-    """``make(*values)`` equal to ``cls(*values)`` for a frozen ``slots=True`` dataclass of 2, 3 or 5 fields."""
+    """``make(*values)`` equal to ``cls(*values)`` for a frozen ``slots=True`` dataclass of 2, 3, 5 or 6 fields."""
     if not (dataclasses.is_dataclass(cls) and "__slots__" in cls.__dict__):
         raise TypeError(f"expected a slotted dataclass, found {cls!r}")
     if hasattr(cls, "__post_init__"):
@@ -64,4 +64,18 @@ def direct_constructor(cls: type[T]) -> Callable[..., T]:
             return obj
 
         return make5
-    raise TypeError(f"expected a dataclass of 2, 3 or 5 fields, {cls.__name__} has {len(setters)}")
+    if len(setters) == 6:
+        t0, t1, t2, t3, t4, t5 = setters
+
+        def make6(v0: object, v1: object, v2: object, v3: object, v4: object, v5: object) -> T:
+            obj = new(cls)
+            t0(obj, v0)
+            t1(obj, v1)
+            t2(obj, v2)
+            t3(obj, v3)
+            t4(obj, v4)
+            t5(obj, v5)
+            return obj
+
+        return make6
+    raise TypeError(f"expected a dataclass of 2, 3, 5 or 6 fields, {cls.__name__} has {len(setters)}")

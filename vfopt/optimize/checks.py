@@ -123,24 +123,20 @@ def _final_chain(trajectory: Trajectory) -> Mode:
     return trajectory.samples[-1].mode
 
 
-def trajectory_metrics(trajectory: Trajectory, problem: Problem) -> TrajectoryMetrics:
+def trajectory_metrics(
+    trajectory: Trajectory, problem: Problem, *, residuals: np.ndarray | None = None
+) -> TrajectoryMetrics:
+    """The metrics of ``trajectory``; ``residuals`` is its :func:`chain_residuals` when the caller has them."""
     model = problem.model
     samples = trajectory.samples
     if not samples:
         return TrajectoryMetrics(0.0, 0.0, 0, math.inf, False, 0.0, 0.0, 0)
-    residuals = chain_residuals(trajectory, model)
+    if residuals is None:
+        residuals = chain_residuals(trajectory, model)
     last = samples[-1]
     reached = _state_error(last.state, problem.goal) <= GOAL_STATE_TOL_M
     target = goal_pose(model, problem.goal, _final_chain(trajectory))
     error = math.inf if target is None else last.object.distance_to(target)
-    speed = 0.0
-    for a, b in zip(samples, samples[1:]):
-        dt = b.t_s - a.t_s
-        move = max(abs(b.theta_left_rad - a.theta_left_rad), abs(b.theta_right_rad - a.theta_right_rad))
-        if dt > 0:
-            speed = max(speed, move / dt)
-        elif move > 0:
-            speed = math.inf
     return TrajectoryMetrics(
         duration_s=trajectory.duration_s,
         path_length_m=trajectory.path_length_m,
@@ -148,28 +144,94 @@ def trajectory_metrics(trajectory: Trajectory, problem: Problem) -> TrajectoryMe
         goal_error_m=error,
         goal_reached=reached,
         max_violation_m=float(residuals.max()),
-        max_finger_speed_rad_s=speed,
+        max_finger_speed_rad_s=_fastest(*_steps(samples)),
         samples=len(samples),
     )
 
 
-def trajectory_violations(trajectory: Trajectory, problem: Problem, *, require_goal: bool = True) -> list[str]:
+def _steps(samples: Sequence[TrajectorySample]) -> tuple[np.ndarray, np.ndarray]:
+    r"""(dt, move) of each pair of consecutive samples: the time between them and the larger
+    finger rotation, :math:`\max(|\Delta\theta_L|, |\Delta\theta_R|)`."""
+    t = np.array([s.t_s for s in samples], dtype=float)
+    left = np.array([s.theta_left_rad for s in samples], dtype=float)
+    right = np.array([s.theta_right_rad for s in samples], dtype=float)
+    return np.diff(t), np.maximum(np.abs(np.diff(left)), np.abs(np.diff(right)))
+
+
+def _fastest(dt: np.ndarray, move: np.ndarray) -> float:
+    """The fastest finger between two samples: inf if one moves in no time; a NaN pair is skipped."""
+    ahead = dt > 0
+    if np.any(~ahead & (move > 0)):
+        return math.inf
+    with np.errstate(divide="ignore", invalid="ignore"):
+        speeds = move[ahead] / dt[ahead]
+    speeds = speeds[~np.isnan(speeds)]
+    return float(max(0.0, speeds.max())) if speeds.size else 0.0
+
+
+def trajectory_violations(
+    trajectory: Trajectory, problem: Problem, *, require_goal: bool = True, residuals: np.ndarray | None = None
+) -> list[str]:
     """Everything wrong with ``trajectory`` for ``problem``; an empty list when it is valid.
 
     With ``require_goal`` the last finger state must be the problem's goal (within
-    ``GOAL_STATE_TOL_M``). The first sample must be the problem's start.
+    ``GOAL_STATE_TOL_M``). The first sample must be the problem's start. ``residuals`` is
+    the trajectory's :func:`chain_residuals` when the caller has them.
+
+    Each family of checks runs on arrays first; only a family that finds something is
+    walked sample by sample, for the messages (the same list, in the same order, as a walk
+    of every sample).
     """
     model = problem.model
-    hand = model.hand
     samples = trajectory.samples
     if not samples:
         return ["the trajectory has no samples"]
     found: list[str] = []
     if _state_error(samples[0].state, problem.start) > GOAL_STATE_TOL_M:
         found.append(f"sample 0: state {_fmt(samples[0].state)} is not the problem's start {_fmt(problem.start)}")
-    residuals = chain_residuals(trajectory, model)
+    if residuals is None:
+        residuals = chain_residuals(trajectory, model)
     for i in np.flatnonzero(residuals > CHAIN_TOL_M)[:5]:
         found.append(f"sample {i} ({samples[i].mode.value}): off its closed chain by {residuals[i]:.2e} m")
+    if not _within_limits(samples, model):
+        found += _limit_violations(samples, model)
+    found += _closed_form_mismatches(trajectory, model)
+    speed = problem.limits.max_finger_speed_rad_s
+    switch_s = problem.limits.friction_switch_s
+    dt, move = _steps(samples)
+    switches = np.array([friction_changes(a.mode, b.mode) for a, b in zip(samples, samples[1:])], dtype=bool)
+    needed = np.where(switches, switch_s, 0.0) + move / (speed * (1.0 + SPEED_RTOL))
+    for i in np.flatnonzero(dt < needed - TIME_TOL_S) + 1:
+        found.append(
+            f"sample {i}: {dt[i - 1]:.6f} s after the previous one, {needed[i - 1]:.6f} s needed "
+            f"(finger speed limit {speed:.4f} rad/s, friction switch {switch_s:g} s)"
+        )
+    if require_goal:
+        error = _state_error(samples[-1].state, problem.goal)
+        if error > GOAL_STATE_TOL_M:
+            found.append(f"the last state {_fmt(samples[-1].state)} is not the goal {_fmt(problem.goal)}")
+    return found
+
+
+def _within_limits(samples: Sequence[TrajectorySample], model: KinematicModel) -> bool:
+    """Whether every sample's joint angles and finger travel are within the hand's limits (NaN is not)."""
+    hand = model.hand
+    left = np.array([s.theta_left_rad for s in samples], dtype=float)
+    right = np.array([s.theta_right_rad for s in samples], dtype=float)
+    d = np.array([(s.state.d_left_m, s.state.d_right_m) for s in samples], dtype=float)
+    return bool(
+        np.all((hand.left_range.min_rad - ANGLE_TOL_RAD <= left) & (left <= hand.left_range.max_rad + ANGLE_TOL_RAD))
+        and np.all(
+            (hand.right_range.min_rad - ANGLE_TOL_RAD <= right) & (right <= hand.right_range.max_rad + ANGLE_TOL_RAD)
+        )
+        and np.all((hand.travel_min_m - TRAVEL_TOL_M <= d) & (d <= hand.travel_max_m + TRAVEL_TOL_M))
+    )
+
+
+def _limit_violations(samples: Sequence[TrajectorySample], model: KinematicModel) -> list[str]:
+    """The messages of every joint angle and finger travel outside the hand's limits, sample by sample."""
+    hand = model.hand
+    found: list[str] = []
     for i, s in enumerate(samples):
         for name, theta, limits in (
             ("theta_left", s.theta_left_rad, hand.left_range),
@@ -183,22 +245,6 @@ def trajectory_violations(trajectory: Trajectory, problem: Problem, *, require_g
         for name, d in (("d_left", s.state.d_left_m), ("d_right", s.state.d_right_m)):
             if not hand.travel_min_m - TRAVEL_TOL_M <= d <= hand.travel_max_m + TRAVEL_TOL_M:
                 found.append(f"sample {i}: {name} {d * 100:.4f} cm outside finger travel")
-    found += _closed_form_mismatches(trajectory, model)
-    speed = problem.limits.max_finger_speed_rad_s
-    switch_s = problem.limits.friction_switch_s
-    for i, (a, b) in enumerate(zip(samples, samples[1:]), start=1):
-        dt = b.t_s - a.t_s
-        move = max(abs(b.theta_left_rad - a.theta_left_rad), abs(b.theta_right_rad - a.theta_right_rad))
-        needed = (switch_s if friction_changes(a.mode, b.mode) else 0.0) + move / (speed * (1.0 + SPEED_RTOL))
-        if dt < needed - TIME_TOL_S:
-            found.append(
-                f"sample {i}: {dt:.6f} s after the previous one, {needed:.6f} s needed "
-                f"(finger speed limit {speed:.4f} rad/s, friction switch {switch_s:g} s)"
-            )
-    if require_goal:
-        error = _state_error(samples[-1].state, problem.goal)
-        if error > GOAL_STATE_TOL_M:
-            found.append(f"the last state {_fmt(samples[-1].state)} is not the goal {_fmt(problem.goal)}")
     return found
 
 

@@ -117,6 +117,10 @@ class _Var(enum.Enum):
     SWITCH_TAU = "switch_tau"
 
 
+_BOUNDS = tuple(_Bound)
+_VARS = tuple(_Var)
+
+
 @dataclass(frozen=True, slots=True)
 class NlpShape:
     """What fixes an NLP's structure: the segment kinds and the knot counts."""
@@ -483,12 +487,15 @@ class SequenceNlp:
         self._g_label = [g_label[i] for i in keep]
         self._const_bound = [g_bound[i] for i in const]
         self._const_label = [g_label[i] for i in const]
+        self._g_codes = np.array([_BOUNDS.index(t) for t in self._g_bound], dtype=np.intp)
+        self._const_codes = np.array([_BOUNDS.index(t) for t in self._const_bound], dtype=np.intp)
         g = g_all[keep.tolist()] if keep.size else ca.SX(0, 1)
         self._const_g = ca.Function("const_g", [p], [g_all[const.tolist()] if const.size else ca.SX(0, 1)])
 
         self._x = x
         self._p = p
         self._var_kind = var_kind
+        self._x_codes = np.array([_VARS.index(kind) for kind in var_kind], dtype=np.intp)
         self.n_x = int(x.numel())
         self.n_g = int(g.numel())
         self.n_p = int(p.numel())
@@ -511,7 +518,10 @@ class SequenceNlp:
             "objective": objective,
         }
         self._trace_names = list(trace_out)
-        self._trace = ca.Function("trace", [x, p], list(trace_out.values()))
+        sizes = [int(v.numel()) for v in trace_out.values()]
+        self._trace_slices = [slice(a, a + n) for a, n in zip(np.cumsum([0, *sizes[:-1]]).tolist(), sizes)]
+        # One output: a single conversion to numpy per evaluation.
+        self._trace = ca.Function("trace", [x, p], [ca.vertcat(*trace_out.values())])
         nlp = {"x": x, "p": p, "f": objective, "g": g}
         self._nlp = nlp
         self._solver = self._make_solver(self._options)
@@ -554,22 +564,20 @@ class SequenceNlp:
 
     def bounds(self, data: NlpData) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         hand = data.model.hand
-        lbx = np.empty(self.n_x)
-        ubx = np.empty(self.n_x)
-        for i, kind in enumerate(self._var_kind):
-            if kind is _Var.TRAVEL:
-                lbx[i], ubx[i] = hand.travel_min_m / D_SCALE_M, hand.travel_max_m / D_SCALE_M
-            elif kind is _Var.SLIDE_T:
-                lbx[i], ubx[i] = SLIDE_DT_MIN_S * self.shape.slide_knots, T_MAX_S
-            elif kind is _Var.ROLL_TAU:
-                lbx[i], ubx[i] = ROLL_TAU_MIN_S, T_MAX_S
-            else:
-                lbx[i], ubx[i] = 0.0, T_MAX_S
-        lbg, ubg = self._g_bounds(self._g_bound, data)
-        return lbx, ubx, lbg, ubg
+        by_kind = {
+            _Var.TRAVEL: (hand.travel_min_m / D_SCALE_M, hand.travel_max_m / D_SCALE_M),
+            _Var.SLIDE_T: (SLIDE_DT_MIN_S * self.shape.slide_knots, T_MAX_S),
+            _Var.ROLL_TAU: (ROLL_TAU_MIN_S, T_MAX_S),
+            _Var.SWITCH_TAU: (0.0, T_MAX_S),
+        }
+        low = np.array([by_kind[kind][0] for kind in _VARS])
+        high = np.array([by_kind[kind][1] for kind in _VARS])
+        lbg, ubg = self._g_bounds(self._g_codes, data)
+        return low[self._x_codes], high[self._x_codes], lbg, ubg
 
     @staticmethod
-    def _g_bounds(tags: Sequence[_Bound], data: NlpData) -> tuple[np.ndarray, np.ndarray]:
+    def _g_bounds(codes: np.ndarray, data: NlpData) -> tuple[np.ndarray, np.ndarray]:
+        """The bounds of constraints whose tags are ``_BOUNDS[codes]`` (one table lookup per tag kind)."""
         hand = data.model.hand
         table = {
             _Bound.COS: (-1.0 + MARGIN, 1.0 - MARGIN),
@@ -585,16 +593,16 @@ class SequenceNlp:
             _Bound.BASE_TIME: (-math.inf, data.baseline_motion_s),
             _Bound.BASE_LENGTH: (-math.inf, data.baseline_length_m),
         }
-        low = np.array([table[t][0] for t in tags], dtype=float)
-        high = np.array([table[t][1] for t in tags], dtype=float)
-        return low, high
+        low = np.array([table[t][0] for t in _BOUNDS], dtype=float)
+        high = np.array([table[t][1] for t in _BOUNDS], dtype=float)
+        return low[codes], high[codes]
 
     def precheck(self, data: NlpData, p: np.ndarray) -> Precheck:
         """Evaluate the constraints that no decision variable can change."""
         if not self._const_bound:
             return Precheck(True, "")
         values = np.asarray(self._const_g(p), dtype=float).ravel()
-        low, high = self._g_bounds(self._const_bound, data)
+        low, high = self._g_bounds(self._const_codes, data)
         # Constants need no margin: compare with the exact limits (and a hair of round-off).
         slack = 1e-9
         for value, lo, hi, label, tag in zip(values, low, high, self._const_label, self._const_bound):
@@ -607,8 +615,8 @@ class SequenceNlp:
         return Precheck(True, "")
 
     def evaluate(self, x: np.ndarray, p: np.ndarray) -> dict[str, np.ndarray]:
-        out = self._trace(x, p)
-        return {name: np.asarray(value, dtype=float).ravel() for name, value in zip(self._trace_names, out)}
+        out = np.asarray(self._trace(x, p), dtype=float).ravel()
+        return {name: out[part] for name, part in zip(self._trace_names, self._trace_slices)}
 
     def guess(self, data: NlpData, knots: Sequence[np.ndarray]) -> np.ndarray:
         """x0 from the moving d at knots 1..N of each slide; durations the least the speed allows."""
@@ -639,8 +647,12 @@ class SequenceNlp:
         n = self.shape.slide_knots
         return [x[self._slide_offsets[i] : self._slide_offsets[i] + n] * D_SCALE_M for i in self._slide_ids]
 
-    def solve(self, data: NlpData, x0: np.ndarray, warm: NlpSolution | None = None) -> NlpOutcome:
-        p = self.parameters(data)
+    def solve(
+        self, data: NlpData, x0: np.ndarray, warm: NlpSolution | None = None, p: np.ndarray | None = None
+    ) -> NlpOutcome:
+        """Solve from ``x0`` (and ``warm``'s multipliers); ``p`` is ``parameters(data)`` when the caller has it."""
+        if p is None:
+            p = self.parameters(data)
         lbx, ubx, lbg, ubg = self.bounds(data)
         x0 = np.clip(x0, lbx, ubx)
         args: dict[str, Any] = {"x0": x0, "p": p, "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg}
@@ -700,7 +712,7 @@ class SequenceNlp:
         and the worst violation, worst family first: what a message says did not converge."""
         g = ca.Function("g", [self._x, self._p], [self._nlp["g"]])
         values = np.asarray(g(x, p), dtype=float).ravel()
-        low, high = self._g_bounds(self._g_bound, data)
+        low, high = self._g_bounds(self._g_codes, data)
         excess = np.maximum(low - values, values - high)
         worst: dict[str, tuple[int, float]] = {}
         for i in np.flatnonzero(excess > tol):
@@ -714,6 +726,6 @@ class SequenceNlp:
         """Labels of the NLP constraints ``x`` violates (for messages)."""
         g = ca.Function("g", [self._x, self._p], [self._nlp["g"]])
         values = np.asarray(g(x, p), dtype=float).ravel()
-        low, high = self._g_bounds(self._g_bound, data)
+        low, high = self._g_bounds(self._g_codes, data)
         bad = np.flatnonzero((values < low - 1e-7) | (values > high + 1e-7))
         return [f"{self._g_label[i]} ({values[i]:.4g})" for i in bad[:limit]]

@@ -30,11 +30,12 @@ from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 import numpy as np
 
 from vfopt.errors import ConfigError
-from vfopt.model import Configuration, FingerState, ObjectPose
+from vfopt.model import FingerState, ObjectPose
+from vfopt.model.direct import direct_constructor
 from vfopt.model.roll import roll_feasible
 from vfopt.optimize.checks import (
     TrajectoryMetrics,
-    sample,
+    chain_residuals,
     trajectory_metrics,
     trajectory_violations,
 )
@@ -49,6 +50,10 @@ if TYPE_CHECKING:
     from vfopt.optimize.nlp import NlpOutcome, NlpSolution, SequenceNlp
 
 log = logging.getLogger(__name__)
+
+_state = direct_constructor(FingerState)
+_pose = direct_constructor(ObjectPose)
+_sample = direct_constructor(TrajectorySample)
 
 INSTALL_HINT = "pip install 'vfopt[optimize]'"
 NOT_WORSE_RTOL = 1e-4
@@ -181,6 +186,20 @@ class SequenceOutcome:
     stats: RefineStats
     solution: NlpSolution | None
     slide_ends: tuple[float, ...]
+    metrics: TrajectoryMetrics | None = None  # the trajectory's, when there is one
+
+
+@dataclass(frozen=True, slots=True)
+class _Prepared:
+    """A plan checked for a problem: its mode sequence, its time-parametrisation and the guess."""
+
+    plan: PlanResult
+    problem: Problem
+    kinds: tuple[SegmentKind, ...]
+    lattice: Trajectory
+    baseline: TrajectoryMetrics
+    guess: SequenceGuess
+    note: str
 
 
 class CasadiRefiner:
@@ -281,6 +300,7 @@ class CasadiRefiner:
             self._warm_options = warm
         self._cache: OrderedDict[Any, SequenceNlp] = OrderedDict()
         self._walks: OrderedDict[Any, Any] = OrderedDict()  # sequences.walk by (model, grid, start, kinds)
+        self._plans: OrderedDict[int, _Prepared] = OrderedDict()  # checked plans by id (see _prepared)
         self.builds = 0
         """How many NLPs this refiner has built (a cached shape is not rebuilt)."""
 
@@ -302,10 +322,8 @@ class CasadiRefiner:
         """
         started = time.perf_counter()
         objective = objective or Objective.preset(ObjectiveKind.TIME)
-        segments = segments_from_plan(problem, plan)
-        lattice = time_parametrize(problem, plan)
-        baseline = trajectory_metrics(lattice, problem)
-        kinds = kinds_of(segments)
+        prepared = self._prepared(problem, plan)
+        lattice, baseline, kinds = prepared.lattice, prepared.baseline, prepared.kinds
 
         def fallback(message: str, stats: RefineStats) -> RefineResult:
             return RefineResult(
@@ -321,31 +339,21 @@ class CasadiRefiner:
                 replace(stats, total_time_s=time.perf_counter() - started),
             )
 
-        if not segments:
+        if not kinds:
             if same_state(problem.start, problem.goal, 1e-12):
                 return RefineResult(
                     RefineStatus.SOLVED, "the start is the goal: nothing to refine", objective.kind, objective,
                     0.0, lattice, baseline, baseline, (), RefineStats(total_time_s=time.perf_counter() - started),
                 )
             return fallback("the plan has no actions, but the goal is not the start", RefineStats())
-        slides = [s for s in segments if not s.kind.is_roll]
-        guess = SequenceGuess(kinds, tuple(s.end.d_left_m if s.kind.moves_left else s.end.d_right_m for s in slides))
-        note = ""
-        simpler = self._simplified(problem, plan, kinds) if self.simplify else None
-        if simpler is not None:
-            dropped = len(kinds) - len(simpler.kinds)
-            note = (
-                f"; refined the plan's sequence without the {dropped} segment{'s' if dropped != 1 else ''} its "
-                f"cheapest realisation on the lattice leaves empty ({len(kinds)} -> {len(simpler.kinds)} segments)"
-            )
-            guess = SequenceGuess(simpler.kinds, simpler.slide_ends)
+        guess, note = prepared.guess, prepared.note
         bounds = self._baseline_bounds(problem, lattice, baseline) if self.not_worse else (math.inf, math.inf)
         outcome = self.solve_sequence(
             problem, guess, objective, bounds, warm_start.solution if warm_start is not None else None
         )
-        if not outcome.ok or outcome.trajectory is None:
+        if not outcome.ok or outcome.trajectory is None or outcome.metrics is None:
             return fallback(outcome.message + note, outcome.stats)
-        metrics = trajectory_metrics(outcome.trajectory, problem)
+        metrics = outcome.metrics
         message = (
             f"{outcome.message}{note}; duration {metrics.duration_s:.3f} s (plan {baseline.duration_s:.3f} s), "
             f"path {metrics.path_length_m * 100:.2f} cm (plan {baseline.path_length_m * 100:.2f} cm), "
@@ -364,6 +372,44 @@ class CasadiRefiner:
             replace(outcome.stats, total_time_s=time.perf_counter() - started),
             outcome.solution,
         )
+
+    def _prepared(self, problem: Problem, plan: PlanResult) -> _Prepared:
+        """What a refine needs of ``(problem, plan)`` before the NLP: checked once per plan object.
+
+        The checks of :func:`segments_from_plan` (the plan's start, every waypoint on its chain
+        within limits), the plan time-parametrised, its metrics and the initial guess depend
+        on nothing but ``problem`` and the plan's waypoints and metrics. A plan is frozen, and
+        the cache keeps a reference to it, so the same object (``is``, not an equal copy: its
+        id cannot be reused while the cache holds it) with an equal problem gives the same
+        answers: a warm refine of a plan it has already refined (a replanning loop, a sweep
+        over objectives) does not check it again. A new plan object, whatever its values, is
+        checked in full.
+        """
+        key = id(plan)
+        found = self._plans.get(key)
+        if found is not None and found.plan is plan and found.problem == problem:
+            self._plans.move_to_end(key)
+            return found
+        segments = segments_from_plan(problem, plan)
+        lattice = time_parametrize(problem, plan)
+        baseline = trajectory_metrics(lattice, problem)
+        kinds = kinds_of(segments)
+        slides = [s for s in segments if not s.kind.is_roll]
+        guess = SequenceGuess(kinds, tuple(s.end.d_left_m if s.kind.moves_left else s.end.d_right_m for s in slides))
+        note = ""
+        simpler = self._simplified(problem, plan, kinds) if self.simplify and kinds else None
+        if simpler is not None:
+            dropped = len(kinds) - len(simpler.kinds)
+            note = (
+                f"; refined the plan's sequence without the {dropped} segment{'s' if dropped != 1 else ''} its "
+                f"cheapest realisation on the lattice leaves empty ({len(kinds)} -> {len(simpler.kinds)} segments)"
+            )
+            guess = simpler
+        prepared = _Prepared(plan, problem, kinds, lattice, baseline, guess, note)
+        self._plans[key] = prepared
+        while len(self._plans) > self.cache_size:
+            self._plans.popitem(last=False)
+        return prepared
 
     def _baseline_bounds(
         self, problem: Problem, lattice: Trajectory, baseline: TrajectoryMetrics
@@ -458,19 +504,20 @@ class CasadiRefiner:
         warm_ok = warm is not None and warm.shape == built.shape
         x0 = warm.x if warm is not None and warm_ok else built.guess(data, knots)
         stats = replace(stats, warm_started=warm_ok)
-        check = built.precheck(data, built.parameters(data))
+        p = built.parameters(data)
+        check = built.precheck(data, p)
         if not check.ok:
             return SequenceOutcome(
                 False, f"the mode sequence cannot satisfy a constraint: {check.message}", None, math.nan, stats,
                 None, (),
             )
-        outcome = built.solve(data, x0, warm if (warm_ok and self.warm_dual) else None)
+        outcome = built.solve(data, x0, warm if (warm_ok and self.warm_dual) else None, p)
         stats = _add(stats, outcome)
         if not outcome.success:
             if not outcome.trace:
                 detail = "; its last iterate is not finite"
             else:
-                families = built.violated_families(data, outcome.x, built.parameters(data))
+                families = built.violated_families(data, outcome.x, p)
                 detail = (
                     "; not converged: " + ", ".join(families)
                     if families
@@ -481,15 +528,17 @@ class CasadiRefiner:
                 False, f"the NLP did not converge: {outcome.message}{detail}", None, math.nan, stats, None, ()
             )
         trajectory = _trajectory(built, outcome, kinds, turns, problem)
-        problems = _check(trajectory, problem, kinds, built)
+        residuals = chain_residuals(trajectory, model)
+        problems = _check(trajectory, problem, kinds, built, residuals)
         if problems:
             more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
             return SequenceOutcome(
                 False, f"the NLP's solution failed a check: {problems[0]}{more}", None, math.nan, stats, None, ()
             )
         slide_ends = tuple(float(k[-1]) for k in built.slide_knots_of(outcome.x))
+        metrics = trajectory_metrics(trajectory, problem, residuals=residuals)
         return SequenceOutcome(True, outcome.message, trajectory, outcome.objective, stats, outcome.solution,
-                               slide_ends)
+                               slide_ends, metrics)
 
 
 def _turns(k0: int, kinds: Sequence[SegmentKind]) -> tuple[int, ...]:
@@ -548,30 +597,30 @@ def _trajectory(
 ) -> Trajectory:
     trace = outcome.trace
     last_roll = built.shape.roll_intervals
+    columns = zip(
+        built.samples,
+        *(trace[name].tolist() for name in ("t", "d_left", "d_right", "theta_left", "theta_right", "x", "y", "yaw")),
+    )
     samples: list[TrajectorySample] = []
-    for i, info in enumerate(built.samples):
+    for info, t, d_left, d_right, theta_left, theta_right, x, y, yaw in columns:
         if info.segment < 0:
             k = problem.start.quarter_turns
         else:
             k = turns[info.segment]
             if info.roll_index == last_roll:
                 k += kinds[info.segment].turns
-        state = FingerState(float(trace["d_left"][i]), float(trace["d_right"][i]), k % 4)
-        config = Configuration(
-            state,
-            info.mode,
-            float(trace["theta_left"][i]),
-            float(trace["theta_right"][i]),
-            ObjectPose(float(trace["x"][i]), float(trace["y"][i]), float(trace["yaw"][i])),
+        samples.append(
+            _sample(t, info.mode, theta_left, theta_right, _state(d_left, d_right, k % 4), _pose(x, y, yaw))
         )
-        samples.append(sample(float(trace["t"][i]), info.mode, config))
     return Trajectory(tuple(samples))
 
 
-def _check(trajectory: Trajectory, problem: Problem, kinds: Sequence[SegmentKind], built: SequenceNlp) -> list[str]:
+def _check(
+    trajectory: Trajectory, problem: Problem, kinds: Sequence[SegmentKind], built: SequenceNlp, residuals: np.ndarray
+) -> list[str]:
     """The trajectory checks, every roll's start feasible by the numpy four-bar (31 samples),
     and the friction switches those of the mode sequence."""
-    found = trajectory_violations(trajectory, problem)
+    found = trajectory_violations(trajectory, problem, residuals=residuals)
     if found:
         return found
     model = problem.model

@@ -8,7 +8,10 @@ optimization) the same way.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from typing import TYPE_CHECKING
+
+import numpy as np
 
 from vfopt.model import Action, FingerState, KinematicModel, Mode
 from vfopt.model.contact import pad_gaps_of
@@ -31,10 +34,26 @@ def plan_violations(result: PlanResult, model: KinematicModel, step_m: float | N
     direction and each roll shifts by the roll's fixed amount from a state where the roll
     fits; and that the metrics agree with the actions.
     """
+    residuals = _chain_residuals(result, model)
+    # The per-waypoint checks on arrays first: a waypoint they pass adds no message, so only
+    # the others (and every roll, whose step is checked one by one) are walked for messages.
+    problems = _waypoint_violations(result, model, step_m, residuals, _suspects(result, model, step_m, residuals))
+    actions = result.actions
+    if result.metrics.actions != len(actions):
+        problems.append(f"metrics.actions is {result.metrics.actions}, the plan has {len(actions)}")
+    if result.metrics.switches != count_switches(actions):
+        problems.append(f"metrics.switches is {result.metrics.switches}, the actions give {count_switches(actions)}")
+    return problems
+
+
+def _waypoint_violations(
+    result: PlanResult, model: KinematicModel, step_m: float | None, residuals: list[float], indices: Iterable[int]
+) -> list[str]:
+    """The messages of waypoints ``indices`` (in that order), each checked on its own."""
     problems: list[str] = []
     hand = model.hand
-    residuals = _chain_residuals(result, model)
-    for i, wp in enumerate(result.waypoints):
+    for i in indices:
+        wp = result.waypoints[i]
         c = wp.configuration
         label = f"waypoint {i} ({wp.action.value if wp.action else 'start'})"
         if not (hand.left_range.min_rad - ANGLE_TOL_RAD <= c.theta_left_rad <= hand.left_range.max_rad + ANGLE_TOL_RAD):
@@ -53,12 +72,54 @@ def plan_violations(result: PlanResult, model: KinematicModel, step_m: float | N
             continue
         prev = result.waypoints[i - 1].configuration.state
         problems += _step_violations(label, wp.action, prev, c.state, model, step_m)
-    actions = result.actions
-    if result.metrics.actions != len(actions):
-        problems.append(f"metrics.actions is {result.metrics.actions}, the plan has {len(actions)}")
-    if result.metrics.switches != count_switches(actions):
-        problems.append(f"metrics.switches is {result.metrics.switches}, the actions give {count_switches(actions)}")
     return problems
+
+
+def _suspects(result: PlanResult, model: KinematicModel, step_m: float | None, residuals: list[float]) -> list[int]:
+    """Indices of the waypoints that may fail a check of :func:`plan_violations` (the same
+    comparisons, vectorised; NaN fails them): those off a limit or their chain, every roll,
+    and every step that is not a clean slide."""
+    waypoints = result.waypoints
+    if not waypoints:
+        return []
+    hand = model.hand
+    values = np.array(
+        [
+            (c.theta_left_rad, c.theta_right_rad, c.state.d_left_m, c.state.d_right_m, c.state.quarter_turns)
+            for c in (wp.configuration for wp in waypoints)
+        ],
+        dtype=float,
+    )
+    left, right, d = values[:, 0], values[:, 1], values[:, 2:4]
+    ok = (
+        (hand.left_range.min_rad - ANGLE_TOL_RAD <= left)
+        & (left <= hand.left_range.max_rad + ANGLE_TOL_RAD)
+        & (hand.right_range.min_rad - ANGLE_TOL_RAD <= right)
+        & (right <= hand.right_range.max_rad + ANGLE_TOL_RAD)
+        & np.all((hand.travel_min_m - 1e-9 <= d) & (d <= hand.travel_max_m + 1e-9), axis=1)
+        & ~(np.asarray(residuals, dtype=float) > CHAIN_TOL_M)
+    )
+    step = np.diff(values, axis=0)
+    table = [_SLIDES.get(wp.action) if wp.action is not None else None for wp in waypoints[1:]]
+    known = np.array([t is not None for t in table], dtype=bool)
+    moved_left = np.array([t is not None and t[0] for t in table], dtype=bool)
+    sign = np.array([t[1] if t is not None else 0.0 for t in table], dtype=float)
+    along = np.where(moved_left, step[:, 2], step[:, 3])
+    other = np.where(moved_left, step[:, 3], step[:, 2])
+    clean = known & (step[:, 4] == 0) & ~(np.abs(other) > 1e-12) & ~(along * sign <= 0)
+    if step_m is not None:
+        clean &= ~(np.abs(np.abs(along) - step_m) > 1e-9)
+    ok[1:] &= clean
+    return np.flatnonzero(~ok).tolist()
+
+
+_SLIDES = {
+    Action.LEFT_SLIDE_UP: (True, 1.0),
+    Action.LEFT_SLIDE_DOWN: (True, -1.0),
+    Action.RIGHT_SLIDE_UP: (False, 1.0),
+    Action.RIGHT_SLIDE_DOWN: (False, -1.0),
+}
+"""The slides: (whether d_L moves, the sign of its motion)."""
 
 
 def _chain_residuals(result: PlanResult, model: KinematicModel) -> list[float]:
