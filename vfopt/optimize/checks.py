@@ -199,7 +199,8 @@ def trajectory_violations(
     speed = problem.limits.max_finger_speed_rad_s
     switch_s = problem.limits.friction_switch_s
     dt, move = _steps(samples)
-    switches = np.array([friction_changes(a.mode, b.mode) for a, b in zip(samples, samples[1:])], dtype=bool)
+    modes = [s.mode for s in samples]
+    switches = np.array([a is not b and friction_changes(a, b) for a, b in zip(modes, modes[1:])], dtype=bool)
     needed = np.where(switches, switch_s, 0.0) + move / (speed * (1.0 + SPEED_RTOL))
     for i in np.flatnonzero(dt < needed - TIME_TOL_S) + 1:
         found.append(

@@ -26,11 +26,16 @@ Pure numpy.
 
 from __future__ import annotations
 
+import numpy as np
+
 from vfopt.model import Action, Configuration, Mode
-from vfopt.optimize.checks import sample, step_time
+from vfopt.model.direct import direct_constructor
+from vfopt.optimize.checks import friction_changes
 from vfopt.planning.base import PlanResult
 from vfopt.problem import Problem
 from vfopt.trajectory import Trajectory, TrajectorySample
+
+_sample = direct_constructor(TrajectorySample)
 
 
 def time_parametrize(problem: Problem, plan: PlanResult) -> Trajectory:
@@ -48,30 +53,40 @@ def time_parametrize(problem: Problem, plan: PlanResult) -> Trajectory:
         return Trajectory(())
     first_action = waypoints[1].action if len(waypoints) > 1 else None
     first_mode = first_action.mode if first_action is not None and not first_action.is_rotation else Mode.NONE
-    samples: list[TrajectorySample] = [sample(0.0, first_mode, waypoints[0].configuration)]
+    modes: list[Mode] = [first_mode]
+    configs: list[Configuration] = [waypoints[0].configuration]
     for waypoint in waypoints[1:]:
         action = waypoint.action
         assert action is not None
-        previous = samples[-1]
+        previous_mode, previous = modes[-1], configs[-1]
         if action.is_rotation:
             path = model.roll_path(previous.state, ccw=action is Action.ROTATE_CCW)
             # The roll's end is the waypoint (its state relabelled by the roll).
-            configs = [*path[1:-1], waypoint.configuration]
-            mode = Mode.ROTATE
+            configs += path[1:-1]
+            configs.append(waypoint.configuration)
+            modes += [Mode.ROTATE] * (len(path) - 1)
         else:
             mode = action.mode
-            configs = [waypoint.configuration]
-            if previous.mode is not mode:
+            if previous_mode is not mode:
                 reseat = model.configuration(previous.state, mode)
                 if _moved(previous, reseat):
-                    configs.insert(0, reseat)
-        for config in configs:
-            previous = samples[-1]
-            candidate = sample(previous.t_s, mode, config)
-            candidate = sample(previous.t_s + step_time(speed, switch_s, previous, candidate), mode, config)
-            samples.append(candidate)
-    return Trajectory(tuple(samples))
+                    configs.append(reseat)
+                    modes.append(mode)
+            configs.append(waypoint.configuration)
+            modes.append(mode)
+    # t_b = t_a + step(a, b), accumulated in order (np.cumsum adds one step at a time).
+    left = np.array([c.theta_left_rad for c in configs], dtype=float)
+    right = np.array([c.theta_right_rad for c in configs], dtype=float)
+    move = np.maximum(np.abs(np.diff(left)), np.abs(np.diff(right)))
+    switches = np.array(
+        [a is not b and friction_changes(a, b) for a, b in zip(modes, modes[1:])], dtype=bool
+    ).reshape(-1)
+    times = np.cumsum(np.concatenate(([0.0], np.where(switches, switch_s, 0.0) + move / speed))).tolist()
+    return Trajectory(tuple(
+        _sample(t, mode, c.theta_left_rad, c.theta_right_rad, c.state, c.object)
+        for t, mode, c in zip(times, modes, configs)
+    ))
 
 
-def _moved(a: TrajectorySample, b: Configuration) -> bool:
+def _moved(a: Configuration, b: Configuration) -> bool:
     return max(abs(a.theta_left_rad - b.theta_left_rad), abs(a.theta_right_rad - b.theta_right_rad)) > 1e-12
