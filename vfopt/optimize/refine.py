@@ -23,7 +23,7 @@ import logging
 import math
 import time
 from collections import OrderedDict
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
@@ -48,6 +48,7 @@ from vfopt.trajectory import Trajectory, TrajectorySample
 
 if TYPE_CHECKING:
     from vfopt.optimize.nlp import NlpOutcome, NlpSolution, SequenceNlp
+    from vfopt.planning.lattice import Lattice
 
 log = logging.getLogger(__name__)
 
@@ -237,6 +238,13 @@ class CasadiRefiner:
         converge in a fraction of the iterations, where their NLP otherwise drives whole
         segments to zero length (issue 11: 172 against 24 iterations). A plan with nothing
         to drop is refined exactly as with ``False``.
+    timed_guess
+        Seed the NLP at the switch points of the sequence's fastest realisation on the plan's
+        lattice (:func:`vfopt.optimize.sequences.fastest_ends`: every slide at full speed,
+        1 mm steps) instead of the plan's own, which are the cheapest in the planner's cost,
+        not in time. On Fig. 4 the first slide's end is then 10.0 cm instead of 10.9 (the
+        optimum: 9.96) and IPOPT needs 13 iterations instead of 44, to the same optimum.
+        ``False``: the plan's switch points (or the simplified sequence's).
     """
 
     def __init__(
@@ -251,6 +259,7 @@ class CasadiRefiner:
         warm_dual: bool = True,
         cache_size: int = 16,
         simplify: bool = True,
+        timed_guess: bool = True,
     ) -> None:
         try:
             self.solver = solver if isinstance(solver, NlpSolverName) else NlpSolverName(solver)
@@ -280,6 +289,7 @@ class CasadiRefiner:
         self.warm_dual = warm_dual
         self.cache_size = cache_size
         self.simplify = simplify
+        self.timed_guess = timed_guess
         user = dict(solver_options or {})
         base = nlp.default_options(kind, self.time_limit_s, max_iterations)
         if kind is nlp.NlpSolver.SQPMETHOD:
@@ -397,7 +407,8 @@ class CasadiRefiner:
         slides = [s for s in segments if not s.kind.is_roll]
         guess = SequenceGuess(kinds, tuple(s.end.d_left_m if s.kind.moves_left else s.end.d_right_m for s in slides))
         note = ""
-        simpler = self._simplified(problem, plan, kinds) if self.simplify and kinds else None
+        on_lattice = self._plan_lattice(problem, plan) if kinds and (self.simplify or self.timed_guess) else None
+        simpler = self._simplified(problem, on_lattice, kinds) if self.simplify else None
         if simpler is not None:
             dropped = len(kinds) - len(simpler.kinds)
             note = (
@@ -405,6 +416,9 @@ class CasadiRefiner:
                 f"cheapest realisation on the lattice leaves empty ({len(kinds)} -> {len(simpler.kinds)} segments)"
             )
             guess = simpler
+        fastest = self._fastest(problem, on_lattice, guess.kinds) if self.timed_guess else None
+        if fastest is not None:
+            guess = SequenceGuess(guess.kinds, fastest)
         prepared = _Prepared(plan, problem, kinds, lattice, baseline, guess, note)
         self._plans[key] = prepared
         while len(self._plans) > self.cache_size:
@@ -426,13 +440,9 @@ class CasadiRefiner:
         motion = baseline.duration_s - switches
         return motion * (1 + NOT_WORSE_RTOL), baseline.path_length_m * (1 + NOT_WORSE_RTOL)
 
-    def _simplified(
-        self, problem: Problem, plan: PlanResult, kinds: tuple[SegmentKind, ...]
-    ) -> SequenceGuess | None:
-        """The plan's sequence without the slides its cheapest lattice realisation leaves empty,
-        seeded at that realisation; None when there is nothing to drop (or no lattice to ask:
-        a plan whose step is unknown, or whose start and end are not nodes of one lattice)."""
-        from vfopt.optimize.sequences import simplest_realisation, walk
+    def _plan_lattice(self, problem: Problem, plan: PlanResult) -> tuple[Lattice, int, int] | None:
+        """(the plan's lattice, its start key, its end key), or None when there is no lattice to
+        ask: a plan whose step is unknown, or whose start and end are not nodes of one lattice."""
         from vfopt.planning.lattice_cache import LatticeCache
 
         step_cm = plan.params.get("step_cm")
@@ -443,19 +453,52 @@ class CasadiRefiner:
         start, end = lattice.nearest_key(first), lattice.nearest_key(last)
         if start is None or end is None or max(start[1], end[1]) > 1e-9:
             return None
-        # The walk from the start does not depend on the goal: kept for the next refine (a warm start
-        # toward a nearby goal, a replan from the same start).
-        key = (problem.model, lattice.grid, start[0], kinds)
-        walked = self._walks.get(key)
-        if walked is None:
-            walked = walk(lattice, start[0], kinds)
-            self._walks[key] = walked
-            while len(self._walks) > self.cache_size:
-                self._walks.popitem(last=False)
-        simple = simplest_realisation(lattice, start[0], end[0], kinds, walked) if walked is not None else None
+        return lattice, start[0], end[0]
+
+    def _walk(self, key: tuple[Any, ...], make: Callable[[], Any]) -> Any:
+        """A walk of the sequence tree from a start (``make()``), kept by ``key``: it does not
+        depend on the goal, so the next refine (a warm start toward a nearby goal, a replan
+        from the same start) reuses it."""
+        if key in self._walks:
+            self._walks.move_to_end(key)
+            return self._walks[key]
+        walked = make()
+        self._walks[key] = walked
+        while len(self._walks) > self.cache_size:
+            self._walks.popitem(last=False)
+        return walked
+
+    def _simplified(
+        self, problem: Problem, found: tuple[Lattice, int, int] | None, kinds: tuple[SegmentKind, ...]
+    ) -> SequenceGuess | None:
+        """The plan's sequence without the slides its cheapest lattice realisation leaves empty,
+        seeded at that realisation; None when there is nothing to drop (or no lattice)."""
+        from vfopt.optimize.sequences import simplest_realisation, walk
+
+        if found is None:
+            return None
+        lattice, start, end = found
+        walked = self._walk((problem.model, lattice.grid, start, kinds), lambda: walk(lattice, start, kinds))
+        simple = simplest_realisation(lattice, start, end, kinds, walked) if walked is not None else None
         if simple is None or simple.kinds == kinds:
             return None
         return SequenceGuess(simple.kinds, simple.slide_ends)
+
+    def _fastest(
+        self, problem: Problem, found: tuple[Lattice, int, int] | None, kinds: tuple[SegmentKind, ...]
+    ) -> tuple[float, ...] | None:
+        """The switch points of the fastest realisation of ``kinds`` on the plan's lattice
+        (:func:`vfopt.optimize.sequences.fastest_ends`), or None."""
+        from vfopt.optimize.sequences import fastest_ends, timed_walk
+
+        if found is None:
+            return None
+        lattice, start, end = found
+        speed = problem.limits.max_finger_speed_rad_s
+        walked = self._walk(
+            (problem.model, lattice.grid, start, kinds, speed), lambda: timed_walk(lattice, start, kinds, speed)
+        )
+        return fastest_ends(lattice, walked, end, speed) if walked is not None else None
 
     # ------------------------------------------------------------------------------
     def nlp_for(self, kinds: Sequence[SegmentKind]) -> tuple[SequenceNlp, bool]:

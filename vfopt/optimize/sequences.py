@@ -272,3 +272,110 @@ def simplest_realisation(
                 slide_ends.append(end)
     simple = tuple(kept)
     return Candidate(simple, tuple(slide_ends), float(node.cost[g_left, g_right]), switch_count(simple))
+
+
+def step_times(lattice: Lattice, kind: SegmentKind, k: int, speed_rad_s: float) -> np.ndarray:
+    r"""The least time of each one-step slide of ``kind`` on the lattice, at label ``k``.
+
+    Between neighbouring nodes a and b along the moving finger the hand needs
+    :math:`\max(|\theta_L(b) - \theta_L(a)|, |\theta_R(b) - \theta_R(a)|) / \omega_\text{max}`
+    (the time-parametrisation's model, :mod:`vfopt.optimize.timing`). Shape: one fewer along
+    the moving finger's axis than the grid; inf where either node has no chain.
+    """
+    chains = lattice.node_chains(kind.mode, k)
+    table = chains.table.reshape(6, lattice.n_left, lattice.n_right)
+    axis = 0 if kind.moves_left else 1
+    move = np.maximum(np.abs(np.diff(table[0], axis=axis)), np.abs(np.diff(table[1], axis=axis)))
+    return np.where(np.isfinite(move), move / speed_rad_s, math.inf)
+
+
+def timed_walk(
+    lattice: Lattice, start_key: int, kinds: tuple[SegmentKind, ...], speed_rad_s: float
+) -> _Node | None:
+    """:func:`walk` with time for cost: the least slide time (:func:`step_times`, every slide at
+    full speed of its slower finger) to every state after each prefix of ``kinds``. Rolls and
+    friction switches add no cost: a sequence has the same rolls and switches whatever its
+    switch points, and a roll's duration changes little with where it starts."""
+    i_left, i_right, k0 = lattice.unpack(start_key)
+    cost = np.full((lattice.n_left, lattice.n_right), math.inf)
+    cost[i_left, i_right] = 0.0
+    node = _Node((), k0, cost)
+    for kind in kinds:
+        if kind.is_roll:
+            extended = _extend(lattice, node, kind)
+            if extended is None:
+                return None
+            node = extended
+            continue
+        feasible = lattice.slide_ok[kind.mode][node.k]
+        axis = 0 if kind.moves_left else 1
+        cost = _spread_timed(np.where(feasible, node.cost, math.inf), feasible, axis,
+                             step_times(lattice, kind, node.k, speed_rad_s))
+        if not np.isfinite(cost).any():
+            return None
+        node = _Node((*node.kinds, kind), node.k, cost, node)
+    return node
+
+
+def _spread_timed(cost: np.ndarray, feasible: np.ndarray, axis: int, edges: np.ndarray) -> np.ndarray:
+    """:func:`_spread` with a cost per edge (``edges[j]`` between rows j and j + 1 along ``axis``)."""
+    out = np.moveaxis(cost.copy(), axis, 0)
+    ok = np.moveaxis(feasible, axis, 0)
+    edge = np.moveaxis(edges, axis, 0)
+    for j in range(1, out.shape[0]):
+        out[j] = np.where(ok[j], np.minimum(out[j], out[j - 1] + edge[j - 1]), math.inf)
+    for j in range(out.shape[0] - 2, -1, -1):
+        out[j] = np.where(ok[j], np.minimum(out[j], out[j + 1] + edge[j]), math.inf)
+    return np.moveaxis(out, 0, axis)
+
+
+def fastest_ends(
+    lattice: Lattice, node: _Node, goal_key: int, speed_rad_s: float
+) -> tuple[float, ...] | None:
+    """The switch points of the fastest realisation on the lattice of :func:`timed_walk`'s
+    ``node`` ending at ``goal_key``: the grid value of the moving d at the end of each slide.
+    None when the sequence does not reach the goal, or when that realisation leaves a slide
+    empty (its NLP would start with a segment of zero length)."""
+    g_left, g_right, _ = lattice.unpack(goal_key)
+    if not math.isfinite(node.cost[g_left, g_right]):
+        return None
+    chain: list[_Node] = []
+    walked: _Node | None = node
+    while walked is not None and walked.parent is not None:
+        chain.append(walked)
+        walked = walked.parent
+    cell = (g_left, g_right)
+    ends: list[float] = []
+    for current in chain:  # from the last segment back
+        parent = current.parent
+        assert parent is not None
+        kind = current.kinds[-1]
+        if kind.is_roll:
+            di_left, di_right = lattice.roll_steps[kind is SegmentKind.ROLL_CCW][parent.k]
+            cell = (cell[0] - di_left, cell[1] - di_right)
+            continue
+        axis = 0 if kind.moves_left else 1
+        edges = step_times(lattice, kind, parent.k, speed_rad_s)
+        feasible = lattice.slide_ok[kind.mode][parent.k]
+        line = parent.cost[:, cell[1]] if axis == 0 else parent.cost[cell[0], :]
+        ok = feasible[:, cell[1]] if axis == 0 else feasible[cell[0], :]
+        edge = edges[:, cell[1]] if axis == 0 else edges[cell[0], :]
+        blocked = np.flatnonzero(~ok)
+        low = blocked[blocked < cell[axis]].max(initial=-1) + 1
+        high = blocked[blocked > cell[axis]].min(initial=line.size)
+        run = slice(low, high)
+        # Time along the run from each node to the cell: differences of the running sum.
+        along = np.concatenate(([0.0], np.cumsum(edge[low : high - 1])))
+        total = line[run] + np.abs(along - along[cell[axis] - low])
+        target = current.cost[cell]
+        choices = np.flatnonzero(np.isclose(total, target, rtol=1e-9, atol=1e-12)) + low
+        if not choices.size:
+            return None
+        origin = int(choices[np.argmin(np.abs(choices - cell[axis]))])
+        if origin == cell[axis]:
+            return None
+        d0 = lattice.d0_left_m if axis == 0 else lattice.d0_right_m
+        ends.append(d0 + cell[axis] * lattice.step_m)
+        cell = (origin, cell[1]) if axis == 0 else (cell[0], origin)
+    ends.reverse()
+    return tuple(ends)
