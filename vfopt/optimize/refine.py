@@ -543,9 +543,11 @@ class CasadiRefiner:
         data = nlp.NlpData(
             model, problem.limits, problem.start, problem.goal, objective, turns, bounds[0], bounds[1]
         )
-        knots = _guess_knots(problem.start, kinds, guess.slide_ends, model, self.slide_knots)
         warm_ok = warm is not None and warm.shape == built.shape
-        x0 = warm.x if warm is not None and warm_ok else built.guess(data, knots)
+        if warm is not None and warm_ok:
+            x0 = warm.x
+        else:
+            x0 = built.guess(data, _guess_knots(problem.start, kinds, guess.slide_ends, model, self.slide_knots))
         stats = replace(stats, warm_started=warm_ok)
         p = built.parameters(data)
         check = built.precheck(data, p)
