@@ -109,7 +109,8 @@ def test_the_second_solve_reuses_the_built_nlp_and_warm_starts(refiner, plan, re
 
 
 def test_a_failed_nlp_falls_back_to_the_valid_time_parametrised_plan(plan) -> None:  # type: ignore[no-untyped-def]
-    result = CasadiRefiner(max_iterations=2).refine(FIG4, plan)
+    # One iteration: from the fastest switch points (timed_guess) the second is already feasible.
+    result = CasadiRefiner(max_iterations=1).refine(FIG4, plan)
     assert result.status is RefineStatus.FALLBACK and not result.success
     assert "did not converge" in result.message and "Maximum_Iterations_Exceeded" in result.message
     # which constraint family did not converge, with how many constraints and by how much

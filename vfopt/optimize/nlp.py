@@ -223,9 +223,14 @@ def default_options(solver: NlpSolver, time_limit_s: float, max_iterations: int)
                 "max_iter": max_iterations,
                 "max_wall_time": time_limit_s,
                 # Measured over Fig. 4, Fig. 5, Table II and nearby goals (benchmarks/refine.py):
-                # fewer iterations and fallbacks than the adaptive strategy on these NLPs.
+                # fewer iterations and fallbacks than the adaptive strategy on these NLPs. mu_init
+                # from the guess at the fastest switch points (refine's timed_guess), on
+                # problems/one_roll50 and the held-out random100, against 1e-2: Fig. 4 11 iterations
+                # instead of 13; on the problems both solve, median 17 instead of 19 and mean 26.8
+                # instead of 27.8 (random100), the same problems solved (50/50, 94/100); 1e-3 has
+                # the same median and a worse mean and tail.
                 "mu_strategy": "monotone",
-                "mu_init": 1e-2,
+                "mu_init": 3e-3,
                 "bound_relax_factor": 0.0,
             },
         }
