@@ -201,6 +201,7 @@ class _Prepared:
     baseline: TrajectoryMetrics
     guess: SequenceGuess
     note: str
+    on_lattice: tuple[Lattice, int, int] | None  # the plan's lattice, start and end keys
 
 
 class CasadiRefiner:
@@ -362,10 +363,14 @@ class CasadiRefiner:
                 )
             return fallback("the plan has no actions, but the goal is not the start", RefineStats())
         guess, note = prepared.guess, prepared.note
+        warm = warm_start.solution if warm_start is not None else None
+        shape = self._nlp.NlpShape(guess.kinds, self.slide_knots, 30)
+        if self.timed_guess and (warm is None or warm.shape != shape):  # a warm start needs no guess
+            fastest = self._fastest(problem, prepared.on_lattice, guess.kinds)
+            if fastest is not None:
+                guess = SequenceGuess(guess.kinds, fastest)
         bounds = self._baseline_bounds(problem, lattice, baseline) if self.not_worse else (math.inf, math.inf)
-        outcome = self.solve_sequence(
-            problem, guess, objective, bounds, warm_start.solution if warm_start is not None else None
-        )
+        outcome = self.solve_sequence(problem, guess, objective, bounds, warm)
         if not outcome.ok or outcome.trajectory is None or outcome.metrics is None:
             return fallback(outcome.message + note, outcome.stats)
         metrics = outcome.metrics
@@ -421,10 +426,7 @@ class CasadiRefiner:
                 f"cheapest realisation on the lattice leaves empty ({len(kinds)} -> {len(simpler.kinds)} segments)"
             )
             guess = simpler
-        fastest = self._fastest(problem, on_lattice, guess.kinds) if self.timed_guess else None
-        if fastest is not None:
-            guess = SequenceGuess(guess.kinds, fastest)
-        prepared = _Prepared(plan, problem, kinds, lattice, baseline, guess, note)
+        prepared = _Prepared(plan, problem, kinds, lattice, baseline, guess, note, on_lattice)
         self._plans[key] = prepared
         while len(self._plans) > self.cache_size:
             self._plans.popitem(last=False)

@@ -70,8 +70,9 @@ class Enumeration:
 class _Node:
     kinds: tuple[SegmentKind, ...]
     k: int
-    cost: np.ndarray  # (n_left, n_right) least slide length, inf where unreachable
+    cost: np.ndarray  # (n_left, n_right) least slide length (or time), inf where unreachable
     parent: _Node | None = field(default=None, repr=False)
+    edges: np.ndarray | None = field(default=None, repr=False)  # a timed slide's step_times
 
 
 def allowed_rolls(turns_needed: int) -> tuple[tuple[SegmentKind, ...], int]:
@@ -309,11 +310,11 @@ def timed_walk(
             continue
         feasible = lattice.slide_ok[kind.mode][node.k]
         axis = 0 if kind.moves_left else 1
-        cost = _spread_timed(np.where(feasible, node.cost, math.inf), feasible, axis,
-                             step_times(lattice, kind, node.k, speed_rad_s))
+        edges = step_times(lattice, kind, node.k, speed_rad_s)
+        cost = _spread_timed(np.where(feasible, node.cost, math.inf), feasible, axis, edges)
         if not np.isfinite(cost).any():
             return None
-        node = _Node((*node.kinds, kind), node.k, cost, node)
+        node = _Node((*node.kinds, kind), node.k, cost, node, edges)
     return node
 
 
@@ -355,7 +356,7 @@ def fastest_ends(
             cell = (cell[0] - di_left, cell[1] - di_right)
             continue
         axis = 0 if kind.moves_left else 1
-        edges = step_times(lattice, kind, parent.k, speed_rad_s)
+        edges = current.edges if current.edges is not None else step_times(lattice, kind, parent.k, speed_rad_s)
         feasible = lattice.slide_ok[kind.mode][parent.k]
         line = parent.cost[:, cell[1]] if axis == 0 else parent.cost[cell[0], :]
         ok = feasible[:, cell[1]] if axis == 0 else feasible[cell[0], :]
