@@ -14,7 +14,14 @@ Sections (issue 3's speed targets in brackets):
    (the default) and primal only (``warm_dual=False``).
 4. The same refinement with sqpmethod (qpOASES).
 5. ``problems/one_roll50.toml`` (issue 11: solved on >= 95 %): wastar-smooth plans refined
-   with the plan's sequence simplified (the default) and kept as it is (``simplify=False``).
+   with the plan's sequence simplified (the default) and kept as it is (``simplify=False``),
+   and seeded at the plan's own switch points (``timed_guess=False``).
+6. Issue 11's targets (built <= 20 ms, warm <= 5 ms) and IPOPT's floor on the Fig. 4 NLP:
+   the refiner as it is against the previous settings (``timed_guess=False``, ``mu_init``
+   1e-2) in the same process; a warm start of the same plan object (checked once) and of a
+   new one (checked again); the solver's fixed cost per call (``max_iter`` 0 from the
+   solution) and its cost per iteration, so that the floor is fixed + iterations x per
+   iteration + the Python around it.
 
 Every time is ``time.perf_counter`` wall time in this process, the median of ``--repeats``,
 and also a ratio to a baseline measured in the same run: one warm A* (wastar-smooth) solve
@@ -167,7 +174,97 @@ def main(argv: list[str] | None = None) -> int:
         _split(sqp_r)
     if args.one_roll > 0:
         _one_roll(args.one_roll, base_s)
+    _floor(plan, args.repeats)
     return 0
+
+
+def _floor(plan: Any, repeats: int) -> None:
+    """Section 6: issue 11's two targets, the previous settings alongside, and IPOPT's floor."""
+    near = replace(FIG4, goal=FingerState(0.12075, 0.11925, 0))
+    near_plan = REGISTRY.create("wastar-smooth").solve(near)
+    print("\n6. issue 11: refine Fig. 4 with the NLP built (target <= 20 ms) and warm (<= 5 ms), medians")
+    print("   refiner                                  built ms  iters   warm ms  iters   warm, new plan object ms")
+    previous = CasadiRefiner(timed_guess=False, solver_options={"mu_init": 1e-2})
+    for label, refiner in (("as it is", CasadiRefiner()), ("previous (timed_guess off, mu_init 1e-2)", previous)):
+        first = refiner.refine(FIG4, plan)
+        refiner.refine(near, near_plan, warm_start=first)  # builds the warm solver
+        built_t, built = median_time(lambda r=refiner: r.refine(FIG4, plan), repeats)
+        warm_t, warm = median_time(lambda r=refiner, f=first: r.refine(near, near_plan, warm_start=f), repeats)
+        fresh_t, _ = median_time(lambda r=refiner, f=first: r.refine(near, replace(near_plan), warm_start=f), repeats)
+        print(f"   {label:40s} {built_t * 1000:8.1f} {built.stats.iterations:6d}  {warm_t * 1000:8.1f}"
+              f" {warm.stats.iterations:6d}   {fresh_t * 1000:8.1f}   objective {built.objective:.9f}, "
+              f"warm {warm.objective:.9f}")
+    refiner = CasadiRefiner()
+    result = refiner.refine(FIG4, plan)
+    _split(refiner.refine(FIG4, plan), indent="   split of a built refine: ")
+    refiner.refine(near, near_plan, warm_start=result)  # builds the warm solver
+    warm_r = refiner.refine(near, near_plan, warm_start=result)
+    _split(warm_r, indent="   split of a warm refine: ")
+    built_nlp, _ = refiner.nlp_for(result.sequence)
+    if built_nlp._warm_options is None or result.solution is None:
+        return
+    # The solver's fixed cost per call: IPOPT with max_iter 0 (initialisation, the first
+    # evaluations, the least-squares multipliers of a cold start), cold from the guess and
+    # warm from the solution.
+    args = _last_args(refiner, FIG4, plan)
+    fixed = {}
+    for name, options, start in (
+        ("cold", built_nlp._options, {"x0": args.pop("x0")}),
+        ("warm", built_nlp._warm_options,
+         {"x0": result.solution.x, "lam_x0": result.solution.lam_x, "lam_g0": result.solution.lam_g}),
+    ):
+        no_iteration = built_nlp._make_solver({**options, "ipopt": {**options["ipopt"], "max_iter": 0}})
+        fixed[name], _ = median_time(lambda s=no_iteration, a={**args, **start}: s(**a), repeats)
+    cold = _stats_of(built_nlp._solver, refiner, FIG4, plan, repeats)
+    n = max(cold["iterations"], 1)
+    per_iteration = (cold["solver"] - fixed["cold"]) / n
+    print(f"   IPOPT on this NLP ({built_nlp.n_x} variables, {built_nlp.n_g} constraints): a call that does no "
+          f"iteration {fixed['cold'] * 1000:.2f} ms cold, {fixed['warm'] * 1000:.2f} ms warm; per iteration "
+          f"{per_iteration * 1000:.2f} ms, of which CasADi's function evaluations {cold['functions'] / n * 1000:.2f}"
+          f" ms (the exact Hessian {cold['hessian'] / n * 1000:.2f} ms)")
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"   floor of the solver alone: built {fixed['cold'] * 1000:.1f} + {cold['iterations']:.0f} x "
+          f"{per_iteration * 1000:.2f} = {(fixed['cold'] + cold['iterations'] * per_iteration) * 1000:.1f} ms, "
+          f"warm {fixed['warm'] * 1000:.1f} + {warm_r.stats.iterations} x {per_iteration * 1000:.2f} = "
+          f"{(fixed['warm'] + warm_r.stats.iterations * per_iteration) * 1000:.1f} ms; load average {load:.2f}")
+
+
+def _last_args(refiner: CasadiRefiner, problem: Problem, plan: Any) -> dict[str, Any]:
+    """The solver's arguments of a cold refine of ``plan`` (guess, parameters and bounds as the refiner makes them)."""
+    built_nlp, _ = refiner.nlp_for(refiner.refine(problem, plan).sequence)
+    captured: dict[str, Any] = {}
+    real = built_nlp.solve
+
+    def spy(data: Any, x0: Any, warm: Any = None, p: Any = None) -> Any:
+        captured["data"], captured["x0"] = data, x0
+        return real(data, x0, warm, p)
+
+    built_nlp.solve = spy  # type: ignore[method-assign]
+    try:
+        refiner.refine(problem, plan)
+    finally:
+        del built_nlp.solve
+    data = captured["data"]
+    lbx, ubx, lbg, ubg = built_nlp.bounds(data)
+    x0 = np.clip(captured["x0"], lbx, ubx)
+    return {"x0": x0, "p": built_nlp.parameters(data), "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg}
+
+
+def _stats_of(solver: Any, refiner: CasadiRefiner, problem: Problem, plan: Any, repeats: int) -> dict[str, float]:
+    """Medians of the cold solver's own time, function time, Hessian time and iterations over refines."""
+    rows = []
+    for _ in range(repeats):
+        refiner.refine(problem, plan)
+        st = solver.stats()
+        rows.append((float(st["t_wall_total"]),
+                     sum(float(v) for k, v in st.items() if k.startswith("t_wall_nlp_")),
+                     float(st.get("t_wall_nlp_hess_l", 0.0)), int(st["iter_count"])))
+    return {
+        "solver": statistics.median(r[0] for r in rows),
+        "functions": statistics.median(r[1] for r in rows),
+        "hessian": statistics.median(r[2] for r in rows),
+        "iterations": statistics.median(r[3] for r in rows),
+    }
 
 
 def _one_roll(count: int, base_s: float) -> None:
@@ -178,7 +275,11 @@ def _one_roll(count: int, base_s: float) -> None:
     plans = [planner.solve(p) for p in problems]
     print(f"\n5. problems/one_roll50.toml, first {len(problems)}: wastar-smooth plans refined (objective time)")
     print("   refiner                 solved  median iters  max iters  median ms  x A*")
-    refiners = (("simplified (default)", CasadiRefiner()), ("plan's sequence", CasadiRefiner(simplify=False)))
+    refiners = (
+        ("simplified (default)", CasadiRefiner()),
+        ("plan's sequence", CasadiRefiner(simplify=False)),
+        ("plan's switch points", CasadiRefiner(timed_guess=False)),
+    )
     for label, refiner in refiners:
         times, results = [], []
         for p, plan in zip(problems, plans):

@@ -127,3 +127,23 @@ def test_the_plan_cache_is_bounded(plan: PlanResult) -> None:
         refiner.refine(FIG4, p)
     assert len(refiner._plans) == 2
     assert all(a is b for a, b in zip((e.plan for e in refiner._plans.values()), copies[2:], strict=True))
+
+
+def test_sqpmethod_then_ipopt_solves_fig4_in_few_iterations(plan: PlanResult) -> None:
+    ipopt = CasadiRefiner().refine(FIG4, plan)
+    both = CasadiRefiner("sqpmethod+ipopt").refine(FIG4, plan)
+    assert both.success and both.stats.nlp_solves == 1 and both.message.startswith("sqpmethod: ")
+    assert both.stats.iterations < ipopt.stats.iterations
+    assert both.objective == pytest.approx(ipopt.objective, rel=1e-6)
+
+
+def test_ipopt_solves_what_sqpmethod_does_not(plan: PlanResult) -> None:
+    refiner = CasadiRefiner("sqpmethod+ipopt")
+    refiner._options["max_iter"] = 1  # sqpmethod stops after one iteration, unconverged
+    result = refiner.refine(FIG4, plan)
+    assert result.success and result.stats.nlp_solves == 2, result.message
+    assert result.message.startswith("ipopt: Solve_Succeeded") and "(after sqpmethod: the NLP did not converge" in (
+        result.message
+    )
+    assert refiner.builds_total == 2 and result.stats.iterations > 1
+    assert result.objective == pytest.approx(CasadiRefiner().refine(FIG4, plan).objective, rel=1e-6)

@@ -57,7 +57,10 @@ def add_refine_arguments(parser: argparse.ArgumentParser, *, flag: bool) -> None
         "--weight", dest="weights", action="append", default=[], metavar="NAME=VALUE",
         help="override one objective weight (time, length, smooth; each >= 0), e.g. --weight length=0.5",
     )
-    parser.add_argument("--nlp-solver", default=DEFAULT_NLP_SOLVER, help="ipopt (default), sqpmethod or fatrop")
+    parser.add_argument(
+        "--nlp-solver", default=DEFAULT_NLP_SOLVER,
+        help="ipopt (default), sqpmethod, sqpmethod+ipopt (IPOPT where sqpmethod fails) or fatrop",
+    )
     parser.add_argument("--knots", type=Integer(1), default=DEFAULT_KNOTS,
                         help=f"knot intervals per slide segment (default {DEFAULT_KNOTS})")
     parser.add_argument(

@@ -79,12 +79,15 @@ class NlpSolverName(enum.Enum):
 
     IPOPT = "ipopt"
     SQPMETHOD = "sqpmethod"
+    SQPMETHOD_IPOPT = "sqpmethod+ipopt"  # sqpmethod; IPOPT on the NLPs it does not solve
     FATROP = "fatrop"
 
 
 def available(solver: NlpSolverName | str = NlpSolverName.IPOPT) -> str | None:
     """None if the refiner can run with ``solver``, else why not and what to install."""
     name = solver.value if isinstance(solver, NlpSolverName) else str(solver)
+    if name == NlpSolverName.SQPMETHOD_IPOPT.value:
+        return available(NlpSolverName.SQPMETHOD) or available(NlpSolverName.IPOPT)
     if importlib.util.find_spec("casadi") is None:
         return f"CasADi is not installed: {INSTALL_HINT}"
     if name == NlpSolverName.FATROP.value:
@@ -211,7 +214,11 @@ class CasadiRefiner:
     ----------
     solver
         ``"ipopt"`` (default) or ``"sqpmethod"`` (SQP with qpOASES; the chains are then
-        evaluated with a clipped law-of-cosines argument so that no trial step is NaN).
+        evaluated with a clipped law-of-cosines argument so that no trial step is NaN), or
+        ``"sqpmethod+ipopt"``: sqpmethod, and IPOPT (from the same start, with its own NLP,
+        built when first needed) on an NLP that sqpmethod does not solve; ``solver_options``
+        are then IPOPT's. From the timed guess sqpmethod needs about 4 iterations where IPOPT
+        needs 11-20, and solves all but a few of the NLPs IPOPT solves (``docs/refine.md``).
         ``"fatrop"`` is refused with the reason (see :func:`available`).
     slide_knots
         Knot intervals per slide segment (2..200).
@@ -281,7 +288,17 @@ class CasadiRefiner:
         from vfopt.optimize import nlp
 
         self._nlp = nlp
-        kind = nlp.NlpSolver(self.solver.value)
+        self._backup: CasadiRefiner | None = None
+        if self.solver is NlpSolverName.SQPMETHOD_IPOPT:
+            # The IPOPT stage: the same settings, its own NLPs (built on the first NLP that
+            # sqpmethod does not solve) and the user's solver options (IPOPT's names).
+            self._backup = CasadiRefiner(
+                NlpSolverName.IPOPT, slide_knots=slide_knots, time_limit_s=time_limit_s,
+                max_iterations=max_iterations, solver_options=solver_options, not_worse=not_worse,
+                warm_dual=warm_dual, cache_size=cache_size, simplify=simplify, timed_guess=timed_guess,
+            )
+            solver_options = None
+        kind = nlp.NlpSolver.SQPMETHOD if self._backup is not None else nlp.NlpSolver(self.solver.value)
         self._kind = kind
         self.slide_knots = slide_knots
         self.time_limit_s = float(time_limit_s)
@@ -534,7 +551,40 @@ class CasadiRefiner:
         warm: NlpSolution | None = None,
     ) -> SequenceOutcome:
         """Solve the NLP of ``guess.kinds`` from ``guess`` (or from ``warm``, a solution of the
-        same shape) and check the result with :mod:`vfopt.optimize.checks`."""
+        same shape) and check the result with :mod:`vfopt.optimize.checks`; with
+        ``sqpmethod+ipopt``, IPOPT solves (from the same start) what sqpmethod does not."""
+        first = self._solve_sequence(problem, guess, objective, bounds, warm)
+        if first.ok or self._backup is None:
+            return first
+        second = self._backup.solve_sequence(problem, guess, objective, bounds, warm)
+        a, b = first.stats, second.stats
+        stats = replace(
+            b,
+            solver=self.solver.value,
+            iterations=a.iterations + b.iterations,
+            nlp_solves=a.nlp_solves + b.nlp_solves,
+            reused=a.reused and b.reused,
+            build_time_s=a.build_time_s + b.build_time_s,
+            solve_time_s=a.solve_time_s + b.solve_time_s,
+            solver_time_s=_plus(a.solver_time_s, b.solver_time_s),
+            function_time_s=_plus(a.function_time_s, b.function_time_s),
+        )
+        message = f"{second.message} (after sqpmethod: {first.message})"
+        return replace(second, message=message, stats=stats)
+
+    @property
+    def builds_total(self) -> int:
+        """NLPs built by this refiner and its IPOPT stage."""
+        return self.builds + (self._backup.builds if self._backup is not None else 0)
+
+    def _solve_sequence(
+        self,
+        problem: Problem,
+        guess: SequenceGuess,
+        objective: Objective,
+        bounds: tuple[float, float],
+        warm: NlpSolution | None,
+    ) -> SequenceOutcome:
         nlp = self._nlp
         model = problem.model
         kinds = guess.kinds
@@ -627,12 +677,15 @@ def _guess_knots(
     return knots
 
 
-def _add(stats: RefineStats, outcome: NlpOutcome) -> RefineStats:
-    def plus(a: float, b: float) -> float:
-        if math.isnan(a):
-            return b
-        return a if math.isnan(b) else a + b
+def _plus(a: float, b: float) -> float:
+    """a + b, where a nan (a time the solver does not report) counts as nothing."""
+    if math.isnan(a):
+        return b
+    return a if math.isnan(b) else a + b
 
+
+def _add(stats: RefineStats, outcome: NlpOutcome) -> RefineStats:
+    plus = _plus
     return replace(
         stats,
         solver_status=outcome.return_status,

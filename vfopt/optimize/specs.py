@@ -56,7 +56,9 @@ def solver_specs() -> list[SolverSpec]:
         "switch_cost_cm", float, 1.0, "cost of one friction switch, in cm of slide, when ranking sequences", 0.0
     )
     knots = ParamSpec("slide_knots", int, 12, "knot intervals per slide segment in the NLP", 2, 100)
-    nlp_solver = ParamSpec("nlp_solver", str, "ipopt", "NLP solver of the refinement", choices=("ipopt", "sqpmethod"))
+    nlp_solver = ParamSpec(
+        "nlp_solver", str, "ipopt", "NLP solver of the refinement", choices=("ipopt", "sqpmethod", "sqpmethod+ipopt")
+    )
     step = ParamSpec("step_cm", float, 0.1, "lattice step of the plan's waypoints", 0.0, 5.0, True)
     return [
         SolverSpec(
