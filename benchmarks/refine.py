@@ -15,13 +15,14 @@ Sections (issue 3's speed targets in brackets):
 4. The same refinement with sqpmethod (qpOASES).
 5. ``problems/one_roll50.toml`` (issue 11: solved on >= 95 %): wastar-smooth plans refined
    with the plan's sequence simplified (the default) and kept as it is (``simplify=False``),
-   and seeded at the plan's own switch points (``timed_guess=False``).
+   seeded at the plan's own switch points (``timed_guess=False``), and solved by sqpmethod
+   with IPOPT where it fails (``sqpmethod+ipopt``).
 6. Issue 11's targets (built <= 20 ms, warm <= 5 ms) and IPOPT's floor on the Fig. 4 NLP:
-   the refiner as it is against the previous settings (``timed_guess=False``, ``mu_init``
-   1e-2) in the same process; a warm start of the same plan object (checked once) and of a
-   new one (checked again); the solver's fixed cost per call (``max_iter`` 0 from the
-   solution) and its cost per iteration, so that the floor is fixed + iterations x per
-   iteration + the Python around it.
+   the refiner as it is (IPOPT, and ``sqpmethod+ipopt``) against the previous settings
+   (``timed_guess=False``, ``mu_init`` 1e-2) in the same process; a warm start of the same
+   plan object (checked once) and of a new one (checked again); the solver's fixed cost per
+   call (``max_iter`` 0) and its cost per iteration, so that the floor is fixed + iterations
+   x per iteration + the Python around it.
 
 Every time is ``time.perf_counter`` wall time in this process, the median of ``--repeats``,
 and also a ratio to a baseline measured in the same run: one warm A* (wastar-smooth) solve
@@ -185,7 +186,13 @@ def _floor(plan: Any, repeats: int) -> None:
     print("\n6. issue 11: refine Fig. 4 with the NLP built (target <= 20 ms) and warm (<= 5 ms), medians")
     print("   refiner                                  built ms  iters   warm ms  iters   warm, new plan object ms")
     previous = CasadiRefiner(timed_guess=False, solver_options={"mu_init": 1e-2})
-    for label, refiner in (("as it is", CasadiRefiner()), ("previous (timed_guess off, mu_init 1e-2)", previous)):
+    rows: list[tuple[str, CasadiRefiner]] = [
+        ("ipopt (the default)", CasadiRefiner()),
+        ("previous (timed_guess off, mu_init 1e-2)", previous),
+    ]
+    if available("sqpmethod+ipopt") is None:
+        rows.insert(1, ("sqpmethod+ipopt", CasadiRefiner("sqpmethod+ipopt")))
+    for label, refiner in rows:
         first = refiner.refine(FIG4, plan)
         refiner.refine(near, near_plan, warm_start=first)  # builds the warm solver
         built_t, built = median_time(lambda r=refiner: r.refine(FIG4, plan), repeats)
@@ -275,11 +282,13 @@ def _one_roll(count: int, base_s: float) -> None:
     plans = [planner.solve(p) for p in problems]
     print(f"\n5. problems/one_roll50.toml, first {len(problems)}: wastar-smooth plans refined (objective time)")
     print("   refiner                 solved  median iters  max iters  median ms  x A*")
-    refiners = (
+    refiners = [
         ("simplified (default)", CasadiRefiner()),
         ("plan's sequence", CasadiRefiner(simplify=False)),
         ("plan's switch points", CasadiRefiner(timed_guess=False)),
-    )
+    ]
+    if available("sqpmethod+ipopt") is None:
+        refiners.append(("sqpmethod+ipopt", CasadiRefiner("sqpmethod+ipopt")))
     for label, refiner in refiners:
         times, results = [], []
         for p, plan in zip(problems, plans):
