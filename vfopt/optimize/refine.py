@@ -234,8 +234,8 @@ class CasadiRefiner:
     warm_dual
         Warm starts also pass the previous multipliers, to a second IPOPT instance with
         ``warm_start_init_point`` (built on the first warm start, about 0.1 s). Measured on
-        Fig. 4's neighbours: 4 iterations and ~14 ms, against 15 iterations and ~25 ms from
-        the primal solution alone (``benchmarks/refine.py``). ``False``: primal only.
+        Fig. 4's neighbours: 2 iterations, against 12 from the primal solution alone
+        (``benchmarks/refine.py``). ``False``: primal only.
     cache_size
         Built NLPs kept, by sequence shape.
     simplify
