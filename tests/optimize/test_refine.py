@@ -222,7 +222,7 @@ def test_sqpmethod_also_solves_fig4(plan, refined) -> None:  # type: ignore[no-u
     ("kwargs", "message"),
     [
         ({"solver": "fatrop"}, "fatrop solves optimal-control problems in stage structure"),
-        ({"solver": "snopt"}, "expected an NLP solver among ipopt, sqpmethod, fatrop, found 'snopt'"),
+        ({"solver": "snopt"}, "expected an NLP solver among ipopt, sqpmethod, sqpmethod+ipopt, fatrop, found 'snopt'"),
         ({"solver_options": {"max_itr": 5}}, "No such IPOPT option: max_itr"),
         ({"solver_options": {"max_iter": "many"}}, "expected options that ipopt accepts"),
         ({"slide_knots": 1}, "expected an integer from 2 to 200, found 1"),

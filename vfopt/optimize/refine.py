@@ -415,7 +415,8 @@ class CasadiRefiner:
 
         The checks of :func:`segments_from_plan` (the plan's start, every waypoint on its chain
         within limits), the plan time-parametrised, its metrics and the initial guess depend
-        on nothing but ``problem`` and the plan's waypoints and metrics. A plan is frozen, and
+        on nothing but ``problem`` and the plan's waypoints, metrics and ``step_cm``
+        parameter. A plan is frozen, and
         the cache keeps a reference to it, so the same object (``is``, not an equal copy: its
         id cannot be reused while the cache holds it) with an equal problem gives the same
         answers: a warm refine of a plan it has already refined (a replanning loop, a sweep
