@@ -231,7 +231,7 @@ def test_sqpmethod_also_solves_fig4(plan, refined) -> None:  # type: ignore[no-u
 )
 def test_bad_refiner_settings_raise_config_errors(kwargs, message: str) -> None:  # type: ignore[no-untyped-def]
     solver = kwargs.pop("solver", "ipopt")
-    with pytest.raises(ConfigError, match=message.replace("(", r"\(").replace(")", r"\)")):
+    with pytest.raises(ConfigError, match=re.escape(message)):
         CasadiRefiner(solver, **kwargs)
 
 
