@@ -109,7 +109,8 @@ def test_the_second_solve_reuses_the_built_nlp_and_warm_starts(refiner, plan, re
 
 
 def test_a_failed_nlp_falls_back_to_the_valid_time_parametrised_plan(plan) -> None:  # type: ignore[no-untyped-def]
-    result = CasadiRefiner(max_iterations=2).refine(FIG4, plan)
+    # One iteration: from the fastest switch points (timed_guess) the second is already feasible.
+    result = CasadiRefiner(max_iterations=1).refine(FIG4, plan)
     assert result.status is RefineStatus.FALLBACK and not result.success
     assert "did not converge" in result.message and "Maximum_Iterations_Exceeded" in result.message
     # which constraint family did not converge, with how many constraints and by how much
@@ -221,7 +222,7 @@ def test_sqpmethod_also_solves_fig4(plan, refined) -> None:  # type: ignore[no-u
     ("kwargs", "message"),
     [
         ({"solver": "fatrop"}, "fatrop solves optimal-control problems in stage structure"),
-        ({"solver": "snopt"}, "expected an NLP solver among ipopt, sqpmethod, fatrop, found 'snopt'"),
+        ({"solver": "snopt"}, "expected an NLP solver among ipopt, sqpmethod, sqpmethod+ipopt, fatrop, found 'snopt'"),
         ({"solver_options": {"max_itr": 5}}, "No such IPOPT option: max_itr"),
         ({"solver_options": {"max_iter": "many"}}, "expected options that ipopt accepts"),
         ({"slide_knots": 1}, "expected an integer from 2 to 200, found 1"),
@@ -230,7 +231,7 @@ def test_sqpmethod_also_solves_fig4(plan, refined) -> None:  # type: ignore[no-u
 )
 def test_bad_refiner_settings_raise_config_errors(kwargs, message: str) -> None:  # type: ignore[no-untyped-def]
     solver = kwargs.pop("solver", "ipopt")
-    with pytest.raises(ConfigError, match=message.replace("(", r"\(").replace(")", r"\)")):
+    with pytest.raises(ConfigError, match=re.escape(message)):
         CasadiRefiner(solver, **kwargs)
 
 

@@ -23,18 +23,19 @@ import logging
 import math
 import time
 from collections import OrderedDict
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
 
 from vfopt.errors import ConfigError
-from vfopt.model import Configuration, FingerState, ObjectPose
+from vfopt.model import FingerState, ObjectPose
+from vfopt.model.direct import direct_constructor
 from vfopt.model.roll import roll_feasible
 from vfopt.optimize.checks import (
     TrajectoryMetrics,
-    sample,
+    chain_residuals,
     trajectory_metrics,
     trajectory_violations,
 )
@@ -47,8 +48,13 @@ from vfopt.trajectory import Trajectory, TrajectorySample
 
 if TYPE_CHECKING:
     from vfopt.optimize.nlp import NlpOutcome, NlpSolution, SequenceNlp
+    from vfopt.planning.lattice import Lattice
 
 log = logging.getLogger(__name__)
+
+_state = direct_constructor(FingerState)
+_pose = direct_constructor(ObjectPose)
+_sample = direct_constructor(TrajectorySample)
 
 INSTALL_HINT = "pip install 'vfopt[optimize]'"
 NOT_WORSE_RTOL = 1e-4
@@ -73,12 +79,15 @@ class NlpSolverName(enum.Enum):
 
     IPOPT = "ipopt"
     SQPMETHOD = "sqpmethod"
+    SQPMETHOD_IPOPT = "sqpmethod+ipopt"  # sqpmethod; IPOPT on the NLPs it does not solve
     FATROP = "fatrop"
 
 
 def available(solver: NlpSolverName | str = NlpSolverName.IPOPT) -> str | None:
     """None if the refiner can run with ``solver``, else why not and what to install."""
     name = solver.value if isinstance(solver, NlpSolverName) else str(solver)
+    if name == NlpSolverName.SQPMETHOD_IPOPT.value:
+        return available(NlpSolverName.SQPMETHOD) or available(NlpSolverName.IPOPT)
     if importlib.util.find_spec("casadi") is None:
         return f"CasADi is not installed: {INSTALL_HINT}"
     if name == NlpSolverName.FATROP.value:
@@ -181,6 +190,21 @@ class SequenceOutcome:
     stats: RefineStats
     solution: NlpSolution | None
     slide_ends: tuple[float, ...]
+    metrics: TrajectoryMetrics | None = None  # the trajectory's, when there is one
+
+
+@dataclass(frozen=True, slots=True)
+class _Prepared:
+    """A plan checked for a problem: its mode sequence, its time-parametrisation and the guess."""
+
+    plan: PlanResult
+    problem: Problem
+    kinds: tuple[SegmentKind, ...]
+    lattice: Trajectory
+    baseline: TrajectoryMetrics
+    guess: SequenceGuess
+    note: str
+    on_lattice: tuple[Lattice, int, int] | None  # the plan's lattice, start and end keys
 
 
 class CasadiRefiner:
@@ -190,7 +214,11 @@ class CasadiRefiner:
     ----------
     solver
         ``"ipopt"`` (default) or ``"sqpmethod"`` (SQP with qpOASES; the chains are then
-        evaluated with a clipped law-of-cosines argument so that no trial step is NaN).
+        evaluated with a clipped law-of-cosines argument so that no trial step is NaN), or
+        ``"sqpmethod+ipopt"``: sqpmethod, and IPOPT (from the same start, with its own NLP,
+        built when first needed) on an NLP that sqpmethod does not solve; ``solver_options``
+        are then IPOPT's. From the timed guess sqpmethod needs about 4 iterations where IPOPT
+        needs 11-20, and solves all but a few of the NLPs IPOPT solves (``docs/refine.md``).
         ``"fatrop"`` is refused with the reason (see :func:`available`).
     slide_knots
         Knot intervals per slide segment (2..200).
@@ -206,8 +234,8 @@ class CasadiRefiner:
     warm_dual
         Warm starts also pass the previous multipliers, to a second IPOPT instance with
         ``warm_start_init_point`` (built on the first warm start, about 0.1 s). Measured on
-        Fig. 4's neighbours: 4 iterations and ~14 ms, against 15 iterations and ~25 ms from
-        the primal solution alone (``benchmarks/refine.py``). ``False``: primal only.
+        Fig. 4's neighbours: 2 iterations, against 12 from the primal solution alone
+        (``benchmarks/refine.py``). ``False``: primal only.
     cache_size
         Built NLPs kept, by sequence shape.
     simplify
@@ -218,6 +246,13 @@ class CasadiRefiner:
         converge in a fraction of the iterations, where their NLP otherwise drives whole
         segments to zero length (issue 11: 172 against 24 iterations). A plan with nothing
         to drop is refined exactly as with ``False``.
+    timed_guess
+        Seed the NLP at the switch points of the sequence's fastest realisation on the plan's
+        lattice (:func:`vfopt.optimize.sequences.fastest_ends`: every slide at full speed,
+        1 mm steps) instead of the plan's own, which are the cheapest in the planner's cost,
+        not in time. On Fig. 4 the first slide's end is then 10.0 cm instead of 10.9 (the
+        optimum: 9.96) and IPOPT needs 13 iterations instead of 44, to the same optimum.
+        ``False``: the plan's switch points (or the simplified sequence's).
     """
 
     def __init__(
@@ -232,6 +267,7 @@ class CasadiRefiner:
         warm_dual: bool = True,
         cache_size: int = 16,
         simplify: bool = True,
+        timed_guess: bool = True,
     ) -> None:
         try:
             self.solver = solver if isinstance(solver, NlpSolverName) else NlpSolverName(solver)
@@ -252,7 +288,17 @@ class CasadiRefiner:
         from vfopt.optimize import nlp
 
         self._nlp = nlp
-        kind = nlp.NlpSolver(self.solver.value)
+        self._backup: CasadiRefiner | None = None
+        if self.solver is NlpSolverName.SQPMETHOD_IPOPT:
+            # The IPOPT stage: the same settings, its own NLPs (built on the first NLP that
+            # sqpmethod does not solve) and the user's solver options (IPOPT's names).
+            self._backup = CasadiRefiner(
+                NlpSolverName.IPOPT, slide_knots=slide_knots, time_limit_s=time_limit_s,
+                max_iterations=max_iterations, solver_options=solver_options, not_worse=not_worse,
+                warm_dual=warm_dual, cache_size=cache_size, simplify=simplify, timed_guess=timed_guess,
+            )
+            solver_options = None
+        kind = nlp.NlpSolver.SQPMETHOD if self._backup is not None else nlp.NlpSolver(self.solver.value)
         self._kind = kind
         self.slide_knots = slide_knots
         self.time_limit_s = float(time_limit_s)
@@ -261,6 +307,7 @@ class CasadiRefiner:
         self.warm_dual = warm_dual
         self.cache_size = cache_size
         self.simplify = simplify
+        self.timed_guess = timed_guess
         user = dict(solver_options or {})
         base = nlp.default_options(kind, self.time_limit_s, max_iterations)
         if kind is nlp.NlpSolver.SQPMETHOD:
@@ -271,16 +318,22 @@ class CasadiRefiner:
             nlp.check_options(kind, self._options)
         self._warm_options: dict[str, Any] | None = None
         if warm_dual and kind is nlp.NlpSolver.IPOPT:
+            # From a solution of a nearby problem (124 warm starts toward goals 0.3-1 mm from
+            # Fig. 4's and one_roll50's, each of the same sequence): against mu_init 1e-6 and pushes
+            # of 1e-9, median 4 iterations instead of 6 (Fig. 4's neighbours 2 instead of 4), the
+            # same 121 solved, objectives within 3e-9 of a cold solve's; mu_init 1e-8, pushes of
+            # 1e-5 or the adaptive strategy were no better.
             warm = nlp.merged_options(kind, self._options, {
                 "warm_start_init_point": "yes",
-                "warm_start_bound_push": 1e-9,
-                "warm_start_mult_bound_push": 1e-9,
-                "warm_start_slack_bound_push": 1e-9,
-                "mu_init": 1e-6,
+                "warm_start_bound_push": 1e-6,
+                "warm_start_mult_bound_push": 1e-6,
+                "warm_start_slack_bound_push": 1e-6,
+                "mu_init": 1e-9,
             })
             self._warm_options = warm
         self._cache: OrderedDict[Any, SequenceNlp] = OrderedDict()
         self._walks: OrderedDict[Any, Any] = OrderedDict()  # sequences.walk by (model, grid, start, kinds)
+        self._plans: OrderedDict[int, _Prepared] = OrderedDict()  # checked plans by id (see _prepared)
         self.builds = 0
         """How many NLPs this refiner has built (a cached shape is not rebuilt)."""
 
@@ -302,10 +355,8 @@ class CasadiRefiner:
         """
         started = time.perf_counter()
         objective = objective or Objective.preset(ObjectiveKind.TIME)
-        segments = segments_from_plan(problem, plan)
-        lattice = time_parametrize(problem, plan)
-        baseline = trajectory_metrics(lattice, problem)
-        kinds = kinds_of(segments)
+        prepared = self._prepared(problem, plan)
+        lattice, baseline, kinds = prepared.lattice, prepared.baseline, prepared.kinds
 
         def fallback(message: str, stats: RefineStats) -> RefineResult:
             return RefineResult(
@@ -321,31 +372,25 @@ class CasadiRefiner:
                 replace(stats, total_time_s=time.perf_counter() - started),
             )
 
-        if not segments:
+        if not kinds:
             if same_state(problem.start, problem.goal, 1e-12):
                 return RefineResult(
                     RefineStatus.SOLVED, "the start is the goal: nothing to refine", objective.kind, objective,
                     0.0, lattice, baseline, baseline, (), RefineStats(total_time_s=time.perf_counter() - started),
                 )
             return fallback("the plan has no actions, but the goal is not the start", RefineStats())
-        slides = [s for s in segments if not s.kind.is_roll]
-        guess = SequenceGuess(kinds, tuple(s.end.d_left_m if s.kind.moves_left else s.end.d_right_m for s in slides))
-        note = ""
-        simpler = self._simplified(problem, plan, kinds) if self.simplify else None
-        if simpler is not None:
-            dropped = len(kinds) - len(simpler.kinds)
-            note = (
-                f"; refined the plan's sequence without the {dropped} segment{'s' if dropped != 1 else ''} its "
-                f"cheapest realisation on the lattice leaves empty ({len(kinds)} -> {len(simpler.kinds)} segments)"
-            )
-            guess = SequenceGuess(simpler.kinds, simpler.slide_ends)
+        guess, note = prepared.guess, prepared.note
+        warm = warm_start.solution if warm_start is not None else None
+        shape = self._nlp.NlpShape(guess.kinds, self.slide_knots, 30)
+        if self.timed_guess and (warm is None or warm.shape != shape):  # a warm start needs no guess
+            fastest = self._fastest(problem, prepared.on_lattice, guess.kinds)
+            if fastest is not None:
+                guess = SequenceGuess(guess.kinds, fastest)
         bounds = self._baseline_bounds(problem, lattice, baseline) if self.not_worse else (math.inf, math.inf)
-        outcome = self.solve_sequence(
-            problem, guess, objective, bounds, warm_start.solution if warm_start is not None else None
-        )
-        if not outcome.ok or outcome.trajectory is None:
+        outcome = self.solve_sequence(problem, guess, objective, bounds, warm)
+        if not outcome.ok or outcome.trajectory is None or outcome.metrics is None:
             return fallback(outcome.message + note, outcome.stats)
-        metrics = trajectory_metrics(outcome.trajectory, problem)
+        metrics = outcome.metrics
         message = (
             f"{outcome.message}{note}; duration {metrics.duration_s:.3f} s (plan {baseline.duration_s:.3f} s), "
             f"path {metrics.path_length_m * 100:.2f} cm (plan {baseline.path_length_m * 100:.2f} cm), "
@@ -365,6 +410,46 @@ class CasadiRefiner:
             outcome.solution,
         )
 
+    def _prepared(self, problem: Problem, plan: PlanResult) -> _Prepared:
+        """What a refine needs of ``(problem, plan)`` before the NLP: checked once per plan object.
+
+        The checks of :func:`segments_from_plan` (the plan's start, every waypoint on its chain
+        within limits), the plan time-parametrised, its metrics and the initial guess depend
+        on nothing but ``problem`` and the plan's waypoints, metrics and ``step_cm``
+        parameter. A plan is frozen, and
+        the cache keeps a reference to it, so the same object (``is``, not an equal copy: its
+        id cannot be reused while the cache holds it) with an equal problem gives the same
+        answers: a warm refine of a plan it has already refined (a replanning loop, a sweep
+        over objectives) does not check it again. A new plan object, whatever its values, is
+        checked in full.
+        """
+        key = id(plan)
+        found = self._plans.get(key)
+        if found is not None and found.plan is plan and found.problem == problem:
+            self._plans.move_to_end(key)
+            return found
+        segments = segments_from_plan(problem, plan)
+        lattice = time_parametrize(problem, plan)
+        baseline = trajectory_metrics(lattice, problem)
+        kinds = kinds_of(segments)
+        slides = [s for s in segments if not s.kind.is_roll]
+        guess = SequenceGuess(kinds, tuple(s.end.d_left_m if s.kind.moves_left else s.end.d_right_m for s in slides))
+        note = ""
+        on_lattice = self._plan_lattice(problem, plan) if kinds and (self.simplify or self.timed_guess) else None
+        simpler = self._simplified(problem, on_lattice, kinds) if self.simplify else None
+        if simpler is not None:
+            dropped = len(kinds) - len(simpler.kinds)
+            note = (
+                f"; refined the plan's sequence without the {dropped} segment{'s' if dropped != 1 else ''} its "
+                f"cheapest realisation on the lattice leaves empty ({len(kinds)} -> {len(simpler.kinds)} segments)"
+            )
+            guess = simpler
+        prepared = _Prepared(plan, problem, kinds, lattice, baseline, guess, note, on_lattice)
+        self._plans[key] = prepared
+        while len(self._plans) > self.cache_size:
+            self._plans.popitem(last=False)
+        return prepared
+
     def _baseline_bounds(
         self, problem: Problem, lattice: Trajectory, baseline: TrajectoryMetrics
     ) -> tuple[float, float]:
@@ -380,13 +465,9 @@ class CasadiRefiner:
         motion = baseline.duration_s - switches
         return motion * (1 + NOT_WORSE_RTOL), baseline.path_length_m * (1 + NOT_WORSE_RTOL)
 
-    def _simplified(
-        self, problem: Problem, plan: PlanResult, kinds: tuple[SegmentKind, ...]
-    ) -> SequenceGuess | None:
-        """The plan's sequence without the slides its cheapest lattice realisation leaves empty,
-        seeded at that realisation; None when there is nothing to drop (or no lattice to ask:
-        a plan whose step is unknown, or whose start and end are not nodes of one lattice)."""
-        from vfopt.optimize.sequences import simplest_realisation, walk
+    def _plan_lattice(self, problem: Problem, plan: PlanResult) -> tuple[Lattice, int, int] | None:
+        """(the plan's lattice, its start key, its end key), or None when there is no lattice to
+        ask: a plan whose step is unknown, or whose start and end are not nodes of one lattice."""
         from vfopt.planning.lattice_cache import LatticeCache
 
         step_cm = plan.params.get("step_cm")
@@ -397,19 +478,52 @@ class CasadiRefiner:
         start, end = lattice.nearest_key(first), lattice.nearest_key(last)
         if start is None or end is None or max(start[1], end[1]) > 1e-9:
             return None
-        # The walk from the start does not depend on the goal: kept for the next refine (a warm start
-        # toward a nearby goal, a replan from the same start).
-        key = (problem.model, lattice.grid, start[0], kinds)
-        walked = self._walks.get(key)
-        if walked is None:
-            walked = walk(lattice, start[0], kinds)
-            self._walks[key] = walked
-            while len(self._walks) > self.cache_size:
-                self._walks.popitem(last=False)
-        simple = simplest_realisation(lattice, start[0], end[0], kinds, walked) if walked is not None else None
+        return lattice, start[0], end[0]
+
+    def _walk(self, key: tuple[Any, ...], make: Callable[[], Any]) -> Any:
+        """A walk of the sequence tree from a start (``make()``), kept by ``key``: it does not
+        depend on the goal, so the next refine (a warm start toward a nearby goal, a replan
+        from the same start) reuses it."""
+        if key in self._walks:
+            self._walks.move_to_end(key)
+            return self._walks[key]
+        walked = make()
+        self._walks[key] = walked
+        while len(self._walks) > self.cache_size:
+            self._walks.popitem(last=False)
+        return walked
+
+    def _simplified(
+        self, problem: Problem, found: tuple[Lattice, int, int] | None, kinds: tuple[SegmentKind, ...]
+    ) -> SequenceGuess | None:
+        """The plan's sequence without the slides its cheapest lattice realisation leaves empty,
+        seeded at that realisation; None when there is nothing to drop (or no lattice)."""
+        from vfopt.optimize.sequences import simplest_realisation, walk
+
+        if found is None:
+            return None
+        lattice, start, end = found
+        walked = self._walk((problem.model, lattice.grid, start, kinds), lambda: walk(lattice, start, kinds))
+        simple = simplest_realisation(lattice, start, end, kinds, walked) if walked is not None else None
         if simple is None or simple.kinds == kinds:
             return None
         return SequenceGuess(simple.kinds, simple.slide_ends)
+
+    def _fastest(
+        self, problem: Problem, found: tuple[Lattice, int, int] | None, kinds: tuple[SegmentKind, ...]
+    ) -> tuple[float, ...] | None:
+        """The switch points of the fastest realisation of ``kinds`` on the plan's lattice
+        (:func:`vfopt.optimize.sequences.fastest_ends`), or None."""
+        from vfopt.optimize.sequences import fastest_ends, timed_walk
+
+        if found is None:
+            return None
+        lattice, start, end = found
+        speed = problem.limits.max_finger_speed_rad_s
+        walked = self._walk(
+            (problem.model, lattice.grid, start, kinds, speed), lambda: timed_walk(lattice, start, kinds, speed)
+        )
+        return fastest_ends(lattice, walked, end, speed) if walked is not None else None
 
     # ------------------------------------------------------------------------------
     def nlp_for(self, kinds: Sequence[SegmentKind]) -> tuple[SequenceNlp, bool]:
@@ -438,7 +552,40 @@ class CasadiRefiner:
         warm: NlpSolution | None = None,
     ) -> SequenceOutcome:
         """Solve the NLP of ``guess.kinds`` from ``guess`` (or from ``warm``, a solution of the
-        same shape) and check the result with :mod:`vfopt.optimize.checks`."""
+        same shape) and check the result with :mod:`vfopt.optimize.checks`; with
+        ``sqpmethod+ipopt``, IPOPT solves (from the same start) what sqpmethod does not."""
+        first = self._solve_sequence(problem, guess, objective, bounds, warm)
+        if first.ok or self._backup is None:
+            return first
+        second = self._backup.solve_sequence(problem, guess, objective, bounds, warm)
+        a, b = first.stats, second.stats
+        stats = replace(
+            b,
+            solver=self.solver.value,
+            iterations=a.iterations + b.iterations,
+            nlp_solves=a.nlp_solves + b.nlp_solves,
+            reused=a.reused and b.reused,
+            build_time_s=a.build_time_s + b.build_time_s,
+            solve_time_s=a.solve_time_s + b.solve_time_s,
+            solver_time_s=_plus(a.solver_time_s, b.solver_time_s),
+            function_time_s=_plus(a.function_time_s, b.function_time_s),
+        )
+        message = f"{second.message} (after sqpmethod: {first.message})"
+        return replace(second, message=message, stats=stats)
+
+    @property
+    def builds_total(self) -> int:
+        """NLPs built by this refiner and its IPOPT stage."""
+        return self.builds + (self._backup.builds if self._backup is not None else 0)
+
+    def _solve_sequence(
+        self,
+        problem: Problem,
+        guess: SequenceGuess,
+        objective: Objective,
+        bounds: tuple[float, float],
+        warm: NlpSolution | None,
+    ) -> SequenceOutcome:
         nlp = self._nlp
         model = problem.model
         kinds = guess.kinds
@@ -454,23 +601,26 @@ class CasadiRefiner:
         data = nlp.NlpData(
             model, problem.limits, problem.start, problem.goal, objective, turns, bounds[0], bounds[1]
         )
-        knots = _guess_knots(problem.start, kinds, guess.slide_ends, model, self.slide_knots)
         warm_ok = warm is not None and warm.shape == built.shape
-        x0 = warm.x if warm is not None and warm_ok else built.guess(data, knots)
+        if warm is not None and warm_ok:
+            x0 = warm.x
+        else:
+            x0 = built.guess(data, _guess_knots(problem.start, kinds, guess.slide_ends, model, self.slide_knots))
         stats = replace(stats, warm_started=warm_ok)
-        check = built.precheck(data, built.parameters(data))
+        p = built.parameters(data)
+        check = built.precheck(data, p)
         if not check.ok:
             return SequenceOutcome(
                 False, f"the mode sequence cannot satisfy a constraint: {check.message}", None, math.nan, stats,
                 None, (),
             )
-        outcome = built.solve(data, x0, warm if (warm_ok and self.warm_dual) else None)
+        outcome = built.solve(data, x0, warm if (warm_ok and self.warm_dual) else None, p)
         stats = _add(stats, outcome)
         if not outcome.success:
             if not outcome.trace:
                 detail = "; its last iterate is not finite"
             else:
-                families = built.violated_families(data, outcome.x, built.parameters(data))
+                families = built.violated_families(data, outcome.x, p)
                 detail = (
                     "; not converged: " + ", ".join(families)
                     if families
@@ -481,15 +631,17 @@ class CasadiRefiner:
                 False, f"the NLP did not converge: {outcome.message}{detail}", None, math.nan, stats, None, ()
             )
         trajectory = _trajectory(built, outcome, kinds, turns, problem)
-        problems = _check(trajectory, problem, kinds, built)
+        residuals = chain_residuals(trajectory, model)
+        problems = _check(trajectory, problem, kinds, built, residuals)
         if problems:
             more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
             return SequenceOutcome(
                 False, f"the NLP's solution failed a check: {problems[0]}{more}", None, math.nan, stats, None, ()
             )
         slide_ends = tuple(float(k[-1]) for k in built.slide_knots_of(outcome.x))
+        metrics = trajectory_metrics(trajectory, problem, residuals=residuals)
         return SequenceOutcome(True, outcome.message, trajectory, outcome.objective, stats, outcome.solution,
-                               slide_ends)
+                               slide_ends, metrics)
 
 
 def _turns(k0: int, kinds: Sequence[SegmentKind]) -> tuple[int, ...]:
@@ -526,12 +678,15 @@ def _guess_knots(
     return knots
 
 
-def _add(stats: RefineStats, outcome: NlpOutcome) -> RefineStats:
-    def plus(a: float, b: float) -> float:
-        if math.isnan(a):
-            return b
-        return a if math.isnan(b) else a + b
+def _plus(a: float, b: float) -> float:
+    """a + b, where a nan (a time the solver does not report) counts as nothing."""
+    if math.isnan(a):
+        return b
+    return a if math.isnan(b) else a + b
 
+
+def _add(stats: RefineStats, outcome: NlpOutcome) -> RefineStats:
+    plus = _plus
     return replace(
         stats,
         solver_status=outcome.return_status,
@@ -548,30 +703,30 @@ def _trajectory(
 ) -> Trajectory:
     trace = outcome.trace
     last_roll = built.shape.roll_intervals
+    columns = zip(
+        built.samples,
+        *(trace[name].tolist() for name in ("t", "d_left", "d_right", "theta_left", "theta_right", "x", "y", "yaw")),
+    )
     samples: list[TrajectorySample] = []
-    for i, info in enumerate(built.samples):
+    for info, t, d_left, d_right, theta_left, theta_right, x, y, yaw in columns:
         if info.segment < 0:
             k = problem.start.quarter_turns
         else:
             k = turns[info.segment]
             if info.roll_index == last_roll:
                 k += kinds[info.segment].turns
-        state = FingerState(float(trace["d_left"][i]), float(trace["d_right"][i]), k % 4)
-        config = Configuration(
-            state,
-            info.mode,
-            float(trace["theta_left"][i]),
-            float(trace["theta_right"][i]),
-            ObjectPose(float(trace["x"][i]), float(trace["y"][i]), float(trace["yaw"][i])),
+        samples.append(
+            _sample(t, info.mode, theta_left, theta_right, _state(d_left, d_right, k % 4), _pose(x, y, yaw))
         )
-        samples.append(sample(float(trace["t"][i]), info.mode, config))
     return Trajectory(tuple(samples))
 
 
-def _check(trajectory: Trajectory, problem: Problem, kinds: Sequence[SegmentKind], built: SequenceNlp) -> list[str]:
+def _check(
+    trajectory: Trajectory, problem: Problem, kinds: Sequence[SegmentKind], built: SequenceNlp, residuals: np.ndarray
+) -> list[str]:
     """The trajectory checks, every roll's start feasible by the numpy four-bar (31 samples),
     and the friction switches those of the mode sequence."""
-    found = trajectory_violations(trajectory, problem)
+    found = trajectory_violations(trajectory, problem, residuals=residuals)
     if found:
         return found
     model = problem.model
