@@ -13,6 +13,8 @@ from standin_perception import no_render, truth
 
 from vfopt.backends import Command, Observation
 from vfopt.control.base import Feedback, Verdict
+from vfopt.control.estimate import SizeEstimate
+from vfopt.control.finish import finish_step, goal_on
 from vfopt.control.hybrid import Hybrid
 from vfopt.control.ibvs import Ibvs, IbvsParams
 from vfopt.control.law import position_step
@@ -179,3 +181,25 @@ def test_the_goal_is_reached_on_two_frames_that_agree_not_on_one() -> None:
     on_a_prediction = position_step(servo.core, state, frame(0.0, predicted=True), servo.goal)
     assert on_a_prediction.verdict is not Verdict.REACHED
     assert position_step(servo.core, state, frame(0.0), servo.goal).verdict is Verdict.REACHED
+
+
+def test_a_last_approach_re_seat_is_a_fresh_try_for_the_stall_window() -> None:
+    """Each re-seat of the last approach lands anew (about one in five within the window under the
+    hardware faults); the stall window ended hybrid's runs between tries, 1 to 2 cm from the goal after
+    an escape, where set F (pair seed 99848) lost 13 of 30. A try now counts as progress."""
+    problem = load_problem("problems/fig5.toml")
+    servo = Servo.for_problem(problem, IbvsParams())
+    core = servo.core
+    g_x, g_y = goal_on(core, Mode.SLIDE_RIGHT), goal_on(core, Mode.SLIDE_LEFT)
+    assert g_x is not None and g_y is not None
+    here = FingerState(g_x.d_left_m + 0.003, g_y.d_right_m, g_x.quarter_turns)  # set up to re-seat onto y
+    pose = core.model.configuration(here, Mode.SLIDE_RIGHT).object
+    chain = core.model.chain(here, Mode.SLIDE_RIGHT)
+    m = Measurement(0.0, pose, core.features_of(pose), here.quarter_turns % 4, Mode.SLIDE_RIGHT, here,
+                    float(chain.theta_left), float(chain.theta_right))
+    state = ServoState(Phase.MEASURE, (Friction.HIGH, Friction.LOW), Mode.SLIDE_RIGHT, 0.0, iteration=30,
+                       best_iteration=10, size=SizeEstimate(core.model.obj))
+    decision = finish_step(core, state, m)
+    assert decision is not None and decision.motion is not None
+    assert decision.motion.mode is Mode.SLIDE_LEFT and decision.motion.driver is None  # the re-seat itself
+    assert decision.state.finish_tries == 1 and decision.state.best_iteration == 30

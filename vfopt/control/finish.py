@@ -76,7 +76,9 @@ def finish_step(core: ServoCore, state: ServoState, m: Measurement) -> Decision 
         if step is None:
             return None
         return Decision.move(replace(state, prediction=None), step[0])
-    return Decision.move(replace(state, prediction=None, finish_tries=state.finish_tries + 1), Motion(y, None))
+    # each re-seat is a fresh try: progress for the stall window, which the law gets afresh after a run of tries
+    return Decision.move(replace(state, prediction=None, finish_tries=state.finish_tries + 1,
+                                 best_iteration=state.iteration), Motion(y, None))
 
 
 def _reseat_ok(core: ServoCore, state: ServoState, m: Measurement, at: FingerState, chain: Mode) -> bool:
