@@ -75,6 +75,16 @@ class _Node:
     edges: np.ndarray | None = field(default=None, repr=False)  # a timed slide's step_times
 
 
+def _chain_back(node: _Node) -> list[_Node]:
+    """The walk's nodes from ``node`` back to (not including) the start, the last segment first."""
+    chain: list[_Node] = []
+    walked: _Node | None = node
+    while walked is not None and walked.parent is not None:
+        chain.append(walked)
+        walked = walked.parent
+    return chain
+
+
 def allowed_rolls(turns_needed: int) -> tuple[tuple[SegmentKind, ...], int]:
     """(roll kinds allowed, how many rolls) for ``turns_needed`` quarter turns modulo 4."""
     need = turns_needed % 4
@@ -192,11 +202,7 @@ def _trace(lattice: Lattice, node: _Node, goal: tuple[int, int]) -> Candidate | 
 def _trace_ends(lattice: Lattice, node: _Node, goal: tuple[int, int]) -> list[float | None]:
     """Per segment of ``node``'s sequence, where its slide ends in the cheapest realisation
     ending at ``goal`` (None for a roll, and for a slide that realisation leaves empty)."""
-    chain: list[_Node] = []
-    walk: _Node | None = node
-    while walk is not None and walk.parent is not None:
-        chain.append(walk)
-        walk = walk.parent
+    chain = _chain_back(node)
     cell = goal
     ends: list[float | None] = []
     for current in chain:  # from the last segment back
@@ -340,11 +346,7 @@ def fastest_ends(
     g_left, g_right, _ = lattice.unpack(goal_key)
     if not math.isfinite(node.cost[g_left, g_right]):
         return None
-    chain: list[_Node] = []
-    walked: _Node | None = node
-    while walked is not None and walked.parent is not None:
-        chain.append(walked)
-        walked = walked.parent
+    chain = _chain_back(node)
     cell = (g_left, g_right)
     ends: list[float] = []
     for current in chain:  # from the last segment back
