@@ -17,7 +17,8 @@ the slide does). So the last approach makes every re-seat a try, on either chain
 
 It takes over within ``IbvsParams.finish_m`` of the goal with the goal's label, while the
 model's object is the one the frames show (:data:`TRUSTED_SIZE_M`), for up to :data:`FINISH_TRIES`
-re-seats; elsewhere, or where a goal state or the re-seat is not available, the law decides. Not the paper's
+re-seats, each of which restarts the servo's stall window (a try is progress); elsewhere, or
+where a goal state or the re-seat is not available, the law decides. Not the paper's
 (``IbvsParams.servo = "paper"`` turns it off).
 """
 
