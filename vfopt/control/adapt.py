@@ -24,6 +24,7 @@ from vfopt.control.segments import Segment
 from vfopt.control.servo import Fresh, Servo
 from vfopt.control.servo_params import IbvsParams
 from vfopt.control.servo_state import Measurement, ServoState
+from vfopt.control.slides import clamp_to_travel
 from vfopt.errors import ConfigError, InfeasibleStateError
 from vfopt.model import SLIDING_MODES, Configuration, KinematicModel, Rectangle
 
@@ -102,10 +103,8 @@ class ModelSwitch:
                                           within_travel=False)  # as before travel was checked there
         except InfeasibleStateError:
             state = self.problem.goal
-        hand = model.hand
         # a goal at the end of the travel lies a fraction of a millimetre beyond it on a slightly wider object
-        state = replace(state, d_left_m=min(max(state.d_left_m, hand.travel_min_m), hand.travel_max_m),
-                        d_right_m=min(max(state.d_right_m, hand.travel_min_m), hand.travel_max_m))
+        state, _ = clamp_to_travel(model.hand, state)
         if not model.is_feasible(state, goal.mode):
             raise InfeasibleStateError(f"the goal pose has no feasible finger state on a {width_m * 100:.2f} cm object")
         return replace(self.problem, model=model, goal=state)

@@ -32,7 +32,7 @@ from vfopt.control.servo_state import (
     stalled,
     track_progress,
 )
-from vfopt.control.slides import BUDGET_TRAVEL_SLACK_M, slides_reach
+from vfopt.control.slides import BUDGET_TRAVEL_SLACK_M, clamp_to_travel, slides_reach
 from vfopt.model import Action, FingerState, KinematicModel, Mode, kinematics
 from vfopt.model.roll import roll_feasible
 
@@ -95,12 +95,7 @@ class RollStaging:
         assert m.estimate is not None
         # roll_robust judged the estimate clipped into the finger travel (a measured state can
         # lie a little beyond it); plan the roll from that same clipped state.
-        hand = self.model.hand
-        estimate = replace(
-            m.estimate,
-            d_left_m=min(max(m.estimate.d_left_m, hand.travel_min_m), hand.travel_max_m),
-            d_right_m=min(max(m.estimate.d_right_m, hand.travel_min_m), hand.travel_max_m),
-        )
+        estimate, _ = clamp_to_travel(self.model.hand, m.estimate)
         action = Action.ROTATE_CCW if ccw else Action.ROTATE_CW
         driver = driver_of(action)
         start = self.model.configuration(estimate, seat)

@@ -49,6 +49,7 @@ from vfopt.control.segments import Segment, plan_segments
 from vfopt.control.servo import Fresh, Servo
 from vfopt.control.servo_params import IbvsParams
 from vfopt.control.servo_state import Decision, Measurement, ServoState
+from vfopt.control.slides import clamp_to_travel
 from vfopt.errors import ConfigError
 from vfopt.model import FingerState, Mode
 from vfopt.planning.base import Budget, PlanResult
@@ -332,10 +333,7 @@ class Replan:
         status, message = "invalid_start", "the marker gives no finger state on the object's chain"
         result: PlanResult | None = None
         if m.estimate is not None:
-            hand = servo.model.hand
-            start = FingerState(min(max(m.estimate.d_left_m, hand.travel_min_m), hand.travel_max_m),
-                                min(max(m.estimate.d_right_m, hand.travel_min_m), hand.travel_max_m),
-                                m.quarter_turns)
+            start = replace(clamp_to_travel(servo.model.hand, m.estimate)[0], quarter_turns=m.quarter_turns)
             problem = replace(servo_problem, start=start, true_model=servo_problem.model)
             result = vfopt.plan(problem, p.solver, Budget(time_s=None, max_expansions=p.max_expansions),
                                 **dict(p.solver_params))
