@@ -155,12 +155,71 @@ def chain(
     d_right: ArrayLike,
     quarter_turns: int,
 ) -> ChainArrays:
-    """The sliding-mode chain for ``mode`` (SLIDE_LEFT or SLIDE_RIGHT)."""
+    """The sliding-mode chain for ``mode`` (SLIDE_LEFT or SLIDE_RIGHT).
+
+    For one state (both coordinates Python or numpy scalars) the same equations run in
+    ``math`` (:func:`_scalar_chain`), bit for bit the numpy result on this platform's libm
+    (tests/model/test_kinematics_scalar.py) at about a tenth of the time: the servo solves
+    single states hundreds of times a decision.
+    """
+    if isinstance(d_left, float) and isinstance(d_right, float):
+        return _scalar_chain(hand, obj, mode, d_left, d_right, quarter_turns)
     if mode is Mode.SLIDE_RIGHT:
         return slide_right_chain(hand, obj, d_left, d_right, quarter_turns)
     if mode is Mode.SLIDE_LEFT:
         return slide_left_chain(hand, obj, d_left, d_right, quarter_turns)
     raise ValueError(f"expected a sliding mode, found {mode}")
+
+
+def _scalar_chain(hand: HandGeometry, obj: Rectangle, mode: Mode, d_left: float, d_right: float,
+                  quarter_turns: int) -> ChainArrays:
+    """:func:`chain` of one state, in ``math``: the operations of :func:`slide_right_chain` in the same
+    order (and its mirror for slide-on-left), so the results are the same doubles."""
+    if mode is Mode.SLIDE_RIGHT:
+        return _scalar_slide_right(hand, obj, d_left, d_right, quarter_turns)
+    if mode is Mode.SLIDE_LEFT:
+        m = _scalar_slide_right(hand.mirrored(), obj, d_right, d_left, -quarter_turns)
+        w_p = hand.palm_width_m
+        return ChainArrays(np.pi - m.theta_right, np.pi - m.theta_left, w_p - m.x, m.y, -m.yaw, m.cos_arg,
+                           m.palm_corner)
+    raise ValueError(f"expected a sliding mode, found {mode}")
+
+
+def _f64(value: float) -> FloatArray:
+    """A double as the numpy scalar the array functions return for one state."""
+    return np.float64(value)
+
+
+def _scalar_slide_right(hand: HandGeometry, obj: Rectangle, d_left: float, d_right: float,
+                        quarter_turns: int) -> ChainArrays:
+    f_w = hand.finger_width_m
+    (top_sigma, top_tau), (bottom_sigma, bottom_tau) = obj.far_vertices(quarter_turns)
+    cos_top, tl_top, tr_top = _scalar_on_right_pad(hand, d_left + top_sigma, -(f_w + top_tau), d_right + top_sigma)
+    cos_bot, tl_bot, tr_bot = _scalar_on_right_pad(
+        hand, d_left + bottom_sigma, -(f_w + bottom_tau), d_right + bottom_sigma)
+    top_closes = abs(cos_top) <= 1.0
+    use_top = (top_closes and tr_top >= tl_top) or not (top_closes or abs(cos_bot) <= 1.0)
+    theta_left, theta_right, cos_arg = (tl_top, tr_top, cos_top) if use_top else (tl_bot, tr_bot, cos_bot)
+    if not use_top and tr_bot > tl_bot + 1e-12:  # a bottom-corner solution must itself be diverging
+        cos_arg = math.inf
+    along, across = obj.extents(quarter_turns)
+    a = d_left - along / 2.0
+    b = -(f_w + across / 2.0)
+    c, sn = math.cos(theta_left), math.sin(theta_left)
+    yaw = theta_left - HALF_PI + quarter_turns * HALF_PI
+    return ChainArrays(_f64(theta_left), _f64(theta_right), _f64(c * a - sn * b), _f64(sn * a + c * b), _f64(yaw),
+                       _f64(cos_arg), np.bool_(not use_top))  # type: ignore[arg-type]
+
+
+def _scalar_on_right_pad(hand: HandGeometry, qa: float, qb: float, s: float) -> tuple[float, float, float]:
+    """:func:`point_on_right_pad` for one state: (cos_arg, theta_L, theta_R)."""
+    w_p, f_w = hand.palm_width_m, hand.finger_width_m
+    q_sq = qa * qa + qb * qb
+    cos_arg = (q_sq + w_p * w_p - s * s - f_w * f_w) / (2.0 * w_p * math.sqrt(q_sq))
+    theta_left = math.acos(min(max(cos_arg, -1.0), 1.0)) - math.atan2(qb, qa)
+    c, sn = math.cos(theta_left), math.sin(theta_left)
+    theta_right = math.atan2(sn * qa + c * qb, c * qa - sn * qb - w_p) - math.atan2(f_w, s)
+    return cos_arg, theta_left, theta_right
 
 
 def chain_angles(

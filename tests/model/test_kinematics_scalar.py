@@ -1,0 +1,55 @@
+"""The one-state path of :func:`vfopt.model.kinematics.chain` gives the array path's doubles.
+
+``chain`` with two scalar coordinates runs in ``math`` (the servo's single states); with
+arrays in numpy (lattices, grids). Every field must be the same double, or closed-loop runs
+would change with the way a caller happens to pass a state.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from vfopt.model import kinematics
+from vfopt.model.geometry import REFERENCE_HAND, Rectangle
+from vfopt.model.state import Mode
+
+FIELDS = ("theta_left", "theta_right", "x", "y", "yaw", "cos_arg", "palm_corner")
+OBJECTS = (Rectangle(0.025, 0.025), Rectangle(0.020, 0.020), Rectangle(0.030, 0.018))
+
+
+def _same(a: float, b: float) -> bool:
+    return bool(a == b) or (math.isnan(a) and math.isnan(b))
+
+
+@pytest.mark.parametrize("mode", (Mode.SLIDE_RIGHT, Mode.SLIDE_LEFT))
+@pytest.mark.parametrize("obj", OBJECTS, ids=("cube", "small", "rect"))
+def test_one_state_is_bit_identical_to_the_array_path(mode: Mode, obj: Rectangle) -> None:
+    rng = np.random.default_rng(7)
+    # beyond the travel on both sides too: states that do not close, and both corner choices
+    d_left, d_right = rng.uniform(0.04, 0.16, 400), rng.uniform(0.04, 0.16, 400)
+    for k in range(-2, 5):
+        arrays = kinematics.chain(REFERENCE_HAND, obj, mode, d_left, d_right, k)
+        closes = 0
+        for i in range(len(d_left)):
+            one = kinematics.chain(REFERENCE_HAND, obj, mode, float(d_left[i]), float(d_right[i]), k)
+            for name in FIELDS:
+                assert _same(float(getattr(one, name)), float(getattr(arrays, name)[i])), (name, k, i)
+            closes += bool(one.closes)
+        assert 0 < closes < len(d_left)  # both sides of the closure boundary were compared
+
+
+def test_numpy_scalars_take_the_one_state_path_and_arrays_do_not() -> None:
+    obj = OBJECTS[0]
+    one = kinematics.chain(REFERENCE_HAND, obj, Mode.SLIDE_LEFT, np.float64(0.09), np.float64(0.10), 1)
+    zero_d = kinematics.chain(REFERENCE_HAND, obj, Mode.SLIDE_LEFT, np.array(0.09), np.array(0.10), 1)
+    assert isinstance(one.theta_left, np.float64) and not isinstance(one.theta_left, np.ndarray)
+    for name in FIELDS:
+        assert _same(float(getattr(one, name)), float(getattr(zero_d, name)))
+
+
+def test_one_state_rejects_a_rolling_mode() -> None:
+    with pytest.raises(ValueError, match="expected a sliding mode"):
+        kinematics.chain(REFERENCE_HAND, OBJECTS[0], Mode.ROTATE, 0.09, 0.10, 0)
