@@ -13,8 +13,11 @@ from task3_pairs import set_a_pair
 from vfopt.backends import Command, Finger, Friction, Observation
 from vfopt.control.base import ControlOutput, Feedback
 from vfopt.control.ibvs import Ibvs
-from vfopt.control.motion import Motion, begin
+from vfopt.control.motion import Motion, Origin, begin, roll_seat
+from vfopt.control.orientation import ROLL_LANDING_SIGMAS, RollStaging
+from vfopt.control.recovery import creep_back_motion, escape_motion
 from vfopt.control.servo import _probed_seat, _reseat_first
+from vfopt.control.servo_params import IbvsParams
 from vfopt.control.servo_state import (
     RESEAT_LANDING_PRIOR_M,
     RESEAT_SPREAD_RATE,
@@ -31,7 +34,8 @@ from vfopt.control.slides import (
     landing_gradients,
 )
 from vfopt.execution import RunStatus, run
-from vfopt.model import FingerState, KinematicModel, Mode
+from vfopt.model import Action, FingerState, KinematicModel, Mode
+from vfopt.problem import load_problems
 from vfopt.sim import CameraSettings, Faults, SimHand
 
 MODEL = KinematicModel()
@@ -161,3 +165,51 @@ def test_where_neither_guess_is_harmless_a_probe_finds_the_pad_before_any_fricti
     assert first and first[0].mode is Mode.ROTATE and first[0].action is None, first
     assert seats == [Mode.SLIDE_LEFT]
     assert result.status is not RunStatus.LIMIT, result.message
+
+
+def _on_pad(state: FingerState, seat: Mode, encoder: tuple[float, float], landing_m: float,
+            unclamped: FingerState | None = None, creep: float = 0.0) -> Measurement:
+    pose = MODEL.configuration(state, seat).object
+    return Measurement(0.0, pose, np.zeros(3), state.quarter_turns, seat, state, encoder[0], encoder[1],
+                       creep=creep, reseat_landing_m=landing_m, unclamped=unclamped)
+
+
+def test_a_roll_from_the_other_pad_waits_where_its_reseat_could_land_a_finger_past_its_limit() -> None:
+    """Set F (session 6), hybrid pairs 15 and 21: the pre-roll re-seat onto the roll's pad took the left finger
+    beyond 142.5 deg. The margin is ROLL_LANDING_SIGMAS times the landing spread times the chain's gradient."""
+    rolls = RollStaging(MODEL, IbvsParams())
+    state, ccw = FingerState(0.09, 0.10, 0), True
+    seat, pad = Mode.SLIDE_LEFT, roll_seat(True)  # on the right pad; a ccw roll starts on the left one
+    here, there = MODEL.chain(state, seat), MODEL.chain(state, pad)
+    grad_l, _ = landing_gradients(MODEL, pad, np.array([state.d_left_m]), np.array([state.d_right_m]), 0)
+    extra = ROLL_LANDING_SIGMAS * RESEAT_LANDING_PRIOR_M * float(grad_l[0])
+    after = MODEL.hand.left_range.max_rad - RESEAT_MARGIN_RAD - 0.5 * extra  # inside without the landing only
+    encoder = (after - float(there.theta_left - here.theta_left), float(here.theta_right))
+    assert rolls.reseat_fits(_on_pad(state, seat, encoder, 0.0), ccw)
+    assert not rolls.reseat_fits(_on_pad(state, seat, encoder, RESEAT_LANDING_PRIOR_M), ccw)
+    # on the roll's pad already there is no re-seat to fear
+    on_pad = _on_pad(state, pad, (float(there.theta_left), float(there.theta_right)), RESEAT_LANDING_PRIOR_M)
+    assert rolls.reseat_fits(on_pad, ccw)
+
+
+def test_a_sticking_contact_beyond_the_travel_is_crept_back_by_a_slide_the_learnt_slip_makes_useful() -> None:
+    """Set F (session 6), IBVS pairs 8 and 25: no re-seat from 2.3 mm below the travel, and 1 mm escapes
+    dithered until the run stalled. A slide of the other contact creeps the sticking one kappa times as far."""
+    core = Ibvs.for_problem(load_problems("problems/table2_task3.toml")[0]).core
+    hand = MODEL.hand
+    seat = Mode.SLIDE_RIGHT  # the left pad's contact sticks
+    state = FingerState(hand.travel_min_m, 0.095, 0)
+    beyond = replace(state, d_left_m=hand.travel_min_m - 0.003)
+    here = MODEL.chain(state, seat)
+    encoder = (float(here.theta_left), float(here.theta_right))
+    kappa = -0.13  # sliding the right contact up creeps the left one down
+    m = _on_pad(state, seat, encoder, RESEAT_LANDING_PRIOR_M, unclamped=beyond, creep=kappa)
+    motion = escape_motion(core, m)
+    assert motion is not None and motion.origin is Origin.ESCAPE and motion.mode is seat
+    assert motion.action is Action.RIGHT_SLIDE_DOWN  # the way whose creep brings the left contact up
+    # far enough for kappa times the slide to cover the excess beyond the re-seats' slack: further for more
+    further = escape_motion(core, replace(m, unclamped=replace(state, d_left_m=hand.travel_min_m - 0.004)))
+    assert further is not None and abs(further.delta_rad) > abs(motion.delta_rad) > 0.0
+    assert creep_back_motion(core, replace(m, creep=0.0)) is None  # no creep, no use
+    assert creep_back_motion(core, replace(m, creep=-kappa)).action is Action.RIGHT_SLIDE_UP  # type: ignore[union-attr]
+    assert creep_back_motion(core, replace(m, unclamped=None)) is None  # inside the travel: not its business

@@ -229,7 +229,7 @@ def _roll(servo: Servo, hp: HybridParams, state: ServoState, m: Measurement, seg
     if servo.roll_ready(m, segment.ccw):
         return Decision.move(replace(state, rolls=state.rolls + 1), servo.roll(m, segment.ccw))
     # the plan may roll at the edge of the feasible region: aim inside it
-    staging = servo.roll_start(start, segment.ccw)
+    staging = servo.roll_start(start, segment.ccw, m)
     if staging is None:
         return Decision.end(Verdict.NOT_REACHED, state, f"no state near the plan's roll {state.goal_index + 1} fits it")
     target = Target(staging, None, p.roll_clearance_m, f"roll {state.goal_index + 1} start", SLIDING_MODES)

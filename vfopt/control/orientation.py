@@ -32,7 +32,15 @@ from vfopt.control.servo_state import (
     stalled,
     track_progress,
 )
-from vfopt.control.slides import BUDGET_TRAVEL_SLACK_M, clamp_to_travel, slides_reach
+from vfopt.control.slides import (
+    RESEAT_MARGIN_RAD,
+    RESEAT_SPREAD_SIGMAS,
+    RESEAT_TRAVEL_SLACK_M,
+    clamp_to_travel,
+    inside_limits,
+    landing_gradients,
+    slides_reach,
+)
 from vfopt.model import Action, FingerState, KinematicModel, Mode, kinematics
 from vfopt.model.roll import roll_feasible
 
@@ -40,6 +48,16 @@ STAGING_STEP_M = 0.002
 """Grid step of the precomputed roll-staging states."""
 CLEARANCE_FALLBACKS = ((1.0, STAGING_STEP_M), (1.0, 0.001), (0.5, 0.001), (0.25, 0.001))
 """(fraction of ``IbvsParams.roll_clearance_m``, grid step) tried in turn for the staging grid."""
+ROLL_LANDING_SIGMAS = 1.5
+"""A roll that starts on the other pad first re-seats the object onto the roll's seat, and that
+re-seat lands the contacts a couple of millimetres off at random. It is made only where both
+fingers, on the roll's seat, stay :data:`~vfopt.control.slides.RESEAT_MARGIN_RAD` plus
+:data:`~vfopt.control.slides.RESEAT_SPREAD_SIGMAS` times the learnt re-seat spread plus this
+many times the landing's turn of each finger (the learnt landing spread times
+:func:`~vfopt.control.slides.landing_gradients`) inside their joint limits. Set F (session 6):
+hybrid rolled from plan roll starts 6.7 deg (1.45 landing sigmas) from the left finger's limit,
+and 3 of 30 runs ended there at the joint limit; the staging grid of a 2.5 cm cube keeps
+8.7 deg (1.9 sigmas), so a slide re-seat's 2 sigmas would leave no roll at all."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -48,7 +66,7 @@ class RollStaging:
 
     ``grids`` holds, per (ccw, label parity), the states deep inside the believed
     roll-feasible region (:func:`staging_states`, twice ``params.roll_clearance_m``
-    deep) that slides can reach (1 mm inside the travel), computed once here. A larger
+    deep) that slides can reach (1 mm inside the travel), computed on first use (:meth:`grid`). A larger
     object has a smaller region (a 2.5 cm cube's is a dozen states of that grid, a
     2.56 cm one's none): where the grid is empty, it is taken on a finer grid and with
     less clearance (:data:`CLEARANCE_FALLBACKS`), and ``clearances`` says what each key
@@ -62,20 +80,32 @@ class RollStaging:
     _memo: dict[tuple[object, ...], FingerState | None] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        hand = self.model.hand
-        grids, clearances = {}, {}
-        for ccw in (True, False):
-            for parity in (0, 1):
-                for fraction, step in CLEARANCE_FALLBACKS:
-                    clearance = fraction * self.params.roll_clearance_m
-                    grid = staging_states(self.model, ccw, parity, 2.0 * clearance, step)
-                    grid = grid[np.all(slides_reach(hand, grid), axis=1)]
-                    if len(grid):
-                        break
-                grids[(ccw, parity)], clearances[(ccw, parity)] = grid, clearance
-        object.__setattr__(self, "grids", grids)
-        object.__setattr__(self, "clearances", clearances)
+        object.__setattr__(self, "grids", {})
+        object.__setattr__(self, "clearances", {})
         object.__setattr__(self, "_memo", {})
+
+    def grid(self, ccw: bool, quarter_turns: int) -> np.ndarray:
+        """The staging states of (``ccw``, the label's parity), computed on first use and kept.
+
+        Lazily: a servo is made anew for every adapted model (:mod:`vfopt.control.adapt`), and
+        all four grids took 42-68 ms, inside a decision step, where most runs use one or two.
+        """
+        key = (ccw, quarter_turns % 2)
+        if key not in self.grids:
+            hand = self.model.hand
+            for fraction, step in CLEARANCE_FALLBACKS:
+                clearance = fraction * self.params.roll_clearance_m
+                grid = staging_states(self.model, ccw, key[1], 2.0 * clearance, step)
+                grid = grid[np.all(slides_reach(hand, grid), axis=1)]
+                if len(grid):
+                    break
+            self.grids[key], self.clearances[key] = grid, clearance
+        return self.grids[key]
+
+    def clearance(self, ccw: bool, quarter_turns: int) -> float:
+        """The clearance the grid of (``ccw``, the label's parity) got (see :data:`CLEARANCE_FALLBACKS`)."""
+        self.grid(ccw, quarter_turns)
+        return self.clearances[(ccw, quarter_turns % 2)]
 
     def _remember(self, key: tuple[object, ...], value: FingerState | None) -> None:
         if len(self._memo) > 4096:
@@ -86,8 +116,35 @@ class RollStaging:
         """Whether the believed model lets the roll start here, with the clearance around, and no contact is
         measured beyond the finger travel by more than the slip budget's slack (the roll's end re-seats the
         object there: set E1's pair 22 rolled from d_R = 13.33 cm and fell off the right pad)."""
-        return (m.estimate is not None and m.beyond_travel_m <= BUDGET_TRAVEL_SLACK_M
-                and self.roll_robust(m.estimate, ccw))
+        return (m.estimate is not None and m.beyond_travel_m <= RESEAT_TRAVEL_SLACK_M
+                and self.roll_robust(m.estimate, ccw) and self.reseat_fits(m, ccw))
+
+    def reseat_fits(self, m: Measurement, ccw: bool, at: FingerState | None = None) -> bool:
+        """Whether the roll's re-seat onto its seat keeps the fingers inside their joint limits
+        (:data:`ROLL_LANDING_SIGMAS`), made from ``at`` (default: here); True where the object
+        already sits on the roll's seat. The angles after it are predicted as the encoders plus
+        the believed change (as for a slide's re-seat, :func:`~vfopt.control.slides.chains_at`)."""
+        if m.seat is roll_seat(ccw) or m.estimate is None:
+            return m.estimate is not None
+        here = at or clamp_to_travel(self.model.hand, m.estimate)[0]
+        return bool(self._reseat_fit(np.array([[here.d_left_m, here.d_right_m]]), m, ccw)[0])
+
+    def _reseat_fit(self, d: np.ndarray, m: Measurement, ccw: bool) -> np.ndarray:
+        """Per row (d_L, d_R) of ``d``: whether the roll's re-seat fits there (see :meth:`reseat_fits`), the
+        fingers predicted as the believed angles on the roll's seat plus the offset of the encoders from the
+        believed angles on ``m``'s seat, at ``m``'s estimate (clipped into the travel)."""
+        assert m.estimate is not None
+        hand, obj, seat = self.model.hand, self.model.obj, roll_seat(ccw)
+        estimate, _ = clamp_to_travel(hand, m.estimate)
+        here = self.model.chain(estimate, m.seat)
+        offset = (m.theta_left_rad - float(here.theta_left), m.theta_right_rad - float(here.theta_right))
+        dl, dr, k = d[:, 0], d[:, 1], estimate.quarter_turns
+        on_seat = kinematics.chain(hand, obj, seat, dl, dr, k)
+        grad_l, grad_r = landing_gradients(self.model, seat, dl, dr, k)
+        base = RESEAT_MARGIN_RAD + RESEAT_SPREAD_SIGMAS * m.reseat_spread_rad
+        landing = ROLL_LANDING_SIGMAS * m.reseat_landing_m
+        return (on_seat.closes & inside_limits(hand, on_seat.theta_left + offset[0], on_seat.theta_right + offset[1],
+                                               base + landing * grad_l, base + landing * grad_r))
 
     def roll_motion(self, m: Measurement, ccw: bool) -> Motion:
         """The roll: its driver opened past the believed end angle, relative to where it is now."""
@@ -122,7 +179,7 @@ class RollStaging:
             return self.staging_near(state, ccw)
         key = ("extreme", ccw, state.quarter_turns % 4)
         if key not in self._memo:
-            grid = self.grids[(ccw, state.quarter_turns % 2)]
+            grid = self.grid(ccw, state.quarter_turns)
             found = None
             if len(grid):
                 seat = roll_seat(ccw)
@@ -135,32 +192,43 @@ class RollStaging:
 
     def staging_near(self, state: FingerState, ccw: bool) -> FingerState | None:
         """The staging state (see :meth:`staging`) nearest to ``state`` in |dd_L| + |dd_R|."""
-        grid = self.grids[(ccw, state.quarter_turns % 2)]
+        grid = self.grid(ccw, state.quarter_turns)
         if len(grid) == 0:
             return None
         cost = np.abs(grid[:, 0] - state.d_left_m) + np.abs(grid[:, 1] - state.d_right_m)
         best = grid[int(np.argmin(cost))]
         return FingerState(float(best[0]), float(best[1]), state.quarter_turns)
 
-    def robust_roll_start(self, state: FingerState, ccw: bool) -> FingerState | None:
+    def robust_roll_start(self, state: FingerState, ccw: bool, m: Measurement | None = None) -> FingerState | None:
         """``state`` if a roll starts robustly there (:meth:`roll_robust`) and slides can take the
-        object there, else the nearest staging state.
+        object there, else the nearest staging state. With the measurement ``m`` of an object on the
+        other pad, the roll's re-seat must also fit there (:meth:`reseat_fits`), else the nearest
+        staging state where it does (the nearest of all where none does).
 
-        Memoised: hybrid asks it for the plan's roll start at every step of the approach.
+        Memoised without ``m``: hybrid asks it for the plan's roll start at every step of the approach.
         """
         key = ("robust start", state, ccw)
         if key not in self._memo:
             d = np.array([state.d_left_m, state.d_right_m])
             robust = bool(np.all(slides_reach(self.model.hand, d))) and self.roll_robust(state, ccw)
             self._remember(key, state if robust else self.staging_near(state, ccw))
-        return self._memo[key]
+        start = self._memo[key]
+        if m is None or start is None or m.seat is roll_seat(ccw) or self.reseat_fits(m, ccw, start):
+            return start
+        grid = self.grid(ccw, state.quarter_turns)
+        fits = grid[self._reseat_fit(grid, m, ccw)] if len(grid) else grid
+        if len(fits) == 0:
+            return start
+        cost = np.abs(fits[:, 0] - state.d_left_m) + np.abs(fits[:, 1] - state.d_right_m)
+        best = fits[int(np.argmin(cost))]
+        return FingerState(float(best[0]), float(best[1]), state.quarter_turns)
 
     def roll_robust(self, state: FingerState, ccw: bool) -> bool:
         """Whether the believed model lets a roll start at ``state`` and within the clearance around it.
 
         The clearance is checked only within the finger travel (no state beyond it is ever a start).
         """
-        c = self.clearances[(ccw, state.quarter_turns % 2)]
+        c = self.clearance(ccw, state.quarter_turns)
         hand = self.model.hand
         dl = np.clip(state.d_left_m + np.array([0.0, c, -c, 0.0, 0.0]), hand.travel_min_m, hand.travel_max_m)
         dr = np.clip(state.d_right_m + np.array([0.0, 0.0, 0.0, c, -c]), hand.travel_min_m, hand.travel_max_m)

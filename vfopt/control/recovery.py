@@ -23,6 +23,7 @@ from vfopt.control.servo_state import Measurement, Target
 from vfopt.control.slides import (
     JOINT_EDGE_RAD,
     JOINT_MARGIN_RAD,
+    RESEAT_TRAVEL_SLACK_M,
     TRAVEL_MARGIN_M,
     SlideChoice,
     chains_at,
@@ -30,6 +31,7 @@ from vfopt.control.slides import (
     landing_margins,
     reseat_safe,
     sliding_d,
+    sticking_d,
     with_sliding_d,
 )
 from vfopt.model import SLIDING_MODES, Mode, kinematics
@@ -37,6 +39,8 @@ from vfopt.model.kinematics import ChainArrays
 
 ESCAPE_STEP_M = 0.001
 ESCAPE_RANGE_M = 0.04
+CREEP_BACK_MIN = 0.02
+"""The least learnt creep |kappa| with which a slide is worth making to bring a sticking contact back."""
 ESCAPE_RESIDUAL = 0.5
 """Escape when the best slide leaves more than this fraction of v_ref for a chain out of reach."""
 
@@ -54,6 +58,8 @@ def escape_motion(core: ServoCore, m: Measurement) -> Motion | None:
     estimate = m.estimate
     if estimate is None:
         return None
+    if m.beyond_travel_m > RESEAT_TRAVEL_SLACK_M:
+        return creep_back_motion(core, m)
     model, hand = core.model, core.model.hand
     seat = m.seat
     other = Mode.SLIDE_LEFT if seat is Mode.SLIDE_RIGHT else Mode.SLIDE_RIGHT
@@ -78,6 +84,54 @@ def escape_motion(core: ServoCore, m: Measurement) -> Motion | None:
     driver = driver_of(action)
     begin_rad = float(here.theta_left if driver is Finger.LEFT else here.theta_right)
     end_rad = float(on_seat.theta_left[i] if driver is Finger.LEFT else on_seat.theta_right[i])
+    return Motion(seat, driver, delta_rad=end_rad - begin_rad, action=action, origin=Origin.ESCAPE)
+
+
+def creep_back_motion(core: ServoCore, m: Measurement) -> Motion | None:
+    """A slide along the seat's chain whose creep brings a sticking contact from beyond the travel back.
+
+    No re-seat starts from a contact measured more than
+    :data:`~vfopt.control.slides.RESEAT_TRAVEL_SLACK_M` beyond the finger travel, and sliding
+    along the seat's chain moves the sliding contact, not the sticking one, except by the
+    creep the servo has learnt (kappa, :mod:`vfopt.control.slip`): the sticking contact moves
+    kappa times the slide. This slides the way that creep brings it back inside the travel,
+    far enough for kappa to cover the excess (at most :data:`ESCAPE_RANGE_M`), through states
+    where the chain closes, the sliding contact stays in the travel and the fingers keep
+    :data:`~vfopt.control.slides.JOINT_MARGIN_RAD` from their limits. None where the sticking
+    contact is inside, the creep is too small to help (:data:`CREEP_BACK_MIN`) or no such slide
+    is feasible. Set F (session 6), IBVS pairs 8 and 25: a re-seat landed the left pad's contact
+    2.3 mm below the travel and the servo dithered in 1 mm escapes until it stalled.
+    """
+    contacts, estimate = m.contacts, m.estimate
+    kappa = m.creep
+    if contacts is None or estimate is None or abs(kappa) < CREEP_BACK_MIN:
+        return None
+    model, hand, seat = core.model, core.model.hand, m.seat
+    stick = sticking_d(contacts, seat)
+    inside = min(max(stick, hand.travel_min_m), hand.travel_max_m)
+    excess = inside - stick  # the sticking contact's way back (signed)
+    if abs(excess) <= RESEAT_TRAVEL_SLACK_M:
+        return None  # the sliding contact is the one outside: the law's slides bring it back
+    need = (abs(excess) - RESEAT_TRAVEL_SLACK_M / 2.0) / abs(kappa)
+    sign = 1.0 if excess * kappa > 0 else -1.0
+    steps = np.arange(ESCAPE_STEP_M, min(need, ESCAPE_RANGE_M) + ESCAPE_STEP_M, ESCAPE_STEP_M)
+    d = sliding_d(estimate, seat) + sign * steps
+    fixed = np.full_like(d, sticking_d(estimate, seat))
+    dl, dr = (fixed, d) if seat is Mode.SLIDE_RIGHT else (d, fixed)
+    here = model.chain(estimate, seat)
+    sol = kinematics.chain(hand, model.obj, seat, dl, dr, estimate.quarter_turns)
+    offset = (m.theta_left_rad - float(here.theta_left), m.theta_right_rad - float(here.theta_right))
+    ok = (sol.closes & (d >= hand.travel_min_m + TRAVEL_MARGIN_M) & (d <= hand.travel_max_m - TRAVEL_MARGIN_M)
+          & inside_limits(hand, sol.theta_left + offset[0], sol.theta_right + offset[1],
+                          JOINT_MARGIN_RAD, JOINT_MARGIN_RAD))
+    passable = int(np.argmin(ok)) if not bool(np.all(ok)) else len(ok)  # the way is passable up to the first miss
+    if passable == 0:
+        return None
+    i = passable - 1
+    action = slide_action(seat, sign)
+    driver = driver_of(action)
+    begin_rad = float(here.theta_left if driver is Finger.LEFT else here.theta_right)
+    end_rad = float(sol.theta_left[i] if driver is Finger.LEFT else sol.theta_right[i])
     return Motion(seat, driver, delta_rad=end_rad - begin_rad, action=action, origin=Origin.ESCAPE)
 
 

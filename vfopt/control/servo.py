@@ -360,9 +360,10 @@ class Servo:
     def roll(self, m: Measurement, ccw: bool) -> Motion:
         return self.rolls.roll_motion(m, ccw)
 
-    def roll_start(self, state: FingerState, ccw: bool) -> FingerState | None:
-        """``state`` if a roll starts robustly there, else the nearest state where it does."""
-        return self.rolls.robust_roll_start(state, ccw)
+    def roll_start(self, state: FingerState, ccw: bool, m: Measurement | None = None) -> FingerState | None:
+        """``state`` if a roll starts robustly there (and, measured ``m``, its re-seat fits), else the nearest
+        state where it does."""
+        return self.rolls.robust_roll_start(state, ccw, m)
 
 
 def _reseat_first(hand: HandGeometry, motion: Motion, m: Measurement, expected: tuple[float, float],

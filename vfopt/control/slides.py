@@ -106,7 +106,13 @@ TRAVEL_EDGE_M = 0.0002
 STEP_BUDGET = 0.15
 """The slip budget (:func:`creep_clear`) lets a move overshoot its commanded angle by this fraction."""
 BUDGET_TRAVEL_SLACK_M = 0.002
-"""The slip budget's worst case may end this far beyond the modelled finger travel (the pads are longer)."""
+"""The slip budget's worst case may end this far beyond the modelled finger travel (the pads are longer) ..."""
+RESEAT_TRAVEL_SLACK_M = 0.002
+"""... and no re-seat or roll starts from a contact measured further than this beyond it (the re-seat
+lands there, give or take its spread; :func:`vfopt.control.recovery.creep_back_motion` brings such a
+contact back). A budget of 1 mm, to leave a slip worse than its worst case room before re-seats are
+refused, did worse on set F (session 6: replan 27 -> 23, IBVS 21 -> 17 of 30): goals near the ends
+of the travel need the slides it refuses."""
 BUDGET_MAX_FACTOR, BUDGET_FACTORS = 4.0, 41
 """The slip budget follows the worst slide out to this many times its predicted length, in these many states."""
 
@@ -240,7 +246,7 @@ def chains_at(
     slide-on-left re-seat (and subtracted for the other way): what the servo has learnt
     about the model's error (see :class:`ServoState`). ``landing_m`` is the spread of where a
     re-seat lands the contacts (:data:`RESEAT_LANDING_SIGMAS`). Nor is it reachable where a contact
-    is measured ``beyond_travel_m`` outside the finger travel, more than :data:`BUDGET_TRAVEL_SLACK_M`
+    is measured ``beyond_travel_m`` outside the finger travel, more than :data:`RESEAT_TRAVEL_SLACK_M`
     (``estimate`` is then clamped to the end): the re-seat lands there, give or take its spread, and
     set E1's pair 22 (session 5) re-seated from d_R = 13.33 cm off the right pad.
     """
@@ -275,7 +281,7 @@ def chains_at(
                                                           encoder[1] - float(here.theta_right))
             grad_l, grad_r = landing_gradients(model, mode, np.array([dl]), np.array([dr]), k)
             landing = (RESEAT_LANDING_SIGMAS * landing_m * grad_l, RESEAT_LANDING_SIGMAS * landing_m * grad_r)
-            reachable = beyond_travel_m <= BUDGET_TRAVEL_SLACK_M and bool(
+            reachable = beyond_travel_m <= RESEAT_TRAVEL_SLACK_M and bool(
                 reseat_safe(hand, np.array([float(here.theta_left)]), np.array([float(here.theta_right)]),
                             np.array([tl]), np.array([tr]), offset, reseat_spread_rad, landing)[0])
             sign = 1.0 if mode is Mode.SLIDE_LEFT else -1.0
