@@ -134,8 +134,9 @@ def test_no_marker_ends_the_run_as_lost_marker(monkeypatch: pytest.MonkeyPatch) 
     hand = SimHand(FIG5, Faults(), CameraSettings())
     result = run(Ibvs.for_problem(FIG5), hand, FIG5, perceive=lambda obs: None)
     assert result.status is RunStatus.LOST_MARKER
-    assert f"no marker in {IbvsParams().max_missed_frames} consecutive frames" in result.message
-    assert result.metrics.time_s < 5.0 and len(result.samples) > 10
+    frames = IbvsParams().max_missed_frames
+    assert f"no marker in {frames} consecutive frames" in result.message
+    assert frames / 30.0 <= result.metrics.time_s < frames / 30.0 + 2.0 and len(result.samples) > 10
 
 
 def test_no_frames_at_all_end_the_run_as_lost_marker() -> None:

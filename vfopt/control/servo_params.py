@@ -49,8 +49,11 @@ class IbvsParams:
     settle_s
         A measurement frame must be exposed this long after a move ended.
     max_missed_frames
-        Consecutive frames without the marker that end the run (lost_marker): 3 s at 30
-        frames/s, longer than most occlusions (a finger edge, a glare spot) last.
+        Consecutive frames without the marker that end the run (lost_marker), counted once
+        the prediction (``predict_s``) has run out: 10 s at 30 frames/s. The hand holds still
+        meanwhile, so waiting costs only time; occlusions come in overlapping bursts (with
+        1 s events at 1 Hz, set F of session 6 lost the marker for more than 3 s in 4 of
+        60 runs, each of which ended lost_marker at 90 frames).
     frame_timeout_s
         Time without any new frame that ends the run (lost_marker).
     switch_penalty
@@ -107,7 +110,7 @@ class IbvsParams:
     max_step_m: float = 0.02
     min_step_m: float = 0.0002
     settle_s: float = 0.1
-    max_missed_frames: int = 90
+    max_missed_frames: int = 300
     frame_timeout_s: float = 2.0
     switch_penalty: float = 0.0
     near_m: float = 0.003
