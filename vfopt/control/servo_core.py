@@ -167,8 +167,8 @@ class ServoCore:
         without it), where only one is; else the slide-on-right chain (Table II task 3 pair 6
         of set A under ``--faults hardware`` started flush on the right pad, and the
         left-pad guess re-seated it into a joint limit). The guess is sure where the angles
-        tell, where only one guess is harmless, or where both are; where neither is, the
-        servo probes (:meth:`seat_probe`).
+        tell and a wrong guess would be harmless, where only one guess is harmless, or where
+        both are; elsewhere the servo probes (:meth:`seat_probe`).
         """
         gaps, harmless = {}, {}
         encoder = (obs.theta_left_rad, obs.theta_right_rad)
@@ -185,10 +185,13 @@ class ServoCore:
                 chains = chains_at(self.model, estimate, chain, encoder, landing_m=landing)
                 harmless[(other, landing)] = other in chains and chains[other].reachable
         right, left = gaps.get(Mode.SLIDE_RIGHT, math.inf), gaps.get(Mode.SLIDE_LEFT, math.inf)
+        # the angles tell; sure where being wrong would still be harmless (set E1 pair 27, session 6: the
+        # angles said the right pad through a wrong object size, and the first command re-seated the
+        # object from the left pad, 0.3 deg inside the left finger's limit, 8 deg beyond it)
         if left < right - SEAT_EVIDENCE_RAD:
-            return Mode.SLIDE_LEFT, True
+            return Mode.SLIDE_LEFT, harmless.get((Mode.SLIDE_LEFT, 0.0), False)
         if right < left - SEAT_EVIDENCE_RAD:
-            return Mode.SLIDE_RIGHT, True
+            return Mode.SLIDE_RIGHT, harmless.get((Mode.SLIDE_RIGHT, 0.0), False)
         # the angles do not tell (a wrong object size blurs them by degrees): the guess whose being wrong is
         # harmless, where only one is; else the usual one (flush on the left pad)
         for landing in (RESEAT_LANDING_PRIOR_M, 0.0):  # (the first that tells them apart)
