@@ -15,6 +15,9 @@ Run from the repository root::
    :class:`vfopt.vision.detect.MarkerDetector`, and the rendering itself, over ``--frames``
    frames of configurations along a run (the issue's budget for detection: 2 ms).
 3. One plant step (1/30 s) of :class:`vfopt.sim.SimHand` without a camera.
+4. The one-state kinematics (``kinematics.chain`` of two scalars, in ``math``) against the
+   numpy path it replaced, in this process: one call, and hybrid's recorded decision steps
+   under ``--faults hardware`` (Table II task 3) timed with each path in turn.
 
 Times are ``time.perf_counter`` wall times in this process; the first line prints the load
 average, since other processes on the machine inflate single times.
@@ -23,11 +26,13 @@ average, since other processes on the machine inflate single times.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import gc
 import os
 import statistics
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -151,6 +156,60 @@ def plant_section(problem: Problem, steps: int = 600) -> None:
     print(f"   step     {describe(times)}")
 
 
+@contextlib.contextmanager
+def numpy_chain() -> Iterator[None]:
+    """Within: one-state chains take the numpy path (the baseline of section 4)."""
+    from vfopt.model import kinematics
+
+    fast = kinematics._scalar_chain
+
+    def through_numpy(hand: Any, obj: Any, mode: Any, d_left: float, d_right: float, k: int) -> Any:
+        return kinematics.chain(hand, obj, mode, np.asarray(d_left), np.asarray(d_right), k)
+
+    kinematics._scalar_chain = through_numpy  # type: ignore[assignment]
+    try:
+        yield
+    finally:
+        kinematics._scalar_chain = fast
+
+
+def chain_section(repeats: int, rounds: int = 3) -> None:
+    from vfopt.model import Mode, kinematics
+    from vfopt.model.geometry import REFERENCE_HAND, REFERENCE_OBJECT
+
+    print("4. One-state kinematics: math path / numpy path, same process")
+    calls = 2000
+    for name, mode in (("slide_left", Mode.SLIDE_LEFT), ("slide_right", Mode.SLIDE_RIGHT)):
+        ratios = []
+        for _ in range(rounds):
+            times = []
+            for patched in (False, True):
+                with numpy_chain() if patched else contextlib.nullcontext():
+                    started = time.perf_counter()
+                    for i in range(calls):
+                        kinematics.chain(REFERENCE_HAND, REFERENCE_OBJECT, mode, 0.09 + 1e-6 * i, 0.10, 1)
+                    times.append((time.perf_counter() - started) / calls)
+            ratios.append(times[0] / times[1])
+        print(f"   one {name} chain   math {times[0] * 1e6:6.1f} us  numpy {times[1] * 1e6:6.1f} us  "
+              f"ratio (median of {rounds}) {statistics.median(ratios):.2f}")
+    problems = load_problems(REPO / "problems" / "table2_task3.toml")[:2]
+    planner = REGISTRY.create("wastar-smooth", epsilon=2.0, beta=0.1)
+    recorders = []
+    for i, problem in enumerate(problems):
+        recorder = Recorder(make_controller("hybrid", problem, plan=planner.solve(problem)))
+        run(recorder, SimHand(problem, Faults.hardware(), CameraSettings()), problem, seed=10 + i)
+        recorders.append(recorder)
+    medians: dict[bool, list[float]] = {False: [], True: []}
+    for _ in range(rounds):
+        for patched in (False, True):
+            with numpy_chain() if patched else contextlib.nullcontext():
+                decisions = [t for r in recorders for t in time_steps(r, repeats)[0]]
+            medians[patched].append(statistics.median(decisions))
+    fast, slow = statistics.median(medians[False]), statistics.median(medians[True])
+    print(f"   hybrid decision steps (task 3, hardware faults, {len(decisions)} steps): median math {fast * 1e3:.3f} ms"
+          f"  numpy {slow * 1e3:.3f} ms  ratio {fast / slow:.2f}")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--repeats", type=int, default=15, help="timed repeats of each recorded step (default 15)")
@@ -163,6 +222,7 @@ def main(argv: list[str] | None = None) -> int:
     controller_section(problems, args.repeats)
     vision_section(fig5, args.frames)
     plant_section(fig5)
+    chain_section(max(3, args.repeats // 3))
     return 0
 
 
