@@ -40,7 +40,12 @@ class IbvsParams:
         Stop when the measured position is this close (None: half the problem's position
         tolerance, leaving the other half for the measurement's own error).
     max_iterations, max_time_s
-        Caps: iterations (measure, move) and hand time.
+        Caps: iterations (measure, move) and hand time. 240 iterations: under
+        ``--faults hardware`` the last approach's re-seats land 2 mm off at random and a
+        try succeeds about one time in five, so a run still making its tries ran into 120
+        (set F, session 6: replan pairs 3, 6 and 22 ended at 120 iterations 0.2 to 0.7 cm
+        away, and reached with 240 after 159 to 209); the stall window still ends a run
+        that stopped getting closer.
     stall_iterations, stall_progress_m
         Stalled when the error toward the current target has not dropped by
         ``stall_progress_m`` over ``stall_iterations`` iterations.
@@ -103,7 +108,7 @@ class IbvsParams:
 
     gain: float = 0.7
     tolerance_m: float | None = None
-    max_iterations: int = 120
+    max_iterations: int = 240
     max_time_s: float = 400.0
     stall_iterations: int = 12
     stall_progress_m: float = 0.0003
