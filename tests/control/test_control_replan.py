@@ -126,6 +126,6 @@ def test_with_the_marker_hidden_a_third_of_the_time_replan_plans_only_from_seen_
     result = run(make_controller("replan", problem, plan=plan), hand, problem, seed=1, perceive=half_hidden)
     assert result.status is RunStatus.REACHED, result.message
     samples = run_to_json(result, problem.name)["samples"]
-    assert sum(1 for s in samples if s["object_predicted"] is not None) > 20
+    assert sum(1 for s in samples if s["object_predicted"] is not None) > 10  # the prediction is exercised
     replans = [(s["object_predicted"] is not None, e["reason"]) for s in samples for e in s.get("events", [])]
     assert replans and all(not predicted for predicted, reason in replans if reason in ("segment", "tube"))

@@ -118,7 +118,7 @@ class ModelSwitch:
         """The width the model should have now: the size estimate's, once sure and far enough; else the same."""
         width = self.width_of(state)
         size, p = state.size, self.adapt
-        if size is None or size.width_std_m > p.adapt_std_m:
+        if size is None or size.width_std_m > p.adapt_std_m or state.last_motion is None:
             return width
         if abs(size.width_m - width) < max(p.width_step_m, 2.0 * size.width_std_m):
             return width
@@ -134,7 +134,9 @@ class ModelSwitch:
         width = self.wanted_width(state)
         try:
             servo = self.servo_for(width)
-        except InfeasibleStateError:  # the goal pose does not fit that object: stay on the model in use
+            if not _rolls_fit(servo, fresh.measurement):
+                raise InfeasibleStateError(f"no roll the goal still needs fits a {width * 100:.2f} cm object")
+        except InfeasibleStateError:  # the goal pose (or its rolls) does not fit that object: stay on the model in use
             width = self.width_of(state)
             servo = self.servo_for(width)
         moved = width != self.width_of(state)
@@ -156,6 +158,18 @@ class ModelSwitch:
                 self._segments.clear()
             self._segments[key] = found
         return found
+
+
+def _rolls_fit(servo: Servo, m: Measurement) -> bool:
+    """Whether, with the goal's label still to be made, the servo's model lets some roll start anywhere.
+
+    An object too wide for the gripper to roll has no staging state; a size estimate that says so is
+    more likely off than the task impossible (set E1 pair 6, session 6: the first frames said 2.92 and
+    2.72 cm for the 2.5 cm cube, and IBVS ended at once, "no state where a ccw roll fits").
+    """
+    if (servo.goal.state.quarter_turns - m.quarter_turns) % 4 == 0:
+        return True
+    return any(len(servo.rolls.grid(ccw, m.quarter_turns)) for ccw in (True, False))
 
 
 def _moved(config: Configuration, model: KinematicModel) -> Configuration:
