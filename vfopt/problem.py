@@ -18,11 +18,10 @@ import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
-
-import numpy as np
+from typing import TYPE_CHECKING, Any
 
 from vfopt.errors import ConfigError, InfeasibleStateError
+from vfopt.lazy import lazy_module
 from vfopt.model import (
     REFERENCE_HAND,
     REFERENCE_OBJECT,
@@ -39,6 +38,11 @@ from vfopt.model.state import quarter_turns_from_deg
 from vfopt.problem_sets import DEFAULT_STEP_M, GENERATOR_FUNCTIONS, GENERATORS, Orientation
 from vfopt.tomlio import TomlTable, read_toml
 from vfopt.tomlio import describe_value as _found
+
+if TYPE_CHECKING:
+    import numpy as np
+else:
+    np = lazy_module("numpy")
 
 
 @dataclass(frozen=True, slots=True)

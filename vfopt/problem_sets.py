@@ -22,14 +22,19 @@ from __future__ import annotations
 import enum
 import math
 from collections.abc import Callable
-
-import numpy as np
+from typing import TYPE_CHECKING
 
 from vfopt.errors import ConfigError, InfeasibleStateError, UnknownNameError
+from vfopt.lazy import lazy_module
 from vfopt.model import SLIDING_MODES, FingerState, KinematicModel, kinematics
 from vfopt.names import suggestion
 from vfopt.planning.lattice import Grid, Lattice
 from vfopt.planning.lattice_cache import SHARED
+
+if TYPE_CHECKING:
+    import numpy as np
+else:
+    np = lazy_module("numpy")
 
 DEFAULT_STEP_M = 0.001
 """The paper's 1 mm discretisation of d_L and d_R."""

@@ -10,14 +10,20 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
-import numpy as np
-from numpy.typing import ArrayLike
-
+from vfopt.lazy import lazy_module
 from vfopt.model.geometry import HandGeometry, Rectangle
-from vfopt.model.kinematics import FloatArray, rotation
+from vfopt.model.kinematics import rotation
 from vfopt.model.state import ObjectPose
+
+if TYPE_CHECKING:
+    import numpy as np
+    from numpy.typing import ArrayLike
+
+    from vfopt.model.kinematics import FloatArray
+else:
+    np = lazy_module("numpy")
 
 
 @dataclass(frozen=True, slots=True)

@@ -4,14 +4,19 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-
-import numpy as np
+from typing import TYPE_CHECKING
 
 from vfopt.errors import InfeasibleStateError
+from vfopt.lazy import lazy_module
 from vfopt.model import kinematics, roll
 from vfopt.model.geometry import REFERENCE_HAND, REFERENCE_OBJECT, HandGeometry, Rectangle
 from vfopt.model.kinematics import ChainArrays
 from vfopt.model.state import Configuration, FingerState, Mode, ObjectPose
+
+if TYPE_CHECKING:
+    import numpy as np
+else:
+    np = lazy_module("numpy")
 
 SLIDING_MODES = (Mode.SLIDE_RIGHT, Mode.SLIDE_LEFT)
 TRAVEL_TOL_M = 1e-9

@@ -32,17 +32,21 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-import numpy as np
-from numpy.typing import ArrayLike, NDArray
-
+from vfopt.lazy import lazy_module
 from vfopt.model.geometry import HandGeometry, Rectangle
 from vfopt.model.state import Mode
 
-FloatArray = NDArray[np.float64]
-BoolArray = NDArray[np.bool_]
+if TYPE_CHECKING:
+    import numpy as np
+    from numpy.typing import ArrayLike, NDArray
+    FloatArray = NDArray[np.float64]
+    BoolArray = NDArray[np.bool_]
+else:
+    np = lazy_module("numpy")
 
-HALF_PI = np.pi / 2.0
+HALF_PI = math.pi / 2.0
 
 
 @dataclass(frozen=True, slots=True)

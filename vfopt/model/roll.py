@@ -27,20 +27,27 @@ A clockwise roll is the mirror image, starting from the slide-on-left chain:
 
 from __future__ import annotations
 
-import numpy as np
-from numpy.typing import ArrayLike
+from typing import TYPE_CHECKING
 
+from vfopt.lazy import lazy_module
 from vfopt.model.contact import pad_gaps
 from vfopt.model.geometry import HandGeometry, Rectangle
 from vfopt.model.kinematics import (
     HALF_PI,
-    BoolArray,
     ChainArrays,
     point_on_right_pad,
     rotation,
     within_limits,
     within_travel,
 )
+
+if TYPE_CHECKING:
+    import numpy as np
+    from numpy.typing import ArrayLike
+
+    from vfopt.model.kinematics import BoolArray
+else:
+    np = lazy_module("numpy")
 
 PENETRATION_TOL_M = 1e-7
 """Numerical slack of the roll's non-penetration check."""

@@ -28,17 +28,22 @@ import math
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass
+from functools import partial
 from typing import TYPE_CHECKING
 
-import numpy as np
-
+from vfopt.lazy import lazy_module
 from vfopt.model import Action, FingerState, KinematicModel
-from vfopt.planning.base import Budget, PlanResult, PlanStatus, SearchStats
+from vfopt.planning.base import Budget, PlanResult, PlanStatus, SearchStats, StateRows, no_states
 from vfopt.planning.heuristics import HEURISTICS
 from vfopt.planning.lattice import ACTIONS, Lattice
 from vfopt.planning.lattice_cache import LatticeCache, LatticeEndpoints
 from vfopt.planning.specs import ParamSpec, SolverSpec
 from vfopt.planning.waypoints import build_waypoints
+
+if TYPE_CHECKING:
+    import numpy as np
+else:
+    np = lazy_module("numpy")
 
 if TYPE_CHECKING:
     from vfopt.problem import Problem
@@ -208,7 +213,7 @@ class BestFirstSearch(LatticeSearch):
         status: PlanStatus,
         message: str,
         stats: SearchStats | None = None,
-        expanded: np.ndarray | None = None,
+        expanded: StateRows | None = None,
     ) -> PlanResult:
         return PlanResult(
             status=status,
@@ -216,7 +221,7 @@ class BestFirstSearch(LatticeSearch):
             solver=self.name,
             params=self.params,
             stats=stats or SearchStats(),
-            expanded=expanded if expanded is not None else np.zeros((0, 3)),
+            expanded=expanded if expanded is not None else StateRows(no_states),
         )
 
 
@@ -346,7 +351,12 @@ def lattice_lower_bound(lattice: Lattice, h: list[float], start: int, goal: int,
     return sum(costs[1] if a.is_rotation else costs[0] for a, _ in tree.steps_to(lattice, end))
 
 
-def _states_of(lattice: Lattice, keys: list[int]) -> np.ndarray:
+def _states_of(lattice: Lattice, keys: list[int]) -> StateRows:
+    """The (d_L, d_R, k) of ``keys``, as an array made when first read."""
+    return StateRows(partial(_state_array, lattice, keys))
+
+
+def _state_array(lattice: Lattice, keys: list[int]) -> np.ndarray:
     if not keys:
         return np.zeros((0, 3))
     arr = np.asarray(keys)

@@ -4,17 +4,20 @@ from __future__ import annotations
 
 import enum
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Protocol, runtime_checkable
-
-import numpy as np
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 from vfopt.errors import ConfigError
+from vfopt.lazy import lazy_module
 from vfopt.model import Action, Configuration, Mode
 
 if TYPE_CHECKING:
+    import numpy as np
+
     from vfopt.problem import Problem
+else:
+    np = lazy_module("numpy")
 
 
 class PlanStatus(enum.Enum):
@@ -90,6 +93,51 @@ class Solution:
     expansions: int
 
 
+class StateRows:
+    """(d_L, d_R, k) rows, shape (n, 3), made by ``make()`` when first read (``PlanResult.expanded``).
+
+    A lattice planner keeps its expanded nodes as keys and makes the array only for a reader
+    (a plot, a test): ``vfopt plan`` printing a summary makes none, and need not import numpy.
+    Reads as the array does where the readers use it: ``np.asarray(rows)``, ``len``,
+    ``shape``, indexing, iteration.
+    """
+
+    __slots__ = ("_array", "_make")
+
+    def __init__(self, make: Callable[[], np.ndarray]) -> None:
+        self._make = make
+        self._array: np.ndarray | None = None
+
+    @property
+    def array(self) -> np.ndarray:
+        if self._array is None:
+            self._array = self._make()
+        return self._array
+
+    def __array__(self, dtype: Any = None, copy: bool | None = None) -> np.ndarray:
+        return self.array if dtype is None else self.array.astype(dtype)
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        return tuple(self.array.shape)
+
+    def __len__(self) -> int:
+        return len(self.array)
+
+    def __getitem__(self, index: Any) -> Any:
+        return self.array[index]
+
+    def __iter__(self) -> Iterator[Any]:
+        return iter(self.array)
+
+    def __repr__(self) -> str:
+        return f"StateRows({self.array!r})"
+
+
+def no_states() -> np.ndarray:
+    return np.zeros((0, 3))
+
+
 @dataclass(frozen=True, slots=True)
 class PlanResult:
     """The outcome of ``Planner.solve``; a failed search is a status, not an exception.
@@ -111,7 +159,7 @@ class PlanResult:
     suboptimality_bound: float | None = None
     stats: SearchStats = field(default_factory=SearchStats)
     metrics: PlanMetrics = field(default_factory=lambda: PlanMetrics(0.0, 0, 0, 0))
-    expanded: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    expanded: np.ndarray | StateRows = field(default_factory=lambda: StateRows(no_states))
     improvements: tuple[Solution, ...] = ()
 
     @property

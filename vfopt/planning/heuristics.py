@@ -24,15 +24,66 @@ never below ``paper`` and usually well above it, so A* expands fewer nodes.
 
 from __future__ import annotations
 
-import numpy as np
+import math
+import sys
+from typing import TYPE_CHECKING
 
+from vfopt.lazy import lazy_module
 from vfopt.planning.lattice import Lattice
+
+if TYPE_CHECKING:
+    import numpy as np
+else:
+    np = lazy_module("numpy")
 
 HEURISTICS = ("paper", "shift")
 
 
 def heuristic_table(lattice: Lattice, goal_key: int, name: str, gamma_rotate_m: float) -> list[float]:
-    """h for every key of ``lattice`` toward ``goal_key``, as a flat list."""
+    """h for every key of ``lattice`` toward ``goal_key``, as a flat list (key order).
+
+    On numpy arrays when the process has imported numpy (3-5 times faster for ``shift``),
+    else in plain Python over the grid's rows, so that a process planning on a lattice from
+    the disk cache need not import it; both are the same sums in the same order
+    (``|dl| + |dr| + turns * gamma_rotate``, and the ``shift`` candidates' minimum), so the
+    same floats (``tests/planning/test_heuristics.py``).
+    """
+    if "numpy" in sys.modules:
+        return _numpy_table(lattice, goal_key, name, gamma_rotate_m)
+    return _python_table(lattice, goal_key, name, gamma_rotate_m)
+
+
+def _python_table(lattice: Lattice, goal_key: int, name: str, gamma_rotate_m: float) -> list[float]:
+    gl, gr, gk = lattice.unpack(goal_key)
+    step = lattice.step_m
+    dl = [(gl - i) * step for i in range(lattice.n_left)]  # still to go, along the left finger
+    dr = [(gr - i) * step for i in range(lattice.n_right)]
+    out: list[float] = []
+    if name == "paper":
+        abs_dl, abs_dr = [abs(v) for v in dl], [abs(v) for v in dr]
+        for k in range(4):
+            need = (gk - k) % 4  # CCW quarter turns modulo a full turn
+            turns = min(need, 4 - need) * gamma_rotate_m
+            for a in abs_dl:
+                out += [a + b + turns for b in abs_dr]
+    elif name == "shift":
+        for kk in range(4):
+            rolls = [j for j in range(-3, 4) if not (j - (gk - kk)) % 4]
+            candidates = [_roll_sequence(lattice, kk, j, gamma_rotate_m) for j in rolls]
+            for a in dl:
+                row = [math.inf] * len(dr)
+                for sl, sr, cost in candidates:
+                    left = abs(a - sl)
+                    cand = [left + abs(b - sr) + cost for b in dr]
+                    row = [h if h <= c else c for h, c in zip(row, cand)]
+                out += row
+    else:
+        raise ValueError(f"unknown heuristic {name!r}; expected one of {HEURISTICS}")
+    return out
+
+
+def _numpy_table(lattice: Lattice, goal_key: int, name: str, gamma_rotate_m: float) -> list[float]:
+    """:func:`heuristic_table` on numpy arrays."""
     gl, gr, gk = lattice.unpack(goal_key)
     step = lattice.step_m
     il = np.arange(lattice.n_left)[None, :, None]

@@ -17,17 +17,24 @@ grid is treated.
 
 from __future__ import annotations
 
+import array
 import math
-from collections.abc import Callable, Sequence
+import sys
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import partial
+from typing import TYPE_CHECKING, Generic, TypeVar
 
-import numpy as np
-
-from vfopt.model import Action, FingerState, KinematicModel, Mode, kinematics
+from vfopt.lazy import lazy_module
+from vfopt.model import Action, FingerState, KinematicModel, Mode, kinematics, roll
 from vfopt.model.direct import direct_constructor
 from vfopt.model.geometry import HandGeometry
 from vfopt.model.roll import roll_feasible, roll_shift
+
+if TYPE_CHECKING:
+    import numpy as np
+else:
+    np = lazy_module("numpy")
 
 ACTIONS = tuple(Action)
 _finger_state = direct_constructor(FingerState)
@@ -78,14 +85,16 @@ class Lattice:
     d0_right_m: float
     n_left: int
     n_right: int
-    slide_ok: dict[Mode, np.ndarray]  # (4, n_left, n_right) bool, node feasible in the mode
-    roll_ok: dict[bool, np.ndarray]  # ccw -> (4, n_left, n_right) bool
+    slide_ok: FlagTables[Mode]  # (4, n_left, n_right) bool, node feasible in the mode
+    roll_ok: FlagTables[bool]  # ccw -> (4, n_left, n_right) bool
     roll_steps: dict[bool, tuple[tuple[int, int], ...]]  # ccw -> per k: (di_left, di_right)
     roll_rounding_m: float  # largest |roll shift - lattice shift|
     successors: tuple[list[int], ...]  # per action in ACTIONS: successor key, or -1
     # Memo of node_chains (a pure function of the fields above), filled on first use; None:
     # asked once by repeated_chains.
     _chains: dict[int, NodeChains | None] = field(default_factory=dict, compare=False, repr=False)
+    # The chains and roll paths a disk cache file holds (computed when it was written), or None.
+    stored: StoredPaths | None = field(default=None, compare=False, repr=False)
 
     @classmethod
     def build(cls, model: KinematicModel, step_m: float, anchor: FingerState) -> Lattice:
@@ -128,8 +137,8 @@ class Lattice:
             d0_right,
             n_left,
             n_right,
-            slide_ok,
-            roll_ok,
+            FlagTables.of_arrays(slide_ok),
+            FlagTables.of_arrays(roll_ok),
             roll_steps,
             rounding,
             successors,
@@ -184,10 +193,7 @@ class Lattice:
         return self.key(i_left, i_right, state.quarter_turns)
 
     def node_feasible(self, key: int) -> bool:
-        i_left, i_right, k = self.unpack(key)
-        return bool(
-            self.slide_ok[Mode.SLIDE_LEFT][k, i_left, i_right] or self.slide_ok[Mode.SLIDE_RIGHT][k, i_left, i_right]
-        )
+        return self.slide_ok.flag(Mode.SLIDE_LEFT, key) or self.slide_ok.flag(Mode.SLIDE_RIGHT, key)
 
     def node_chains(self, mode: Mode, quarter_turns: int) -> NodeChains:
         """The closed chain of every node of label ``quarter_turns`` in sliding ``mode``, computed
@@ -199,17 +205,16 @@ class Lattice:
         so the values are bit for bit those of :func:`~vfopt.model.kinematics.chain` called
         on the node alone (``tests/planning/test_waypoints.py`` checks it on random plans).
         """
-        slot = 4 * (mode is Mode.SLIDE_RIGHT) + quarter_turns % 4
+        slot = chain_slot(mode, quarter_turns)
         chains = self._chains.get(slot)
         if chains is None:  # never asked, or asked once by repeated_chains
-            hand = self.model.hand
-            d_left = self.d0_left_m + self.step_m * np.arange(self.n_left)
-            d_right = self.d0_right_m + self.step_m * np.arange(self.n_right)
-            grid_left, grid_right = np.meshgrid(d_left, d_right, indexing="ij")
-            sol = kinematics.chain(hand, self.model.obj, mode, grid_left, grid_right, quarter_turns % 4)
-            ok = kinematics.feasible(hand, sol, grid_left, grid_right)
-            table = np.stack([sol.theta_left, sol.theta_right, sol.x, sol.y, sol.yaw, ok]).reshape(6, -1)
-            chains = NodeChains(d_left.tolist(), d_right.tolist(), self.step_m, table)
+            d_left = [self.d0_left_m + self.step_m * i for i in range(self.n_left)]  # np.arange's values
+            d_right = [self.d0_right_m + self.step_m * i for i in range(self.n_right)]
+            if self.stored is not None:
+                rows = self.stored.chain_rows(slot)
+            else:
+                rows = tuple(chain_table(self.model, self.grid, mode, quarter_turns).tolist())
+            chains = NodeChains(d_left, d_right, self.step_m, rows)
             self._chains[slot] = chains  # a race computes the same table twice, harmlessly
         return chains
 
@@ -219,11 +224,26 @@ class Lattice:
         A process that plans once (``vfopt plan``) solves its few states directly instead of
         the whole grid; a second plan on the lattice (a repeated call, a replan) builds the table.
         """
-        slot = 4 * (mode is Mode.SLIDE_RIGHT) + quarter_turns % 4
-        if slot not in self._chains:
+        slot = chain_slot(mode, quarter_turns)
+        if slot not in self._chains and self.stored is None:
             self._chains[slot] = None
             return None
         return self.node_chains(mode, quarter_turns)
+
+    def roll_samples(self, ccw: bool, state: FingerState) -> RollSamples | None:
+        """The four-bar of the roll from ``state``, as the disk cache file holds it, or None where
+        it holds none (a lattice built in this process, a state that is not exactly a node, no
+        roll edge there); :func:`roll_tables` says what the values are."""
+        if self.stored is None:
+            return None
+        i_left = round((state.d_left_m - self.d0_left_m) / self.step_m)
+        i_right = round((state.d_right_m - self.d0_right_m) / self.step_m)
+        if not (0 <= i_left < self.n_left and 0 <= i_right < self.n_right):
+            return None
+        key = self.key(i_left, i_right, state.quarter_turns)
+        if self.state(key) != state:
+            return None
+        return self.stored.roll(ccw, key)
 
     # -- edges -----------------------------------------------------------------------
     def roll_cost_m(self, gamma_rotate_m: float) -> float:
@@ -260,7 +280,16 @@ class NodeChains:
     d_left: list[float]
     d_right: list[float]
     step_m: float
-    table: np.ndarray
+    rows: tuple[Sequence[float], ...]  # the six rows of ``table``, as plain floats
+
+    @property
+    def table(self) -> np.ndarray:
+        """The (6, n_left * n_right) array of the rows (made at each call)."""
+        return np.array(self.rows, dtype=float)
+
+    def values(self, columns: Sequence[int]) -> list[list[float]]:
+        """The six rows at ``columns``: ``table[:, columns].tolist()``."""
+        return [[row[c] for c in columns] for row in self.rows]
 
     def column(self, state: FingerState) -> int | None:
         """The table column of ``state``, or None unless its d are exactly those of a node."""
@@ -351,3 +380,158 @@ def _shifted(values: np.ndarray, di_left: int, di_right: int) -> np.ndarray:
     if src_l.start < src_l.stop and src_r.start < src_r.stop:
         out[..., dst_l, dst_r] = values[..., src_l, src_r]
     return out
+
+
+K = TypeVar("K")
+
+
+class FlagTables(Mapping[K, "np.ndarray"], Generic[K]):
+    """(4, n_left, n_right) bool tables by key (a mode, a roll direction), indexed like keys.
+
+    Kept as the bytes of the C-ordered table (one byte a node, as numpy stores bools), so a
+    lattice from the disk cache answers :meth:`flag` without numpy; ``tables[key]`` is the
+    numpy array, made on first use and kept.
+    """
+
+    __slots__ = ("_arrays", "_raw", "_shape")
+
+    def __init__(self, raw: Mapping[K, bytes], shape: tuple[int, int, int]) -> None:
+        self._raw = dict(raw)
+        self._shape = shape
+        self._arrays: dict[K, np.ndarray] = {}
+
+    @classmethod
+    def of_arrays(cls, arrays: Mapping[K, np.ndarray]) -> FlagTables[K]:
+        tables = cls({k: np.ascontiguousarray(a, dtype=np.bool_).tobytes() for k, a in arrays.items()},
+                     next(iter(arrays.values())).shape)
+        tables._arrays.update(arrays)
+        return tables
+
+    def raw(self, key: K) -> bytes:
+        """The table of ``key`` as bytes, C order."""
+        return self._raw[key]
+
+    def flag(self, key: K, index: int) -> bool:
+        """``self[key].flat[index]`` (index a lattice key), read from the bytes."""
+        return self._raw[key][index] != 0
+
+    def __getitem__(self, key: K) -> np.ndarray:
+        array = self._arrays.get(key)
+        if array is None:
+            array = self._arrays[key] = np.frombuffer(self._raw[key], np.bool_).reshape(self._shape).copy()
+        return array
+
+    def __iter__(self) -> Iterator[K]:
+        return iter(self._raw)
+
+    def __len__(self) -> int:
+        return len(self._raw)
+
+
+def chain_slot(mode: Mode, quarter_turns: int) -> int:
+    """The index (0-7) of a (sliding mode, label) layer of :meth:`Lattice.node_chains`."""
+    return 4 * (mode is Mode.SLIDE_RIGHT) + quarter_turns % 4
+
+
+CHAIN_LAYERS = tuple((mode, k) for mode in (Mode.SLIDE_LEFT, Mode.SLIDE_RIGHT) for k in range(4))
+"""The (mode, label) of each chain slot, in slot order."""
+
+
+def chain_table(model: KinematicModel, grid: Grid, mode: Mode, quarter_turns: int) -> np.ndarray:
+    """(theta_L, theta_R, x, y, yaw, feasible) of every node of label ``quarter_turns`` in ``mode``:
+    one vectorised call over the grid, shape (6, n_left * n_right)."""
+    hand = model.hand
+    d_left = grid.d0_left_m + grid.step_m * np.arange(grid.n_left)
+    d_right = grid.d0_right_m + grid.step_m * np.arange(grid.n_right)
+    grid_left, grid_right = np.meshgrid(d_left, d_right, indexing="ij")
+    sol = kinematics.chain(hand, model.obj, mode, grid_left, grid_right, quarter_turns % 4)
+    ok = kinematics.feasible(hand, sol, grid_left, grid_right)
+    return np.stack([sol.theta_left, sol.theta_right, sol.x, sol.y, sol.yaw, ok]).reshape(6, -1)
+
+
+@dataclass(frozen=True, slots=True)
+class RollSamples:
+    """One roll's four-bar as a plan's waypoints use it: the object's centre at the
+    :data:`~vfopt.model.roll.ROLL_SAMPLES` samples of phi, and the end's angles and yaw."""
+
+    xs: Sequence[float]
+    ys: Sequence[float]
+    theta_left_end: float
+    theta_right_end: float
+    yaw_end: float
+
+
+ROLL_VALUES = 2 * roll.ROLL_SAMPLES + 3
+"""Floats per roll edge in :func:`roll_tables`: xs, ys, then theta_L, theta_R and yaw at the end."""
+
+
+def roll_tables(lattice: Lattice) -> dict[bool, np.ndarray]:
+    """Per direction, the :class:`RollSamples` values of every roll edge of ``lattice`` (in key
+    order), shape (edges, :data:`ROLL_VALUES`).
+
+    One call of :func:`~vfopt.model.roll.roll_chain` over all edges at phi =
+    ``linspace(0, pi/2, ROLL_SAMPLES)``, as :func:`~vfopt.planning.waypoints.build_waypoints`
+    calls it per roll (numpy computes each element alike whatever else the array holds, so the
+    values are those of the call per roll: ``tests/planning/test_waypoints.py`` checks it).
+    """
+    phi = np.linspace(0.0, math.pi / 2.0, roll.ROLL_SAMPLES)
+    out: dict[bool, np.ndarray] = {}
+    for ccw in (True, False):
+        table = lattice.successors[ACTIONS.index(Action.ROTATE_CCW if ccw else Action.ROTATE_CW)]
+        keys = np.flatnonzero(np.asarray(table) >= 0)
+        rest, i_right = np.divmod(keys, lattice.n_right)
+        k, i_left = np.divmod(rest, lattice.n_left)
+        d_left = lattice.d0_left_m + i_left * lattice.step_m
+        d_right = lattice.d0_right_m + i_right * lattice.step_m
+        values = np.empty((len(keys), ROLL_VALUES))
+        for label in range(4):
+            rows = np.flatnonzero(k == label)
+            sol = roll.roll_chain(
+                lattice.model.hand, lattice.model.obj, ccw, d_left[rows, None], d_right[rows, None], label, phi
+            )
+            values[rows, : roll.ROLL_SAMPLES] = sol.x
+            values[rows, roll.ROLL_SAMPLES : 2 * roll.ROLL_SAMPLES] = sol.y
+            values[rows, -3] = sol.theta_left[:, -1]
+            values[rows, -2] = sol.theta_right[:, -1]
+            values[rows, -1] = sol.yaw[:, -1]
+        out[ccw] = values
+    return out
+
+
+class StoredPaths:
+    """The node chains (:func:`chain_table`, slot order) and roll paths (:func:`roll_tables`) of
+    a lattice as a disk cache file holds them: little-endian float64 bytes, turned into
+    ``array('d')`` rows as they are first read, so a plan reads them without numpy."""
+
+    __slots__ = ("_chains", "_roll_keys", "_rolls", "_size")
+
+    def __init__(self, chains: memoryview, rolls: Mapping[bool, tuple[Sequence[int], memoryview]], size: int) -> None:
+        self._chains = chains
+        self._rolls = dict(rolls)
+        self._roll_keys: dict[bool, dict[int, int]] = {}
+        self._size = size
+
+    def chain_rows(self, slot: int) -> tuple[Sequence[float], ...]:
+        n = self._size
+        start = slot * 6 * n
+        return tuple(_doubles(self._chains[8 * (start + r * n) : 8 * (start + (r + 1) * n)]) for r in range(6))
+
+    def roll(self, ccw: bool, key: int) -> RollSamples | None:
+        keys, values = self._rolls[ccw]
+        index = self._roll_keys.get(ccw)
+        if index is None:
+            index = self._roll_keys[ccw] = {k: i for i, k in enumerate(keys)}
+        row = index.get(key)
+        if row is None:
+            return None
+        v = _doubles(values[8 * ROLL_VALUES * row : 8 * ROLL_VALUES * (row + 1)])
+        n = roll.ROLL_SAMPLES
+        return RollSamples(v[:n], v[n : 2 * n], v[-3], v[-2], v[-1])
+
+
+def _doubles(data: memoryview) -> array.array[float]:
+    values = array.array("d")
+    values.frombytes(data)
+    if sys.byteorder == "big":
+        values.byteswap()
+    return values

@@ -10,7 +10,12 @@ model (floats in hex, exact), the grid (step, first node, node counts), :data:`F
 and a digest of the source of the modules whose code decides feasibility (:data:`_CODE`),
 so an edit to the kinematics can never be answered with stale tables. The file is a magic
 line, a JSON header line (shapes, the roll steps, a CRC-32 of the payload) and the raw
-feasibility tables (bool) and successor tables (int32); no pickle.
+feasibility tables (bool), successor tables (int32), every node's sliding chains
+(:func:`~vfopt.planning.lattice.chain_table`, float64) and every roll edge's four-bar
+(:func:`~vfopt.planning.lattice.roll_tables`: its keys, int32, and values, float64); no
+pickle. The chains and rolls are what a plan's waypoints read: with them a process plans
+on a file's lattice without importing numpy (decoding needs none either), and its plans are
+bit for bit those of a lattice built in the process, where numpy computes the same values.
 
 Nothing here ever fails a plan: a directory that cannot be made or written, a file that is
 truncated, corrupt, of another format or of another key, is logged at debug level and
@@ -21,23 +26,40 @@ processes see a whole file or none. At most :attr:`DiskCache.max_entries` files 
 
 from __future__ import annotations
 
+import array
 import contextlib
 import dataclasses
 import hashlib
 import json
 import logging
 import os
+import sys
 import zlib
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import numpy as np
+from vfopt.lazy import lazy_module
+from vfopt.model import Action, KinematicModel, Mode
+from vfopt.planning.lattice import (
+    ACTIONS,
+    CHAIN_LAYERS,
+    ROLL_VALUES,
+    FlagTables,
+    Grid,
+    Lattice,
+    StoredPaths,
+    chain_table,
+    roll_tables,
+)
 
-from vfopt.model import KinematicModel, Mode
-from vfopt.planning.lattice import ACTIONS, Grid, Lattice
+if TYPE_CHECKING:
+    import numpy as np
+else:
+    np = lazy_module("numpy")
 
 log = logging.getLogger(__name__)
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 """Bumped when the file layout changes."""
 
 ENV_DIR = "VFOPT_CACHE_DIR"
@@ -168,10 +190,21 @@ def _code_digest() -> str:
 
 
 def _encode(lattice: Lattice, key: str) -> bytes:
-    tables = [lattice.slide_ok[Mode.SLIDE_LEFT], lattice.slide_ok[Mode.SLIDE_RIGHT], lattice.roll_ok[True],
-              lattice.roll_ok[False]]
-    payload = b"".join(np.ascontiguousarray(t, dtype=np.bool_).tobytes() for t in tables)
-    payload += np.asarray(lattice.successors, dtype="<i4").tobytes()
+    tables = [lattice.slide_ok.raw(Mode.SLIDE_LEFT), lattice.slide_ok.raw(Mode.SLIDE_RIGHT), lattice.roll_ok.raw(True),
+              lattice.roll_ok.raw(False)]
+    payload = b"".join(tables) + np.asarray(lattice.successors, dtype="<i4").tobytes()
+    grid = lattice.grid
+    payload += b"".join(
+        np.ascontiguousarray(chain_table(lattice.model, grid, mode, k), dtype="<f8").tobytes()
+        for mode, k in CHAIN_LAYERS
+    )
+    rolls = roll_tables(lattice)
+    counts = {}
+    for ccw, name in ((True, "ccw"), (False, "cw")):
+        table = lattice.successors[ACTIONS.index(Action.ROTATE_CCW if ccw else Action.ROTATE_CW)]
+        keys = np.flatnonzero(np.asarray(table) >= 0)
+        payload += keys.astype("<i4").tobytes() + np.ascontiguousarray(rolls[ccw], dtype="<f8").tobytes()
+        counts[name] = len(keys)
     header = {
         "format": FORMAT_VERSION,
         "key": key,
@@ -179,6 +212,8 @@ def _encode(lattice: Lattice, key: str) -> bytes:
         "actions": len(ACTIONS),
         "roll_steps": {"ccw": lattice.roll_steps[True], "cw": lattice.roll_steps[False]},
         "roll_rounding_m": lattice.roll_rounding_m.hex(),
+        "roll_edges": counts,
+        "roll_values": ROLL_VALUES,
         "crc32": zlib.crc32(payload),
         "bytes": len(payload),
     }
@@ -186,27 +221,46 @@ def _encode(lattice: Lattice, key: str) -> bytes:
 
 
 def _decode(data: bytes, key: str, model: KinematicModel, grid: Grid) -> Lattice:
+    """The lattice of a file's bytes, without numpy: the tables stay bytes until a caller
+    asks for an array (:class:`~vfopt.planning.lattice.FlagTables`), the successors become
+    lists, the chains and roll paths ``array('d')`` rows when first read."""
     if not data.startswith(_MAGIC):
         raise ValueError("not a vfopt lattice file")
     line_end = data.index(b"\n", len(_MAGIC))
     header = json.loads(data[len(_MAGIC) : line_end])
-    payload = data[line_end + 1 :]
+    payload = memoryview(data)[line_end + 1 :]
     if header["format"] != FORMAT_VERSION or header["key"] != key:
         found = f"format {header['format']} / key {header['key'][:12]}"
         raise ValueError(f"{found}, expected format {FORMAT_VERSION} / key {key[:12]}")
     n_left, n_right = header["n"]
     if (n_left, n_right) != (grid.n_left, grid.n_right) or header["actions"] != len(ACTIONS):
         raise ValueError("shapes differ from the grid's")
+    if header["roll_values"] != ROLL_VALUES:
+        raise ValueError(f"{header['roll_values']} values per roll, expected {ROLL_VALUES}")
     if len(payload) != header["bytes"] or zlib.crc32(payload) != header["crc32"]:
         raise ValueError("truncated or corrupt payload")
-    size = 4 * n_left * n_right
-    shape = (4, n_left, n_right)
-    tables = [np.frombuffer(payload, np.bool_, size, i * size).reshape(shape).copy() for i in range(4)]
-    successors = np.frombuffer(payload, "<i4", len(ACTIONS) * size, 4 * size).reshape(len(ACTIONS), size)
+    nodes = n_left * n_right
+    size = 4 * nodes
+    tables = [bytes(payload[i * size : (i + 1) * size]) for i in range(4)]
+    at = 4 * size
+    successors = tuple(_ints(payload[at + 4 * size * a : at + 4 * size * (a + 1)]) for a in range(len(ACTIONS)))
+    at += 4 * size * len(ACTIONS)
+    chains = payload[at : at + 8 * 6 * nodes * len(CHAIN_LAYERS)]
+    at += len(chains)
+    rolls = {}
+    for ccw, name in ((True, "ccw"), (False, "cw")):
+        count = int(header["roll_edges"][name])
+        keys = _ints(payload[at : at + 4 * count])
+        at += 4 * count
+        rolls[ccw] = (keys, payload[at : at + 8 * ROLL_VALUES * count])
+        at += 8 * ROLL_VALUES * count
+    if at != len(payload):
+        raise ValueError(f"{len(payload)} payload bytes, the header's shapes need {at}")
 
     def steps(name: str) -> tuple[tuple[int, int], ...]:
         return tuple((int(a), int(b)) for a, b in header["roll_steps"][name])
 
+    shape = (4, n_left, n_right)
     return Lattice(
         model,
         grid.step_m,
@@ -214,9 +268,20 @@ def _decode(data: bytes, key: str, model: KinematicModel, grid: Grid) -> Lattice
         grid.d0_right_m,
         n_left,
         n_right,
-        {Mode.SLIDE_LEFT: tables[0], Mode.SLIDE_RIGHT: tables[1]},
-        {True: tables[2], False: tables[3]},
+        FlagTables({Mode.SLIDE_LEFT: tables[0], Mode.SLIDE_RIGHT: tables[1]}, shape),
+        FlagTables({True: tables[2], False: tables[3]}, shape),
         {True: steps("ccw"), False: steps("cw")},
         float.fromhex(header["roll_rounding_m"]),
-        tuple(row.tolist() for row in successors),
+        successors,
+        stored=StoredPaths(chains, rolls, nodes),
     )
+
+
+def _ints(data: memoryview) -> list[int]:
+    """Little-endian int32 bytes as a list."""
+    if sys.byteorder == "little":
+        return data.cast("i").tolist()
+    values = array.array("i")
+    values.frombytes(data)
+    values.byteswap()
+    return values.tolist()

@@ -83,14 +83,18 @@ from functools import partial
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
-
+from vfopt.lazy import lazy_module
 from vfopt.model import Action, FingerState, KinematicModel
 from vfopt.planning.base import Budget, PlanResult, PlanStatus, SearchStats
 from vfopt.planning.lattice import ACTIONS, Lattice
 from vfopt.planning.lattice_cache import LatticeCache, LatticeEndpoints
 from vfopt.planning.specs import ParamSpec, SolverSpec
 from vfopt.planning.waypoints import build_waypoints
+
+if TYPE_CHECKING:
+    import numpy as np
+else:
+    np = lazy_module("numpy")
 
 if TYPE_CHECKING:
     from vfopt.problem import Problem

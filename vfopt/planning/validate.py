@@ -11,12 +11,16 @@ import math
 from collections.abc import Iterable
 from typing import TYPE_CHECKING
 
-import numpy as np
-
+from vfopt.lazy import lazy_module
 from vfopt.model import Action, FingerState, KinematicModel, Mode
 from vfopt.model.contact import pad_gaps_of
 from vfopt.model.roll import roll_shift
 from vfopt.planning.base import PlanResult, PlanStatus, count_switches
+
+if TYPE_CHECKING:
+    import numpy as np
+else:
+    np = lazy_module("numpy")
 
 if TYPE_CHECKING:
     from vfopt.problem import Problem

@@ -10,14 +10,18 @@ import math
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
-import numpy as np
-
+from vfopt.lazy import lazy_module
 from vfopt.model import Action, Configuration, FingerState, KinematicModel, Mode, ObjectPose, kinematics, roll
 from vfopt.model.direct import direct_constructor
 from vfopt.planning.base import PlanMetrics, Waypoint, count_switches
+from vfopt.planning.lattice import RollSamples
 
 if TYPE_CHECKING:
+    import numpy as np
+
     from vfopt.planning.lattice import Lattice
+else:
+    np = lazy_module("numpy")
 
 # A plan's waypoints are its hot loop's output: four values per step (docs in vfopt.model.direct).
 _pose = direct_constructor(ObjectPose)
@@ -51,7 +55,13 @@ def start_configuration(model: KinematicModel, start: FingerState, first: Action
     return _alone(model, start, start_mode(model, start, first))
 
 
-def _alone(model: KinematicModel, start: FingerState, mode: Mode) -> Configuration:
+def _alone(model: KinematicModel, start: FingerState, mode: Mode, lattice: Lattice | None = None) -> Configuration:
+    if lattice is not None and lattice.stored is not None and lattice.model == model:  # its tables, no numpy
+        chains = lattice.node_chains(mode, start.quarter_turns)
+        columns = chains.columns([start])
+        if columns is not None:
+            left, right, x, y, yaw, _ = (v[0] for v in chains.values(columns))
+            return Configuration(start, Mode.NONE, left, right, ObjectPose(x, y, yaw))
     sol = model.chain(start, mode)
     pose = ObjectPose(float(sol.x), float(sol.y), float(sol.yaw))
     return Configuration(start, Mode.NONE, float(sol.theta_left), float(sol.theta_right), pose)
@@ -64,8 +74,7 @@ def _chain_values(
     chains = lattice.repeated_chains(mode, k0) if lattice is not None and lattice.model == model else None
     columns = chains.columns(states) if chains is not None else None
     if chains is not None and columns is not None:
-        values: list[list[float]] = chains.table[:, np.asarray(columns, dtype=np.intp)].tolist()
-        return values
+        return chains.values(columns)
     d_left = np.array([s.d_left_m for s in states])
     d_right = np.array([s.d_right_m for s in states])
     sol = kinematics.chain(model.hand, model.obj, mode, d_left, d_right, k0)
@@ -124,29 +133,33 @@ def build_waypoints(
             px[0], py[0] = xs[-1], ys[-1]
             configs[0] = _configuration(start, Mode.NONE, lefts[-1], rights[-1], _pose(xs[-1], ys[-1], yaws[-1]))
     if configs[0] is None:
-        alone = configs[0] = _alone(model, start, first_mode)
+        alone = configs[0] = _alone(model, start, first_mode, lattice)
         px[0], py[0] = alone.object.x_m, alone.object.y_m
-    phi = np.linspace(0.0, math.pi / 2.0, roll.ROLL_SAMPLES)  # as roll_path samples it
+    phi = None
     length = 0.0
     for i in range(1, n + 1):
         if not rolls[i - 1]:
             length += math.hypot(px[i - 1] - px[i], py[i - 1] - py[i])
             continue
         before = states[i - 2] if i > 1 else start
-        sol = roll.roll_chain(
-            hand, obj, actions[i - 1] is Action.ROTATE_CCW, before.d_left_m, before.d_right_m, before.quarter_turns,
-            phi,
-        )
-        xs, ys = sol.x.tolist(), sol.y.tolist()
+        ccw = actions[i - 1] is Action.ROTATE_CCW
+        stored = lattice.roll_samples(ccw, before) if lattice is not None and lattice.model == model else None
+        if stored is None:
+            if phi is None:
+                phi = np.linspace(0.0, math.pi / 2.0, roll.ROLL_SAMPLES)  # as roll_path samples it
+            sol = roll.roll_chain(hand, obj, ccw, before.d_left_m, before.d_right_m, before.quarter_turns, phi)
+            stored = RollSamples(sol.x.tolist(), sol.y.tolist(), float(sol.theta_left[-1]),
+                                 float(sol.theta_right[-1]), float(sol.yaw[-1]))
+        rxs, rys = stored.xs, stored.ys
         configs[i] = _configuration(
-            states[i - 1], Mode.ROTATE, float(sol.theta_left[-1]), float(sol.theta_right[-1]),
-            _pose(xs[-1], ys[-1], float(sol.yaw[-1])),
+            states[i - 1], Mode.ROTATE, stored.theta_left_end, stored.theta_right_end,
+            _pose(rxs[-1], rys[-1], stored.yaw_end),
         )
         # the object's path along the four-bar, summed as the roll path's poses were
-        hops = [math.hypot(px[i - 1] - xs[0], py[i - 1] - ys[0])]
-        hops += [math.hypot(xs[m] - xs[m + 1], ys[m] - ys[m + 1]) for m in range(len(xs) - 1)]
+        hops = [math.hypot(px[i - 1] - rxs[0], py[i - 1] - rys[0])]
+        hops += [math.hypot(rxs[m] - rxs[m + 1], rys[m] - rys[m + 1]) for m in range(len(rxs) - 1)]
         length += sum(hops)
-        px[i], py[i] = xs[-1], ys[-1]
+        px[i], py[i] = rxs[-1], rys[-1]
     metrics = PlanMetrics(
         path_length_m=length,
         switches=count_switches(tuple(actions)),
