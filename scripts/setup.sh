@@ -14,3 +14,8 @@ if [ "$extras" = dev ]; then
   # tests/test_example_plugin.py and the planner contract test run it.
   .venv/bin/python -m pip install --quiet --disable-pip-version-check --no-deps -e examples/plugin
 fi
+# Bytecode for the editable install. Where PYTHONDONTWRITEBYTECODE is set (this workplace
+# sets it), Python never writes __pycache__, so every process would compile each vfopt module
+# it imports: a quarter of a `vfopt plan` process. Python checks a .pyc against its source's
+# modification time and size, so a module edited later is compiled afresh, never read stale.
+.venv/bin/python -m compileall -q vfopt
