@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import vfopt
-from vfopt.model import FingerState, KinematicModel, Mode, Rectangle
+from vfopt.model import Action, FingerState, KinematicModel, Mode, Rectangle
 from vfopt.planning import lattice_disk
 from vfopt.planning.base import Budget, PlanResult, PlanStatus
 from vfopt.planning.lattice import Grid, Lattice
@@ -279,3 +279,83 @@ def test_a_plan_on_a_lattice_from_disk_is_the_plan_on_a_built_one(
     again = planner.solve(problem)
     assert built.stats.builds == 1 and loaded.stats.disk_hits == 1
     _same_plan(first, again)
+
+
+# -- planning from a file's tables, without numpy ------------------------------------------
+
+RECTANGLE = KinematicModel(obj=Rectangle(0.02, 0.03))
+
+
+@pytest.mark.parametrize("model", [MODEL, RECTANGLE], ids=["cube", "rectangle"])
+def test_a_files_chains_and_rolls_are_numpys_to_the_last_bit(tmp_path: Path, model: KinematicModel) -> None:
+    """What the file holds for the waypoints is what numpy computes per plan: every node's
+    chain in every (mode, label) layer, and every roll edge's four-bar as build_waypoints
+    solves it for one roll (scalars d, the sampled phi)."""
+    from vfopt.model import roll
+    from vfopt.planning.lattice import ACTIONS, CHAIN_LAYERS
+
+    grid = Grid.through(model.hand, STEP, FingerState(0.08, 0.08, 1))
+    built = LatticeStore(2, DiskCache(tmp_path)).get(model, grid)
+    loaded = LatticeStore(2, DiskCache(tmp_path)).get(model, grid)
+    assert loaded.stored is not None and built.stored is None
+    for mode, k in CHAIN_LAYERS:
+        assert [list(r) for r in loaded.node_chains(mode, k).rows] == built.node_chains(mode, k).table.tolist()
+    phi = np.linspace(0.0, np.pi / 2.0, roll.ROLL_SAMPLES)
+    checked = 0
+    for ccw in (True, False):
+        table = built.successors[ACTIONS.index(Action.ROTATE_CCW if ccw else Action.ROTATE_CW)]
+        keys = [key for key, succ in enumerate(table) if succ >= 0]
+        for key in keys[:: max(1, len(keys) // 150)]:  # about 150 edges a direction, every label
+            state = built.state(key)
+            sol = roll.roll_chain(model.hand, model.obj, ccw, state.d_left_m, state.d_right_m, state.quarter_turns, phi)
+            got = loaded.roll_samples(ccw, state)
+            assert got is not None
+            assert (list(got.xs), list(got.ys)) == (sol.x.tolist(), sol.y.tolist())
+            assert (got.theta_left_end, got.theta_right_end, got.yaw_end) == (
+                float(sol.theta_left[-1]), float(sol.theta_right[-1]), float(sol.yaw[-1])
+            )
+            checked += 1
+        no_roll = next(key for key, succ in enumerate(table) if succ < 0)
+        assert loaded.roll_samples(ccw, built.state(no_roll)) is None
+    assert checked > 100
+    off = FingerState(0.0805, 0.08, 1)
+    assert loaded.roll_samples(True, off) is None
+    assert loaded.roll_samples(True, FingerState(0.08 + 1e-15, 0.08, 1)) is None
+
+
+@pytest.mark.parametrize(("name", "params"), LATTICE_SOLVERS, ids=lambda v: str(v))
+def test_plans_on_a_files_lattice_are_those_of_a_build(tmp_path: Path, name: str, params: dict[str, object]) -> None:
+    writer = LatticeStore(4, DiskCache(tmp_path))
+    for problem in PROBLEMS:
+        fresh_planner = REGISTRY.create(name, **params)
+        fresh_planner._lattices = LatticeCache(STEP, writer)  # type: ignore[attr-defined]
+        fresh = fresh_planner.solve(problem, Budget(time_s=30))  # built here (and written)
+        from_file = REGISTRY.create(name, **params)
+        reader = LatticeStore(4, DiskCache(tmp_path))  # a new process's store
+        from_file._lattices = LatticeCache(STEP, reader)  # type: ignore[attr-defined]
+        for _ in range(2):  # the file's first plan and a repeated one
+            _same_plan(from_file.solve(problem, Budget(time_s=30)), fresh)
+        assert reader.stats.disk_hits == 1 and reader.stats.builds == 0
+
+
+def test_vfopt_plan_on_a_cached_lattice_imports_no_numpy(tmp_path: Path) -> None:
+    """The command's whole plan path (problem file, search, waypoints, summary) runs on the
+    file's tables: numpy, half of the process's start-up, is never imported."""
+    import subprocess
+    import sys
+
+    problem = Path(__file__).resolve().parents[2] / "problems" / "fig4.toml"
+    script = (
+        "import sys\n"
+        "from vfopt.cli import main\n"
+        f"code = main(['plan', {str(problem)!r}])\n"
+        "print('numpy imported:', 'numpy' in sys.modules)\n"
+        "sys.exit(code)\n"
+    )
+    env = {**os.environ, "VFOPT_CACHE_DIR": str(tmp_path)}
+    runs = [subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=120)
+            for _ in range(2)]
+    assert [r.returncode for r in runs] == [0, 0], runs[1].stderr
+    assert "numpy imported: True" in runs[0].stdout  # the first run builds the lattice with numpy
+    assert "numpy imported: False" in runs[1].stdout
+    assert runs[0].stdout.splitlines()[:-2] == runs[1].stdout.splitlines()[:-2]  # all but the search time
