@@ -29,6 +29,7 @@ import gc
 import math
 import os
 import platform
+import resource
 import shutil
 import statistics
 import subprocess
@@ -645,7 +646,7 @@ def _top_corner_penetration(
 # ---------------------------------------------------------------------------------------
 # 5. CLI
 # ---------------------------------------------------------------------------------------
-def bench_cli(runs: int = 7) -> None:
+def bench_cli(runs: int = 7, baseline_tree: Path | None = None) -> None:
     section("5. End-to-end CLI: vfopt plan problems/fig4.toml (process start included)")
     exe = Path(sys.executable).with_name("vfopt")
     command = str(exe) if exe.exists() else shutil.which("vfopt")
@@ -658,12 +659,18 @@ def bench_cli(runs: int = 7) -> None:
         return
     cpus = str(os.cpu_count() or 1)
 
-    def run(args: list[str], env: dict[str, str]) -> tuple[float, int, str]:
+    cpu: dict[int, float] = {}  # id of a run's result -> the child's CPU time (user + system), s
+
+    def run(args: list[str], env: dict[str, str], cwd: Path = REPO) -> tuple[float, int, str]:
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
         t0 = time.perf_counter()
-        proc = subprocess.run(args, capture_output=True, text=True, cwd=REPO, check=False, env=env)
+        proc = subprocess.run(args, capture_output=True, text=True, cwd=cwd, check=False, env=env)
         elapsed = time.perf_counter() - t0
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
         last = proc.stderr.strip().splitlines()
-        return elapsed, proc.returncode, last[-1] if last else ""
+        out = (elapsed, proc.returncode, last[-1] if last else "")
+        cpu[id(out)] = after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime
+        return out
 
     plan = [command, "plan", str(problem.relative_to(REPO))]
     with tempfile.TemporaryDirectory() as directory, tempfile.TemporaryDirectory() as bytecode:
@@ -688,22 +695,44 @@ def bench_cli(runs: int = 7) -> None:
             ("vfopt plan, lattice from the disk cache, PYTHONDONTWRITEBYTECODE=1", plan, compiled),
             ("vfopt plan, lattice from the disk cache (now)", plan, env),
         ]
+        cwd = {label: REPO for label, _, _ in cases}
+        compare: dict[str, str] = {}  # a row of this tree -> the same row of the baseline tree
+        if baseline_tree is not None:
+            # The same command from another source tree (main's exported, say): `python -m
+            # vfopt.cli` in that directory imports its vfopt; the same cache directory (each
+            # tree's files have their own keys) and bytecode cache.
+            other = [sys.executable, "-m", "vfopt.cli", "plan", str(problem.relative_to(REPO))]
+            for mine, theirs, case_env in (
+                (cases[-1][0], f"  baseline {baseline_tree}, disk cache", env),
+                (cases[-2][0], f"  baseline {baseline_tree}, disk cache, PYTHONDONTWRITEBYTECODE=1", compiled),
+            ):
+                cases.append((theirs, other, case_env))
+                cwd[theirs] = baseline_tree
+                compare[mine] = theirs
         run(plan, env)  # writes the disk cache and the bytecode
         run([sys.executable, "-c", "import numpy"], env)
+        if baseline_tree is not None:
+            run(cases[-1][1], env, baseline_tree)
         results: dict[str, list[tuple[float, int, str]]] = {label: [] for label, _, _ in cases}
         for _ in range(runs):  # interleaved, so that a burst of load on the machine hits every row alike
             for label, args, case_env in cases:
-                results[label].append(run(args, case_env))
+                results[label].append(run(args, case_env, cwd[label]))
     rows = []
     base = statistics.median(t for t, _, _ in results[cases[0][0]])
     landed_median = statistics.median(t for t, _, _ in results[cases[3][0]])
     for label, _, _ in cases:
         med = statistics.median(t for t, _, _ in results[label])
         codes = sorted({c for _, c, _ in results[label]})
-        rows.append([label, med * 1e3, med / base, med / landed_median, ",".join(map(str, codes))])
+        against = ""
+        if label in compare:  # the median of the round-by-round ratios to the baseline tree's row
+            pairs = zip(results[label], results[compare[label]])
+            against = f"{statistics.median(a / b for (a, _, _), (b, _, _) in pairs):.2f}"
+        cpu_ms = statistics.median(cpu[id(r)] for r in results[label]) * 1e3
+        rows.append([label, med * 1e3, cpu_ms, med / base, med / landed_median, against, ",".join(map(str, codes))])
         if any(c != 0 for c in codes):
             print(f"  note: {label} exited with {codes}: {results[label][-1][2]}")
-    print(table(["command", f"median ms of {runs}", "x interpreter", "x as landed", "exit"], rows))
+    headers = ["command", f"median ms of {runs}", "cpu ms", "x interpreter", "x as landed", "x baseline tree", "exit"]
+    print(table(headers, rows))
 
 
 # ---------------------------------------------------------------------------------------
@@ -758,6 +787,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument(
         "--sections", default="1,2,3,4,5,6", help="which sections to run, comma-separated (default all: 1,2,3,4,5,6)"
     )
+    parser.add_argument("--cli-runs", type=int, default=7, help="rounds of section 5's commands (default 7)")
+    parser.add_argument(
+        "--baseline-tree", type=Path, metavar="DIR",
+        help="section 5: also run `python -m vfopt.cli plan` from this source tree (main's, exported), "
+        "round by round with this tree's rows, and print this tree's / its time",
+    )
     args = parser.parse_args(argv)
     if args.repeats < 1:
         parser.error("--repeats must be >= 1")
@@ -783,7 +818,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         (2, lambda: bench_random(args.random, args.seed, args.repeats) if args.random > 0 else None),
         (3, lambda: bench_lattice(args.repeats)),
         (4, lambda: bench_root_finder(args.states, args.seed)),
-        (5, bench_cli),
+        (5, lambda: bench_cli(args.cli_runs, args.baseline_tree)),
         (6, lambda: bench_plan_api(args.repeats)),
     ]
     for number, bench in runs:
