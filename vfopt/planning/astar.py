@@ -192,9 +192,8 @@ class BestFirstSearch(LatticeSearch):
             )
         steps = tree.steps_to(lattice, end)
         waypoints, metrics = build_waypoints(model, lattice.state(start), steps, lattice)
-        cost = sum(
-            lattice.roll_cost_m(self.gamma_rotate_m) if a.is_rotation else lattice.step_m for a, _ in steps
-        )
+        step_m, roll_m = lattice.step_m, lattice.roll_cost_m(self.gamma_rotate_m)
+        cost = sum([roll_m if a is Action.ROTATE_CCW or a is Action.ROTATE_CW else step_m for a, _ in steps])
         return PlanResult(
             status=status,
             message=message,

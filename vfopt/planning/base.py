@@ -195,5 +195,8 @@ class Planner(Protocol):
 
 def count_switches(actions: tuple[Action, ...]) -> int:
     """Changes of friction configuration along a sequence of actions."""
-    frictions = [a.mode.friction for a in actions]
+    frictions = [_FRICTION[a] for a in actions]
     return sum(1 for before, after in zip(frictions, frictions[1:]) if before != after)
+
+
+_FRICTION = {a: a.mode.friction for a in Action}  # each action's friction configuration, read once
