@@ -1,10 +1,12 @@
-"""This tree against another (main's, exported): `vfopt.plan` repeated, in fresh interpreters, round by round.
+"""This tree against another (main's, exported): `vfopt.plan` repeated, or the marker edge refinement.
 
 Measures, never asserts. Run from the repository root::
 
     git -C ../main archive HEAD | tar -x -C /tmp/main_tree      # once: the baseline's source
     .venv/bin/python benchmarks/versus.py /tmp/main_tree [--rounds 7] [--calls 40] [--solver wastar-smooth]
+    .venv/bin/python benchmarks/versus.py /tmp/main_tree --what corners [--rounds 5]
 
+``--what plan`` (the default):
 Each round starts one interpreter per tree (this tree first, then the baseline), each
 importing its own ``vfopt`` (the tree's directory first on ``sys.path``), planning the
 problem a few times to warm up and then ``--calls`` times, timed with
@@ -12,6 +14,13 @@ problem a few times to warm up and then ``--calls`` times, timed with
 ``time.perf_counter`` (wall). Printed: each round's medians and the ratio this / baseline,
 then the medians over the rounds, and the load average before and after. Both trees use
 the same lattice disk cache, each its own file (the key includes the code).
+
+``--what corners``: ``vfopt.vision.detect.refine_corners`` of both trees in this process (the
+baseline's module loaded from its file), on the detector's corners of seeded frames of the
+simulated camera (noise 2, blur 0.7) and on those corners moved by 0.7 and 1.4 px of noise:
+first whether both give the same corners and flags to the last bit, then the two called
+alternately on each case, ``--rounds`` passes; the median time of each and the median of the
+per-case ratios.
 """
 
 from __future__ import annotations
@@ -55,6 +64,62 @@ def _one(tree: Path, args: argparse.Namespace) -> tuple[float, float]:
     return cpu, wall
 
 
+def corners(baseline: Path, rounds: int) -> None:
+    import importlib.util
+    import time
+
+    import numpy as np
+
+    sys.path.insert(0, str(REPO / "benchmarks"))
+    import vision as bench_vision  # the benchmark's frame helper
+
+    from vfopt.model import KinematicModel, Mode
+    from vfopt.model.state import FingerState
+    from vfopt.vision import Camera, MarkerDetector, MarkerLayout
+    from vfopt.vision import detect as mine
+
+    spec = importlib.util.spec_from_file_location("baseline_detect", baseline / "vfopt" / "vision" / "detect.py")
+    assert spec is not None and spec.loader is not None
+    theirs = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = theirs  # dataclasses look their module up
+    spec.loader.exec_module(theirs)
+    model, camera, layout = KinematicModel(), Camera(), MarkerLayout()
+    detector = MarkerDetector(camera, layout)
+    rng = np.random.default_rng(3)
+    cases = []
+    while len(cases) < 150:
+        state = FingerState(float(rng.uniform(0.07, 0.11)), float(rng.uniform(0.07, 0.11)), int(rng.integers(4)))
+        if not model.is_feasible(state, Mode.SLIDE_RIGHT):
+            continue
+        image = bench_vision.frame(camera, layout, model, model.configuration(state, Mode.SLIDE_RIGHT),
+                                   bench_vision.SIM_CAMERA, rng)
+        found = detector.find(detector.grey(image))
+        if found is None or len(found) < 2:
+            continue
+        start = np.stack([found[k] for k in (layout.reference_id, layout.object_id)])
+        cases += [(image, start + rng.normal(0.0, 0.7 * j, start.shape)) for j in range(3)]
+    same = all(
+        np.array_equal(a[1], b[1]) and np.array_equal(a[0], b[0], equal_nan=True)
+        for a, b in ((mine.refine_corners(im, c, layout.cells), theirs.refine_corners(im, c, layout.cells))
+                     for im, c in cases)
+    )
+    print(f"refine_corners on {len(cases)} cases (two markers each): the same corners and flags: {same}")
+    print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")
+    times: tuple[list[float], list[float]] = ([], [])
+    for _ in range(rounds):
+        for image, start in cases:
+            t0 = time.perf_counter()
+            theirs.refine_corners(image, start, layout.cells)
+            t1 = time.perf_counter()
+            mine.refine_corners(image, start, layout.cells)
+            times[0].append(t1 - t0)
+            times[1].append(time.perf_counter() - t1)
+    ratio = statistics.median(b / a for a, b in zip(*times))
+    print(f"median ms: baseline {statistics.median(times[0]) * 1e3:.3f}, this tree "
+          f"{statistics.median(times[1]) * 1e3:.3f}; median ratio this / baseline {ratio:.2f}")
+    print(f"load average at the end {os.getloadavg()[0]:.2f}")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("baseline", type=Path, help="the other source tree (a directory holding vfopt/)")
@@ -64,7 +129,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--params", default=None,
                         help='JSON parameters (default {"epsilon": 2, "beta": 0.1} for wastar-smooth, else {})')
     parser.add_argument("--problem", type=Path, default=REPO / "problems" / "fig4.toml", help="problem file")
+    parser.add_argument("--what", choices=("plan", "corners"), default="plan", help="what to compare (default plan)")
     args = parser.parse_args(argv)
+    if args.what == "corners":
+        corners(args.baseline.resolve(), args.rounds)
+        return 0
     if args.params is None:
         args.params = json.dumps({"epsilon": 2.0, "beta": 0.1} if args.solver == "wastar-smooth" else {})
     args.problem = args.problem.resolve()

@@ -521,7 +521,8 @@ def _refine_once(grey: np.ndarray, c: FloatArray, cells: int) -> tuple[FloatArra
     length = _norm(vec)
     d = vec / length[..., None]
     n = np.stack([d[..., 1], -d[..., 0]], axis=-1)
-    outward = np.sign(np.sum(((c + nxt) / 2.0 - c.mean(axis=1, keepdims=True)) * n, axis=-1))
+    centre = (c[:, 0:1] + c[:, 1:2] + c[:, 2:3] + c[:, 3:4]) / 4.0  # c.mean(axis=1, keepdims=True), summed alike
+    outward = np.sign(_add(((c + nxt) / 2.0 - centre) * n, axis=-1))
     n = n * outward[..., None]
     half = np.minimum(np.maximum(0.7 * length.min(axis=1) / cells, 1.5), 6.0)  # (k,) profile half-length, px
     unit = _UNIT
@@ -533,8 +534,8 @@ def _refine_once(grey: np.ndarray, c: FloatArray, cells: int) -> tuple[FloatArra
     map_x = np.ascontiguousarray(pts[..., 0].reshape(rows, PROFILE_SAMPLES), dtype=np.float32)
     map_y = np.ascontiguousarray(pts[..., 1].reshape(rows, PROFILE_SAMPLES), dtype=np.float32)
     prof = cv2.remap(grey, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).astype(np.float64)
-    dark = prof[:, :2].mean(axis=1)
-    bright = prof[:, -2:].mean(axis=1)
+    dark = (prof[:, 0] + prof[:, 1]) / 2.0  # the mean of the first two samples, as np.mean adds and divides
+    bright = (prof[:, -2] + prof[:, -1]) / 2.0
     level = 0.5 * (dark + bright)
     idx = np.argmax(prof >= level[:, None], axis=1)
     valid = ((bright - dark) > MIN_CONTRAST) & (idx >= 1)
@@ -563,30 +564,31 @@ def _refine_once(grey: np.ndarray, c: FloatArray, cells: int) -> tuple[FloatArra
     diff = point - pa
     s = (diff[..., 0] * direction[..., 1] - diff[..., 1] * direction[..., 0]) / np.where(cross == 0, np.nan, cross)
     out = pa + s[..., None] * da
-    ok = ((w.sum(axis=-1) >= EDGE_SAMPLES // 3) & (rms <= MAX_EDGE_RMS_PX)).all(axis=-1)
+    ok = ((_add(w, axis=-1) >= EDGE_SAMPLES // 3) & (rms <= MAX_EDGE_RMS_PX)).all(axis=-1)
     ok &= np.isfinite(out).all(axis=(-1, -2))
     return np.where(ok[:, None, None], out, c), ok
 
 
+_add = np.add.reduce
+"""``x.sum(axis=...)`` without ndarray.sum's Python wrapper: the same reduction (pairwise along a row)."""
+
+
 def _median(values: FloatArray, w: FloatArray) -> FloatArray:
     """The median of ``values`` where ``w`` > 0, along the last axis (0 where there are none)."""
-    count = (w > 0).sum(axis=-1)
+    count = np.count_nonzero(w > 0, axis=-1)
     ordered = np.sort(np.where(w > 0, values, np.inf), axis=-1)
     middle = np.take_along_axis(ordered, np.maximum(count - 1, 0)[..., None] // 2, axis=-1)[..., 0]
     return np.where(count > 0, middle, 0.0)
 
 
 def _rms(resid: FloatArray, w: FloatArray) -> FloatArray:
-    return np.asarray(np.sqrt(np.sum(w * resid**2, axis=-1) / np.maximum(w.sum(axis=-1), 1.0)))
+    return np.asarray(np.sqrt(_add(w * resid**2, axis=-1) / np.maximum(_add(w, axis=-1), 1.0)))
 
 
 def _line_fit(t: FloatArray, x: FloatArray, w: FloatArray) -> tuple[FloatArray, FloatArray]:
     """Weighted least squares x = a + b t along the last axis; (a, b) of the leading shape."""
-    s0 = w.sum(axis=-1)
-    s1 = (w * t).sum(axis=-1)
-    s2 = (w * t * t).sum(axis=-1)
-    sx = (w * x).sum(axis=-1)
-    stx = (w * t * x).sum(axis=-1)
+    wt = w * t
+    s0, s1, s2, sx, stx = _add(np.stack([w, wt, wt * t, w * x, wt * x]), axis=-1)  # one reduction, row by row
     det = s0 * s2 - s1 * s1
     det = np.where(np.abs(det) < 1e-12, np.nan, det)
     return (s2 * sx - s1 * stx) / det, (s0 * stx - s1 * sx) / det
