@@ -359,3 +359,23 @@ def test_vfopt_plan_on_a_cached_lattice_imports_no_numpy(tmp_path: Path) -> None
     assert "numpy imported: True" in runs[0].stdout  # the first run builds the lattice with numpy
     assert "numpy imported: False" in runs[1].stdout
     assert runs[0].stdout.splitlines()[:-2] == runs[1].stdout.splitlines()[:-2]  # all but the search time
+
+
+def test_a_files_lattice_and_its_plans_pickle(tmp_path: Path) -> None:
+    """Worker processes send results back: a plan (its expanded rows made lazily from the
+    lattice) and a lattice whose tables are views of a file's bytes pickle as their values."""
+    import pickle
+
+    grid = Grid.through(MODEL.hand, STEP, FIG4.start)
+    LatticeStore(2, DiskCache(tmp_path)).get(MODEL, grid)
+    store = LatticeStore(2, DiskCache(tmp_path))
+    planner = REGISTRY.create("wastar-smooth")
+    planner._lattices = LatticeCache(STEP, store)  # type: ignore[attr-defined]
+    result = planner.solve(FIG4)
+    assert store.stats.disk_hits == 1
+    again = pickle.loads(pickle.dumps(result))
+    _same_plan(again, result)
+    lattice = store.get(MODEL, grid)
+    copy = pickle.loads(pickle.dumps(lattice))
+    assert _tables_equal(copy, lattice) and copy.stored is not None
+    assert copy.node_chains(Mode.SLIDE_RIGHT, 3).rows == lattice.node_chains(Mode.SLIDE_RIGHT, 3).rows

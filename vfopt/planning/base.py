@@ -6,6 +6,7 @@ import enum
 import math
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
+from functools import partial
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 from vfopt.errors import ConfigError
@@ -132,6 +133,13 @@ class StateRows:
 
     def __repr__(self) -> str:
         return f"StateRows({self.array!r})"
+
+    def __reduce__(self) -> tuple[Any, ...]:  # pickled as the array (not the lattice it is made from)
+        return StateRows, (partial(_given, self.array),)
+
+
+def _given(array: np.ndarray) -> np.ndarray:
+    return array
 
 
 def no_states() -> np.ndarray:

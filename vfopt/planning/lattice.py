@@ -505,11 +505,16 @@ class StoredPaths:
 
     __slots__ = ("_chains", "_roll_keys", "_rolls", "_size")
 
-    def __init__(self, chains: memoryview, rolls: Mapping[bool, tuple[Sequence[int], memoryview]], size: int) -> None:
+    def __init__(self, chains: memoryview | bytes, rolls: Mapping[bool, tuple[Sequence[int], memoryview | bytes]],
+                 size: int) -> None:
         self._chains = chains
         self._rolls = dict(rolls)
         self._roll_keys: dict[bool, dict[int, int]] = {}
         self._size = size
+
+    def __reduce__(self) -> tuple[object, ...]:  # a memoryview does not pickle: its bytes
+        rolls = {ccw: (list(keys), bytes(values)) for ccw, (keys, values) in self._rolls.items()}
+        return StoredPaths, (bytes(self._chains), rolls, self._size)
 
     def chain_rows(self, slot: int) -> tuple[Sequence[float], ...]:
         n = self._size
@@ -529,7 +534,7 @@ class StoredPaths:
         return RollSamples(v[:n], v[n : 2 * n], v[-3], v[-2], v[-1])
 
 
-def _doubles(data: memoryview) -> array.array[float]:
+def _doubles(data: memoryview | bytes) -> array.array[float]:
     values = array.array("d")
     values.frombytes(data)
     if sys.byteorder == "big":
