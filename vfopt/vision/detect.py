@@ -528,11 +528,14 @@ def _refine_once(grey: np.ndarray, c: FloatArray, cells: int) -> tuple[FloatArra
     unit = _UNIT
     offsets = half[:, None] * unit  # (k, S)
     t = _ALONG
-    base = c[:, :, None, :] + t[None, None, :, None] * vec[:, :, None, :]  # (k, 4, M, 2)
-    pts = base[:, :, :, None, :] + offsets[:, None, None, :, None] * n[:, :, None, None, :]  # (k, 4, M, S, 2)
     rows = k * 4 * EDGE_SAMPLES
-    map_x = np.ascontiguousarray(pts[..., 0].reshape(rows, PROFILE_SAMPLES), dtype=np.float32)
-    map_y = np.ascontiguousarray(pts[..., 1].reshape(rows, PROFILE_SAMPLES), dtype=np.float32)
+    # The profiles' points, base + offset * n with base = c + t vec, one coordinate at a time: (rows, S).
+    step = offsets[:, None, None, :]  # (k, 1, 1, S)
+    map_x, map_y = (
+        ((c[:, :, None, i] + t[None, None, :] * vec[:, :, None, i])[..., None] + step * n[:, :, None, None, i])
+        .reshape(rows, PROFILE_SAMPLES).astype(np.float32)
+        for i in (0, 1)
+    )
     prof = cv2.remap(grey, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).astype(np.float64)
     dark = (prof[:, 0] + prof[:, 1]) / 2.0  # the mean of the first two samples, as np.mean adds and divides
     bright = (prof[:, -2] + prof[:, -1]) / 2.0
