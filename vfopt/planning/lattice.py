@@ -210,11 +210,12 @@ class Lattice:
         if chains is None:  # never asked, or asked once by repeated_chains
             d_left = [self.d0_left_m + self.step_m * i for i in range(self.n_left)]  # np.arange's values
             d_right = [self.d0_right_m + self.step_m * i for i in range(self.n_right)]
+            source: np.ndarray | tuple[Sequence[float], ...]
             if self.stored is not None:
-                rows = self.stored.chain_rows(slot)
+                source = self.stored.chain_rows(slot)
             else:
-                rows = tuple(chain_table(self.model, self.grid, mode, quarter_turns).tolist())
-            chains = NodeChains(d_left, d_right, self.step_m, rows)
+                source = chain_table(self.model, self.grid, mode, quarter_turns)
+            chains = NodeChains(d_left, d_right, self.step_m, source)
             self._chains[slot] = chains  # a race computes the same table twice, harmlessly
         return chains
 
@@ -280,16 +281,26 @@ class NodeChains:
     d_left: list[float]
     d_right: list[float]
     step_m: float
-    rows: tuple[Sequence[float], ...]  # the six rows of ``table``, as plain floats
+    source: np.ndarray | tuple[Sequence[float], ...]  # the (6, n) table built here, or a file's six rows
 
     @property
     def table(self) -> np.ndarray:
-        """The (6, n_left * n_right) array of the rows (made at each call)."""
-        return np.array(self.rows, dtype=float)
+        """The (6, n_left * n_right) array."""
+        if isinstance(self.source, tuple):
+            return np.array(self.source, dtype=float)
+        return self.source
+
+    @property
+    def rows(self) -> tuple[Sequence[float], ...]:
+        """The six rows of :attr:`table`, as plain floats."""
+        return self.source if isinstance(self.source, tuple) else tuple(self.source.tolist())
 
     def values(self, columns: Sequence[int]) -> list[list[float]]:
         """The six rows at ``columns``: ``table[:, columns].tolist()``."""
-        return [[row[c] for c in columns] for row in self.rows]
+        if isinstance(self.source, tuple):  # a file's rows: read without numpy
+            return [[row[c] for c in columns] for row in self.source]
+        values: list[list[float]] = self.source[:, np.asarray(columns, dtype=np.intp)].tolist()
+        return values
 
     def column(self, state: FingerState) -> int | None:
         """The table column of ``state``, or None unless its d are exactly those of a node."""
