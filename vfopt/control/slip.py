@@ -42,8 +42,11 @@ FORGETTING = 0.85
 """Each new sample weighs the older ones down by this factor (the grip varies along the workspace)."""
 MIN_SLIDE_M = 0.002
 """A slide shorter than this teaches nothing (the measurement noise would dominate)."""
-KAPPA_BOUNDS = (-0.3, 0.9)
-"""A learnt kappa is kept within these (a wild sample must not turn the predictions around)."""
+KAPPA_BOUNDS = (-0.9, 0.9)
+"""A learnt kappa is kept within these (a wild sample must not turn the predictions around). Symmetric:
+the sign of the creep is the hand's, not the servo's to assume. Under ``--faults hardware`` the measured
+slides' kappa has median -0.26 and 5th percentile -0.49 (-0.55 near the ends of the travel; 89 slides of
+hybrid, session 6), and a lower bound of -0.3 cut 38 % of them."""
 PRIOR_STD = 0.2
 """How uncertain kappa is before any slide was measured."""
 SPREAD_RELATIVE, SPREAD_MIN = 0.25, 0.02
