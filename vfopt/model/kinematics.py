@@ -196,23 +196,14 @@ def _f64(value: float) -> FloatArray:
 
 def _scalar_slide_right(hand: HandGeometry, obj: Rectangle, d_left: float, d_right: float,
                         quarter_turns: int) -> ChainArrays:
-    f_w = hand.finger_width_m
-    (top_sigma, top_tau), (bottom_sigma, bottom_tau) = obj.far_vertices(quarter_turns)
-    cos_top, tl_top, tr_top = _scalar_on_right_pad(hand, d_left + top_sigma, -(f_w + top_tau), d_right + top_sigma)
-    cos_bot, tl_bot, tr_bot = _scalar_on_right_pad(
-        hand, d_left + bottom_sigma, -(f_w + bottom_tau), d_right + bottom_sigma)
-    top_closes = abs(cos_top) <= 1.0
-    use_top = (top_closes and tr_top >= tl_top) or not (top_closes or abs(cos_bot) <= 1.0)
-    theta_left, theta_right, cos_arg = (tl_top, tr_top, cos_top) if use_top else (tl_bot, tr_bot, cos_bot)
-    if not use_top and tr_bot > tl_bot + 1e-12:  # a bottom-corner solution must itself be diverging
-        cos_arg = math.inf
+    cos_arg, theta_left, theta_right, palm_corner = _slide_right_corner(hand, obj, d_left, d_right, quarter_turns)
     along, across = obj.extents(quarter_turns)
     a = d_left - along / 2.0
-    b = -(f_w + across / 2.0)
+    b = -(hand.finger_width_m + across / 2.0)
     c, sn = math.cos(theta_left), math.sin(theta_left)
     yaw = theta_left - HALF_PI + quarter_turns * HALF_PI
     return ChainArrays(_f64(theta_left), _f64(theta_right), _f64(c * a - sn * b), _f64(sn * a + c * b), _f64(yaw),
-                       _f64(cos_arg), np.bool_(not use_top))  # type: ignore[arg-type]
+                       _f64(cos_arg), np.bool_(palm_corner))  # type: ignore[arg-type]
 
 
 def _scalar_on_right_pad(hand: HandGeometry, qa: float, qb: float, s: float) -> tuple[float, float, float]:
@@ -245,25 +236,25 @@ def chain_angles(
 def _slide_right_angles(
     hand: HandGeometry, obj: Rectangle, d_left: float, d_right: float, quarter_turns: int
 ) -> tuple[float, float, float]:
-    w_p, f_w = hand.palm_width_m, hand.finger_width_m
+    cos_arg, theta_left, theta_right, _ = _slide_right_corner(hand, obj, d_left, d_right, quarter_turns)
+    return cos_arg, theta_left, theta_right
+
+
+def _slide_right_corner(
+    hand: HandGeometry, obj: Rectangle, d_left: float, d_right: float, quarter_turns: int
+) -> tuple[float, float, float, bool]:
+    """(cos_arg, theta_L, theta_R, palm_corner) of one slide-on-right state: :func:`slide_right_chain`'s
+    corner choice and consistency rule, with the same operations in the same order (no numpy)."""
+    f_w = hand.finger_width_m
     (top_sigma, top_tau), (bottom_sigma, bottom_tau) = obj.far_vertices(quarter_turns)
-
-    def on_right_pad(qa: float, qb: float, s: float) -> tuple[float, float, float]:
-        q_sq = qa * qa + qb * qb
-        cos_arg = (q_sq + w_p * w_p - s * s - f_w * f_w) / (2.0 * w_p * math.sqrt(q_sq))
-        theta_left = math.acos(min(max(cos_arg, -1.0), 1.0)) - math.atan2(qb, qa)
-        c, sn = math.cos(theta_left), math.sin(theta_left)
-        theta_right = math.atan2(sn * qa + c * qb, c * qa - sn * qb - w_p) - math.atan2(f_w, s)
-        return cos_arg, theta_left, theta_right
-
-    top = on_right_pad(d_left + top_sigma, -(f_w + top_tau), d_right + top_sigma)
-    bottom = on_right_pad(d_left + bottom_sigma, -(f_w + bottom_tau), d_right + bottom_sigma)
+    top = _scalar_on_right_pad(hand, d_left + top_sigma, -(f_w + top_tau), d_right + top_sigma)
+    bottom = _scalar_on_right_pad(hand, d_left + bottom_sigma, -(f_w + bottom_tau), d_right + bottom_sigma)
     top_closes = abs(top[0]) <= 1.0
     if (top_closes and top[2] >= top[1]) or not (top_closes or abs(bottom[0]) <= 1.0):
-        return top
+        return top[0], top[1], top[2], False
     if bottom[2] > bottom[1] + 1e-12:  # a bottom-corner solution must itself be diverging
-        return math.inf, bottom[1], bottom[2]
-    return bottom
+        return math.inf, bottom[1], bottom[2], True
+    return bottom[0], bottom[1], bottom[2], True
 
 
 def object_centre_on_left_pad(
