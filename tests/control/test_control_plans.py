@@ -117,7 +117,7 @@ def test_hybrid_stages_a_roll_the_plan_puts_at_the_end_of_the_travel_where_slide
     assert result.status is RunStatus.REACHED, result.message
 
 
-@pytest.mark.parametrize(("case", "seed"), [(10, 55090), (12, 53092)])
+@pytest.mark.parametrize(("case", "seed"), [(10, 53090), (12, 53092)])
 def test_hybrid_hands_a_roll_it_cannot_stage_to_the_servos_orientation_step(case: int, seed: int,
                                                                             monkeypatch: pytest.MonkeyPatch) -> None:
     """Task 3 under hardware faults (problems drawn from seed 9280): the plan's roll start, planned on the
@@ -128,9 +128,10 @@ def test_hybrid_hands_a_roll_it_cannot_stage_to_the_servos_orientation_step(case
     on the rendered camera of vfopt.vision.noise (checked when the noise changed: case 10 with 53090 and
     55090, case 12 with 53092 to 57092). Case 10 was run with 53090 under the Box-Muller noise before; under
     this noise that run hands over and then stalls 0.84 cm away ("no progress toward the goal"), another
-    failure, so case 10 runs with 55090 here. Closed-loop runs change with every change to the servo; when
-    one does, search the run seeds again (session 6: of 53090 to 63090 in steps of 1000, 54090, 55090 and
-    62090 hand over, reach, and stall with every fix_label disabled; the others never hand over).
+    failure, so case 10 ran with 55090. Closed-loop runs change with every change to the servo; when one
+    does, search the run seeds again (session 6, after the model switch refused sizes no roll fits: of
+    53090 to 62090 in steps of 1000, only 53090 hands over, reaches, and stalls with every fix_label
+    disabled; it runs with that).
     """
     from dataclasses import replace
 

@@ -118,7 +118,7 @@ class ModelSwitch:
         """The width the model should have now: the size estimate's, once sure and far enough; else the same."""
         width = self.width_of(state)
         size, p = state.size, self.adapt
-        if size is None or size.width_std_m > p.adapt_std_m or state.last_motion is None:
+        if size is None or size.width_std_m > p.adapt_std_m:
             return width
         if abs(size.width_m - width) < max(p.width_step_m, 2.0 * size.width_std_m):
             return width
