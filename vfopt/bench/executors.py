@@ -44,12 +44,13 @@ import signal
 import statistics
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 from concurrent.futures import Executor, Future, InvalidStateError, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from functools import partial
+from types import MappingProxyType
 from typing import Any, Protocol
 
 from vfopt.errors import ConfigError
@@ -58,6 +59,22 @@ logger = logging.getLogger(__name__)
 
 LOCAL_DASHBOARD = "127.0.0.1:8787"
 """Where a LocalCluster serves its dashboard (Dask takes the next free port if this one is busy)."""
+
+
+LOCAL_CLUSTER_CONFIG: Mapping[str, object] = MappingProxyType({
+    # Dask's statistical profiler samples every worker thread's stack every 10 ms: CPU time and the GIL taken
+    # from the runs, for a profile of the harness nobody asked for.
+    "distributed.worker.profile.enabled": False,
+    # Housekeeping timers of every server (the scheduler, each nanny, each worker): an event-loop tick every
+    # 20 ms, psutil's system figures every 500 ms, the memory monitor every 100 ms. Idle, a 2-worker
+    # LocalCluster took 0.12 CPU-s per s with them (6 % of a 2-core machine, taken from the runs), 0.016 with
+    # these; the dashboard's CPU and memory plots update every 5 s instead, the memory limit is checked every
+    # 1 s, and an event loop blocked for over 3 s (distributed.admin.tick.limit) is still reported.
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.worker.memory.monitor-interval": "1s",
+})
+"""Dask settings of the LocalCluster :func:`open_workers` starts (docs/cluster.md gives them for remote workers)."""
 
 
 class ExecutorKind(enum.Enum):
@@ -358,9 +375,8 @@ def _dask_client(spec: ExecutorSpec) -> Iterator[_Dask]:
         return
     import dask
 
-    # Dask's statistical profiler samples every worker thread's stack every 10 ms: CPU time and the GIL taken
-    # from the runs, for a profile of the harness nobody asked for. The nannies hand this config to the workers.
-    with dask.config.set({"distributed.worker.profile.enabled": False}):
+    # The nannies hand this config to the workers; the scheduler and the nannies run in this process.
+    with dask.config.set(LOCAL_CLUSTER_CONFIG):
         cluster = LocalCluster(
             n_workers=spec.jobs, threads_per_worker=1, processes=True, host="127.0.0.1",
             dashboard_address=spec.dashboard, silence_logs=logging.ERROR, preload=[__name__],
