@@ -267,3 +267,20 @@ def test_chunks_grow_to_spread_the_executors_round_trip_and_the_local_pool_keeps
     floor = round(0.02 / (DISPATCH_SHARE * 0.01))
     assert all(size >= floor for size in dask[1:-1])
     assert len(dask) < len(local) / 2
+
+
+def test_a_dask_clusters_round_trip_is_learned_from_the_chunks_as_the_least_time_outside_the_worker() -> None:
+    from types import SimpleNamespace
+
+    from vfopt.bench.runner import DISPATCH_SHARE, _ChunkSizer
+
+    sizer = _ChunkSizer(None)
+    assert sizer.dispatch_s == 0.0  # nothing measured: no floor
+    for wall_s, round_trip_s in ((0.10, 0.12), (0.10, 0.11), (0.20, 0.45)):  # the last one waited behind another
+        sizer.observe(SimpleNamespace(runs=10, wall_s=wall_s), round_trip_s)  # type: ignore[arg-type]
+    assert abs(sizer.dispatch_s - 0.01) < 1e-12
+    per_run_s = 0.01  # the median of 10, 10 and 20 ms
+    assert sizer.size(2, 2) == round(0.01 / (DISPATCH_SHARE * per_run_s)) == 20  # the floor of a 10 ms round trip
+    fixed = _ChunkSizer(0.0)
+    fixed.observe(SimpleNamespace(runs=10, wall_s=0.1), 0.5)  # type: ignore[arg-type]
+    assert fixed.dispatch_s == 0.0  # the local pool's floor stays 0

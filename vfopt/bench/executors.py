@@ -41,7 +41,6 @@ import logging
 import math
 import os
 import signal
-import statistics
 import threading
 import time
 from collections.abc import Callable, Iterator, Mapping
@@ -144,8 +143,9 @@ class Workers(Protocol):
         """How many tasks can run at the same time now (at least 1)."""
         ...
 
-    def dispatch_s(self) -> float:
-        """The executor's own cost of one task: sending it and getting its result back, in seconds."""
+    def dispatch_s(self) -> float | None:
+        """The executor's own cost of one task: sending it and getting its result back, in seconds;
+        None: not known beforehand (a Dask cluster), the runner measures it on the chunks it sends."""
         ...
 
     def lost(self, exc: BaseException) -> bool:
@@ -268,13 +268,6 @@ def _quiet_cancelled_race(previous: Callable[[Any], object], args: Any) -> None:
     previous(args)
 
 
-_DISPATCH_PROBES = 3
-
-
-def _empty_task() -> None:
-    """What :meth:`_Dask.dispatch_s` sends: no work, so its round trip is the executor's alone."""
-
-
 class _Dask:
     """A distributed.Client (on a LocalCluster it started, or on a running scheduler)."""
 
@@ -293,7 +286,6 @@ class _Dask:
         self._slots = 1
         self._checked = -math.inf
         self._warned = False
-        self._dispatch_s: float | None = None
 
     def slots(self) -> int:
         now = time.monotonic()
@@ -308,20 +300,11 @@ class _Dask:
                                ", ".join(f"{a} {n}" for a, n in sorted(threads.items()) if n > 1))
         return self._slots
 
-    def dispatch_s(self) -> float:
-        """The median round trip of an empty task, measured on the first call (after one to warm up).
-
-        15 to 35 ms through a LocalCluster on this project's 2-core machine, against 0.4 ms for the
-        local pool: the runner makes chunks large enough to spread it (:mod:`vfopt.bench.runner`).
-        """
-        if self._dispatch_s is None:
-            trips = []
-            for _ in range(_DISPATCH_PROBES + 1):
-                start = time.perf_counter()
-                self.executor.submit(_empty_task).result()
-                trips.append(time.perf_counter() - start)
-            self._dispatch_s = statistics.median(trips[1:])
-        return self._dispatch_s
+    def dispatch_s(self) -> float | None:
+        """Unknown here: 15 to 35 ms through a LocalCluster on this project's 2-core machine, against 0.4 ms
+        for the local pool; the runner measures it on its chunks and makes them large enough to spread it
+        (:mod:`vfopt.bench.runner`)."""
+        return None
 
     def lost(self, exc: BaseException) -> bool:
         return isinstance(exc, self._killed)

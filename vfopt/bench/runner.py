@@ -207,20 +207,28 @@ class _ChunkSizer:
     every later chunk small.
 
     Near the end a chunk is a quarter of a slot's share of what is left, so that every slot
-    still gets work, but never so small that the executor's own cost of a chunk
-    (:meth:`Workers.dispatch_s <vfopt.bench.executors.Workers.dispatch_s>`, ``d``) is more
-    than :data:`DISPATCH_SHARE` of the chunk's time: at least ``d / (share * t_run)`` runs.
-    On the local pool ``d`` is taken as 0 (today's sizes); through a Dask scheduler
-    (``d`` 15 to 35 ms here) the tail of ever smaller chunks cost about 20 ms each in wall time.
+    still gets work, but never so small that the executor's own cost of a chunk (``d``) is
+    more than :data:`DISPATCH_SHARE` of the chunk's time: at least ``d / (share * t_run)`` runs.
+    ``dispatch_s`` gives ``d``: 0 on the local pool (today's sizes); None (a Dask cluster,
+    :meth:`Workers.dispatch_s <vfopt.bench.executors.Workers.dispatch_s>`) learns it from
+    the chunks, as the least round trip (sent to collected) less the chunk's time in its
+    worker, at no cost to the run (empty probe tasks before the first chunk kept both
+    workers idle for four round trips). Through a Dask scheduler (``d`` 15 to 35 ms here) the
+    tail of ever smaller chunks cost about 20 ms each in wall time.
     """
 
-    def __init__(self, dispatch_s: float = 0.0) -> None:
+    def __init__(self, dispatch_s: float | None = 0.0) -> None:
         self.per_run_s: deque[float] = deque(maxlen=9)
-        self.dispatch_s = dispatch_s
+        self.learn = dispatch_s is None
+        self.dispatch_s = 0.0 if dispatch_s is None else dispatch_s
+        self._least_s = math.inf
 
-    def observe(self, report: ChunkReport) -> None:
+    def observe(self, report: ChunkReport, round_trip_s: float | None = None) -> None:
         if report.runs:
             self.per_run_s.append(report.wall_s / report.runs)
+        if self.learn and round_trip_s is not None:
+            self._least_s = min(self._least_s, max(0.0, round_trip_s - report.wall_s))
+            self.dispatch_s = self._least_s
 
     def size(self, remaining: int, slots: int) -> int:
         balance = math.ceil(remaining / (4 * slots))  # near the end every slot still gets a few chunks
@@ -245,6 +253,7 @@ class _Loop:
         self.chunks = 0
         self.solve_s = 0.0
         self.worker_s = 0.0
+        self.sent: dict[Future[ChunkReport], float] = {}  # when each chunk in flight was sent
 
     def run(self, workers: Workers, todo: Sequence[RunTask]) -> None:
         pending: deque[RunTask] = deque(todo)
@@ -266,7 +275,10 @@ class _Loop:
                         chunk, isolated = tuple(pending.popleft() for _ in range(min(size, len(pending)))), False
                     else:
                         break
-                    in_flight[workers.executor.submit(run_chunk, chunk)] = (chunk, isolated)
+                    sent = time.perf_counter()
+                    future = workers.executor.submit(run_chunk, chunk)
+                    in_flight[future] = (chunk, isolated)
+                    self.sent[future] = sent
                     self.chunks += 1
                     if isolated:
                         break
@@ -277,6 +289,7 @@ class _Loop:
                         self._collect(fd, workers, future, in_flight, sizer)
                     lost += in_flight.values()
                     in_flight.clear()
+                    self.sent.clear()
                     workers.restart()
                 retried = 0
                 for chunk, isolated in lost:
@@ -304,6 +317,7 @@ class _Loop:
     ) -> tuple[tuple[RunTask, ...], bool] | None:
         """Write a finished chunk's records; the chunk when its worker died, else None."""
         item = in_flight.pop(future)
+        sent = self.sent.pop(future)
         try:
             report = future.result()
         except CancelledError:  # not by this loop: it cancels only when it stops
@@ -317,7 +331,7 @@ class _Loop:
             append_line(fd, record.to_line())
             self.written += 1
         self.bar(report.runs)
-        sizer.observe(report)
+        sizer.observe(report, time.perf_counter() - sent)
         self.solve_s += report.solve_s
         self.worker_s += report.wall_s
         return None
