@@ -20,8 +20,11 @@ Run from the repository root::
    same runs on a local pool of 2 processes and on a fresh 2-worker LocalCluster (its start-up
    and its workers' import of vfopt timed apart, not in the run's wall time; no lattice built
    yet, like the pool's), alternating, and
-   the ratio of their wall times; then the executors' own cost per task: the round trip of an
-   empty chunk, one at a time, through each, and the wall-time difference per chunk sent.
+   the ratio of their wall times, the time inside ``solve`` summed over the runs (the same runs
+   slower in one kind of worker than in the other show here) and the CPU time of this process
+   during the run (the runner; with Dask also the scheduler, the client and the nannies, which
+   share the machine's CPUs with the workers); then the executors' own cost per task: the round
+   trip of an empty chunk, one at a time, through each, and the wall-time difference per chunk sent.
 
 Every time is ``time.perf_counter`` wall time; the first line prints the load average, since
 other processes on a shared machine make the parallel numbers noisy.
@@ -152,6 +155,12 @@ def main() -> int:
     return 0
 
 
+def cpu_s() -> float:
+    """CPU time (user + system) of this process so far, every thread."""
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    return usage.ru_utime + usage.ru_stime
+
+
 def round_trip_ms(workers: Workers, n: int = 100) -> float:
     """Median time (ms) from submitting an empty chunk to having its (empty) report back, one at a time."""
     workers.executor.submit(run_chunk, ()).result()  # the worker imports vfopt on its first task
@@ -175,6 +184,8 @@ def compare_dask(
     dask_spec = ExecutorSpec(ExecutorKind.DASK, 2, dashboard=None)
     walls: dict[str, list[float]] = {"local": [], "dask": []}
     chunks: dict[str, list[int]] = {"local": [], "dask": []}
+    solves: dict[str, list[float]] = {"local": [], "dask": []}
+    parent_cpu: dict[str, list[float]] = {"local": [], "dask": []}
     starts = []
     for r in range(rounds):
         for name, spec in (("local", local_spec), ("dask", dask_spec)):
@@ -184,17 +195,23 @@ def compare_dask(
                     future.result()  # the workers have imported vfopt (spawned Dask workers start bare)
                 if name == "dask":
                     starts.append(time.perf_counter() - started)
+                cpu = cpu_s()
                 outcome = run_benchmark(cases, solvers, tmp / f"{name}{r}", config, workers=workers, progress=False)
+                parent_cpu[name].append(cpu_s() - cpu)
             walls[name].append(outcome.wall_s)
             chunks[name].append(outcome.chunks)
+            solves[name].append(outcome.solve_s)
     print(f"6. {config.jobs} jobs, {rounds} rounds, local pool vs a fresh 2-worker Dask LocalCluster (start-up and "
           f"the workers' import of vfopt {', '.join(f'{s:.1f}' for s in starts)} s, not counted):")
     for name in walls:
         print(f"   {name:5}  wall {', '.join(f'{w:.2f}' for w in walls[name])} s in "
-              f"{', '.join(map(str, chunks[name]))} chunks")
+              f"{', '.join(map(str, chunks[name]))} chunks; time in solve, summed over runs, "
+              f"{', '.join(f'{w:.2f}' for w in solves[name])} s; CPU of this process (the runner; with Dask "
+              f"also the scheduler, the client and the nannies) {', '.join(f'{w:.2f}' for w in parent_cpu[name])} s")
     ratios = [d / loc for d, loc in zip(walls["dask"], walls["local"])]
     print(f"   dask / local wall time: {', '.join(f'{x:.3f}' for x in ratios)}; of the medians "
-          f"{statistics.median(walls['dask']) / statistics.median(walls['local']):.3f} (target <= 1.15)")
+          f"{statistics.median(walls['dask']) / statistics.median(walls['local']):.3f}; median of the ratios "
+          f"{statistics.median(ratios):.3f} (target <= 1.15); load average now {os.getloadavg()[0]:.2f}")
     extra = [(d - loc) / c for d, loc, c in zip(walls["dask"], walls["local"], chunks["dask"])]
     with open_workers(local_spec) as workers:
         local_ms = round_trip_ms(workers)
