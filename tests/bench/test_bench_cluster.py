@@ -108,6 +108,37 @@ def test_a_dask_local_cluster_gives_the_records_of_the_local_pool(tmp_path: Path
     assert meta["invocations"][-1]["executor"].startswith("Dask LocalCluster of 2 workers")
 
 
+def _worker_settings() -> tuple[object, ...]:
+    import dask
+
+    from vfopt.bench.executors import LOCAL_CLUSTER_CONFIG
+
+    return (*(dask.config.get(key) for key in LOCAL_CLUSTER_CONFIG if "pre-spawn" not in key),
+            os.environ.get("MALLOC_TRIM_THRESHOLD_"))
+
+
+@pytest.mark.slow
+def test_the_local_clusters_workers_run_with_the_settings_of_docs_dask_workers_yaml(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    pytest.importorskip("distributed")
+    yaml = pytest.importorskip("yaml")
+    from vfopt.bench.executors import LOCAL_CLUSTER_CONFIG, ExecutorKind, open_workers
+
+    def flat(tree: dict[str, Any], prefix: str = "") -> dict[str, object]:
+        out: dict[str, object] = {}
+        for key, value in tree.items():
+            out.update(flat(value, f"{prefix}{key}.") if isinstance(value, dict) else {f"{prefix}{key}": value})
+        return out
+
+    assert flat(yaml.safe_load((ROOT / "docs" / "dask-workers.yaml").read_text(encoding="utf-8"))) == \
+        dict(LOCAL_CLUSTER_CONFIG)
+    monkeypatch.delenv("MALLOC_TRIM_THRESHOLD_", raising=False)  # as a shell without it starts vfopt
+    with open_workers(ExecutorSpec(ExecutorKind.DASK, 1, dashboard=None)) as workers:
+        settings = workers.executor.submit(_worker_settings).result(timeout=60)
+    assert settings == (False, "1s", "5s", "1s", None)  # profiler off, slow timers, glibc's own trim threshold
+
+
 def test_the_local_cluster_listens_on_loopback_only(cluster: Any) -> None:
     sockets = listening(os.getpid())
     assert len({pid for pid, _, _ in sockets}) >= 3  # the scheduler (here) and two worker processes

@@ -78,7 +78,8 @@ LOCAL_CLUSTER_CONFIG: Mapping[str, object] = MappingProxyType({
     # the allocator's default, as the local pool's do (Dask's OMP_NUM_THREADS=1 and the like stay).
     "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
 })
-"""Dask settings of the LocalCluster :func:`open_workers` starts (docs/cluster.md gives them for remote workers)."""
+"""Dask settings of the LocalCluster :func:`open_workers` starts; ``docs/dask-workers.yaml`` holds the same for
+the scheduler and workers of other clusters (``DASK_CONFIG``, docs/cluster.md; a test keeps the two equal)."""
 
 
 class ExecutorKind(enum.Enum):
