@@ -185,11 +185,15 @@ def _ignore_sigint() -> None:
 
 
 def dask_setup(worker: object) -> None:
-    """Dask preload of the LocalCluster's workers (this module): they ignore Ctrl-C, as the local pool's do.
+    """Dask preload of the LocalCluster's workers (this module): they ignore Ctrl-C, as the local pool's do,
+    and import what a benchmark's tasks run (:mod:`vfopt.bench.worker`, the planners, numpy) while they start.
 
-    Ctrl-C in a terminal signals the whole process group; the parent closes the cluster.
+    Ctrl-C in a terminal signals the whole process group; the parent closes the cluster. A local pool's
+    workers are forked from a parent that has imported all of it; a Dask worker starts bare, and its
+    first chunk waited 0.5 to 1 s for the imports inside the timed run loop.
     """
     _ignore_sigint()
+    importlib.import_module("vfopt.bench.worker")
 
 
 class _InProcess:
