@@ -15,4 +15,4 @@ distributed:
       interval: 5s            # not every 500 ms
   nanny:
     pre-spawn-environ:
-      MALLOC_TRIM_THRESHOLD_: null   # glibc's default, not Dask's 65536 (3 to 5 % slower runs)
+      MALLOC_TRIM_THRESHOLD_: null   # glibc's default, not Dask's 65536 (runs up to 6 % slower)

@@ -73,9 +73,10 @@ LOCAL_CLUSTER_CONFIG: Mapping[str, object] = MappingProxyType({
     "distributed.admin.system-monitor.interval": "5s",
     "distributed.worker.memory.monitor-interval": "1s",
     # Dask starts its workers with MALLOC_TRIM_THRESHOLD_=65536: glibc then hands freed memory back to the system
-    # at every free of 64 KiB, and takes it again for the next run's arrays; the same runs took 3 to 5 % longer
-    # in such a worker than in a local pool's (interleaved chunks of 20 runs, one worker each). The workers keep
-    # the allocator's default, as the local pool's do (Dask's OMP_NUM_THREADS=1 and the like stay).
+    # at every free of 64 KiB, and takes it again for the next run's arrays; the same chunks of 20 runs took
+    # 1.00 to 1.06 times as long in such a worker as in a local pool's, 0.93 to 1.00 times without it (one worker
+    # each, alternating). The workers keep the allocator's default, as the local pool's do (Dask's
+    # OMP_NUM_THREADS=1 and the like stay).
     "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
 })
 """Dask settings of the LocalCluster :func:`open_workers` starts; ``docs/dask-workers.yaml`` holds the same for
