@@ -40,7 +40,12 @@ class IbvsParams:
         Stop when the measured position is this close (None: half the problem's position
         tolerance, leaving the other half for the measurement's own error).
     max_iterations, max_time_s
-        Caps: iterations (measure, move) and hand time.
+        Caps: iterations (measure, move) and hand time. 240 iterations: under
+        ``--faults hardware`` the last approach's re-seats land 2 mm off at random and a
+        try succeeds about one time in five, so a run still making its tries ran into 120
+        (set F, session 6: replan pairs 3, 6 and 22 ended at 120 iterations 0.2 to 0.7 cm
+        away, and reached with 240 after 159 to 209); the stall window still ends a run
+        that stopped getting closer.
     stall_iterations, stall_progress_m
         Stalled when the error toward the current target has not dropped by
         ``stall_progress_m`` over ``stall_iterations`` iterations.
@@ -49,8 +54,11 @@ class IbvsParams:
     settle_s
         A measurement frame must be exposed this long after a move ended.
     max_missed_frames
-        Consecutive frames without the marker that end the run (lost_marker): 3 s at 30
-        frames/s, longer than most occlusions (a finger edge, a glare spot) last.
+        Consecutive frames without the marker that end the run (lost_marker), counted once
+        the prediction (``predict_s``) has run out: 10 s at 30 frames/s. The hand holds still
+        meanwhile, so waiting costs only time; occlusions come in overlapping bursts (with
+        1 s events at 1 Hz, set F of session 6 lost the marker for more than 3 s in 4 of
+        60 runs, each of which ended lost_marker at 90 frames).
     frame_timeout_s
         Time without any new frame that ends the run (lost_marker).
     switch_penalty
@@ -100,14 +108,14 @@ class IbvsParams:
 
     gain: float = 0.7
     tolerance_m: float | None = None
-    max_iterations: int = 120
+    max_iterations: int = 240
     max_time_s: float = 400.0
     stall_iterations: int = 12
     stall_progress_m: float = 0.0003
     max_step_m: float = 0.02
     min_step_m: float = 0.0002
     settle_s: float = 0.1
-    max_missed_frames: int = 90
+    max_missed_frames: int = 300
     frame_timeout_s: float = 2.0
     switch_penalty: float = 0.0
     near_m: float = 0.003
