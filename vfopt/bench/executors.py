@@ -41,15 +41,15 @@ import logging
 import math
 import os
 import signal
-import statistics
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 from concurrent.futures import Executor, Future, InvalidStateError, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from functools import partial
+from types import MappingProxyType
 from typing import Any, Protocol
 
 from vfopt.errors import ConfigError
@@ -58,6 +58,29 @@ logger = logging.getLogger(__name__)
 
 LOCAL_DASHBOARD = "127.0.0.1:8787"
 """Where a LocalCluster serves its dashboard (Dask takes the next free port if this one is busy)."""
+
+
+LOCAL_CLUSTER_CONFIG: Mapping[str, object] = MappingProxyType({
+    # Dask's statistical profiler samples every worker thread's stack every 10 ms: CPU time and the GIL taken
+    # from the runs, for a profile of the harness nobody asked for.
+    "distributed.worker.profile.enabled": False,
+    # Housekeeping timers of every server (the scheduler, each nanny, each worker): an event-loop tick every
+    # 20 ms, psutil's system figures every 500 ms, the memory monitor every 100 ms. Idle, a 2-worker
+    # LocalCluster took 0.12 CPU-s per s with them (6 % of a 2-core machine, taken from the runs), 0.016 with
+    # these; the dashboard's CPU and memory plots update every 5 s instead, the memory limit is checked every
+    # 1 s, and an event loop blocked for over 3 s (distributed.admin.tick.limit) is still reported.
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.worker.memory.monitor-interval": "1s",
+    # Dask starts its workers with MALLOC_TRIM_THRESHOLD_=65536: glibc then hands freed memory back to the system
+    # at every free of 64 KiB, and takes it again for the next run's arrays; the same chunks of 20 runs took
+    # 1.00 to 1.06 times as long in such a worker as in a local pool's, 0.93 to 1.00 times without it (one worker
+    # each, alternating). The workers keep the allocator's default, as the local pool's do (Dask's
+    # OMP_NUM_THREADS=1 and the like stay).
+    "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
+})
+"""Dask settings of the LocalCluster :func:`open_workers` starts; ``docs/dask-workers.yaml`` holds the same for
+the scheduler and workers of other clusters (``DASK_CONFIG``, docs/cluster.md; a test keeps the two equal)."""
 
 
 class ExecutorKind(enum.Enum):
@@ -122,8 +145,9 @@ class Workers(Protocol):
         """How many tasks can run at the same time now (at least 1)."""
         ...
 
-    def dispatch_s(self) -> float:
-        """The executor's own cost of one task: sending it and getting its result back, in seconds."""
+    def dispatch_s(self) -> float | None:
+        """The executor's own cost of one task: sending it and getting its result back, in seconds;
+        None: not known beforehand (a Dask cluster), the runner measures it on the chunks it sends."""
         ...
 
     def lost(self, exc: BaseException) -> bool:
@@ -162,11 +186,15 @@ def _ignore_sigint() -> None:
 
 
 def dask_setup(worker: object) -> None:
-    """Dask preload of the LocalCluster's workers (this module): they ignore Ctrl-C, as the local pool's do.
+    """Dask preload of the LocalCluster's workers (this module): they ignore Ctrl-C, as the local pool's do,
+    and import what a benchmark's tasks run (:mod:`vfopt.bench.worker`, the planners, numpy) while they start.
 
-    Ctrl-C in a terminal signals the whole process group; the parent closes the cluster.
+    Ctrl-C in a terminal signals the whole process group; the parent closes the cluster. A local pool's
+    workers are forked from a parent that has imported all of it; a Dask worker starts bare, and its
+    first chunk waited 0.5 to 1 s for the imports inside the timed run loop.
     """
     _ignore_sigint()
+    importlib.import_module("vfopt.bench.worker")
 
 
 class _InProcess:
@@ -246,13 +274,6 @@ def _quiet_cancelled_race(previous: Callable[[Any], object], args: Any) -> None:
     previous(args)
 
 
-_DISPATCH_PROBES = 3
-
-
-def _empty_task() -> None:
-    """What :meth:`_Dask.dispatch_s` sends: no work, so its round trip is the executor's alone."""
-
-
 class _Dask:
     """A distributed.Client (on a LocalCluster it started, or on a running scheduler)."""
 
@@ -271,7 +292,6 @@ class _Dask:
         self._slots = 1
         self._checked = -math.inf
         self._warned = False
-        self._dispatch_s: float | None = None
 
     def slots(self) -> int:
         now = time.monotonic()
@@ -286,20 +306,11 @@ class _Dask:
                                ", ".join(f"{a} {n}" for a, n in sorted(threads.items()) if n > 1))
         return self._slots
 
-    def dispatch_s(self) -> float:
-        """The median round trip of an empty task, measured on the first call (after one to warm up).
-
-        15 to 35 ms through a LocalCluster on this project's 2-core machine, against 0.4 ms for the
-        local pool: the runner makes chunks large enough to spread it (:mod:`vfopt.bench.runner`).
-        """
-        if self._dispatch_s is None:
-            trips = []
-            for _ in range(_DISPATCH_PROBES + 1):
-                start = time.perf_counter()
-                self.executor.submit(_empty_task).result()
-                trips.append(time.perf_counter() - start)
-            self._dispatch_s = statistics.median(trips[1:])
-        return self._dispatch_s
+    def dispatch_s(self) -> float | None:
+        """Unknown here: 15 to 35 ms through a LocalCluster on this project's 2-core machine, against 0.4 ms
+        for the local pool; the runner measures it on its chunks and makes them large enough to spread it
+        (:mod:`vfopt.bench.runner`)."""
+        return None
 
     def lost(self, exc: BaseException) -> bool:
         return isinstance(exc, self._killed)
@@ -358,9 +369,8 @@ def _dask_client(spec: ExecutorSpec) -> Iterator[_Dask]:
         return
     import dask
 
-    # Dask's statistical profiler samples every worker thread's stack every 10 ms: CPU time and the GIL taken
-    # from the runs, for a profile of the harness nobody asked for. The nannies hand this config to the workers.
-    with dask.config.set({"distributed.worker.profile.enabled": False}):
+    # The nannies hand this config to the workers; the scheduler and the nannies run in this process.
+    with dask.config.set(LOCAL_CLUSTER_CONFIG):
         cluster = LocalCluster(
             n_workers=spec.jobs, threads_per_worker=1, processes=True, host="127.0.0.1",
             dashboard_address=spec.dashboard, silence_logs=logging.ERROR, preload=[__name__],
