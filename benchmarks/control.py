@@ -17,7 +17,9 @@ Run from the repository root::
 3. One plant step (1/30 s) of :class:`vfopt.sim.SimHand` without a camera.
 4. The one-state kinematics (``kinematics.chain`` of two scalars, in ``math``) against the
    numpy path it replaced, in this process: one call, and hybrid's recorded decision steps
-   under ``--faults hardware`` (Table II task 3) timed with each path in turn.
+   under ``--faults hardware`` (Table II task 3) timed with the fast paths on, with chains of
+   a few states (up to ``kinematics.SMALL_CHAIN``) through numpy, and with every chain
+   through numpy (:func:`slow_decisions`, the baseline): median and p95 of the steps.
 
 Times are ``time.perf_counter`` wall times in this process; the first line prints the load
 average, since other processes on the machine inflate single times.
@@ -32,7 +34,7 @@ import os
 import statistics
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -168,9 +170,30 @@ def numpy_chain() -> Iterator[None]:
 
     kinematics._scalar_chain = through_numpy  # type: ignore[assignment]
     try:
-        yield
+        with numpy_small_chains():  # or the one state's 0-d arrays would take the loop in math
+            yield
     finally:
         kinematics._scalar_chain = fast
+
+
+@contextlib.contextmanager
+def numpy_small_chains() -> Iterator[None]:
+    """Within: chains of a few states take numpy's path, not the loop in ``math``."""
+    from vfopt.model import kinematics
+
+    small = kinematics.SMALL_CHAIN
+    kinematics.SMALL_CHAIN = -1
+    try:
+        yield
+    finally:
+        kinematics.SMALL_CHAIN = small
+
+
+@contextlib.contextmanager
+def slow_decisions() -> Iterator[None]:
+    """Within: every fast path of the decision step off (the baseline of section 4)."""
+    with numpy_chain():
+        yield
 
 
 def chain_section(repeats: int, rounds: int = 3) -> None:
@@ -199,30 +222,46 @@ def chain_section(repeats: int, rounds: int = 3) -> None:
         recorder = Recorder(make_controller("hybrid", problem, plan=planner.solve(problem)))
         run(recorder, SimHand(problem, Faults.hardware(), CameraSettings()), problem, seed=10 + i)
         recorders.append(recorder)
-    medians: dict[bool, list[float]] = {False: [], True: []}
+    variants: dict[str, Callable[[], contextlib.AbstractContextManager[Any]]] = {
+        "fast": contextlib.nullcontext, "numpy chains of a few states": numpy_small_chains,
+        "numpy everywhere": slow_decisions}
+    medians: dict[str, list[float]] = {name: [] for name in variants}
+    p95s: dict[str, list[float]] = {name: [] for name in variants}
     for _ in range(rounds):
-        for patched in (False, True):
-            with numpy_chain() if patched else contextlib.nullcontext():
+        for name, switch in variants.items():
+            with switch():
                 decisions = [t for r in recorders for t in time_steps(r, repeats)[0]]
-            medians[patched].append(statistics.median(decisions))
-    fast, slow = statistics.median(medians[False]), statistics.median(medians[True])
-    print(f"   hybrid decision steps (task 3, hardware faults, {len(decisions)} steps): median math {fast * 1e3:.3f} ms"
-          f"  numpy {slow * 1e3:.3f} ms  ratio {fast / slow:.2f}")
+            medians[name].append(statistics.median(decisions))
+            p95s[name].append(float(np.percentile(decisions, 95)))
+    base_median, base_p95 = statistics.median(medians["numpy everywhere"]), statistics.median(p95s["numpy everywhere"])
+    print(f"   hybrid decision steps (task 3, hardware faults, {len(decisions)} steps; medians of {rounds} rounds;"
+          f" ratios to numpy everywhere)")
+    for name in variants:
+        median, p95 = statistics.median(medians[name]), statistics.median(p95s[name])
+        print(f"     {name:30} median {median * 1e3:6.3f} ms ({median / base_median:.2f})"
+              f"  p95 {p95 * 1e3:6.3f} ms ({p95 / base_p95:.2f})")
+    load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
+    print(f"   load average after: {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}")
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--repeats", type=int, default=15, help="timed repeats of each recorded step (default 15)")
     parser.add_argument("--frames", type=int, default=60, help="frames rendered and detected (default 60)")
+    parser.add_argument("--sections", default="1234", help="which sections to run (default 1234)")
     args = parser.parse_args(argv)
     load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
     print(f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}; python {sys.version.split()[0]}")
     fig5 = load_problem(REPO / "problems" / "fig5.toml")
     problems = [fig5, *(p for task in (1, 2, 3) for p in load_problems(REPO / "problems" / f"table2_task{task}.toml"))]
-    controller_section(problems, args.repeats)
-    vision_section(fig5, args.frames)
-    plant_section(fig5)
-    chain_section(max(3, args.repeats // 3))
+    if "1" in args.sections:
+        controller_section(problems, args.repeats)
+    if "2" in args.sections:
+        vision_section(fig5, args.frames)
+    if "3" in args.sections:
+        plant_section(fig5)
+    if "4" in args.sections:
+        chain_section(max(3, args.repeats // 3))
     return 0
 
 

@@ -96,6 +96,14 @@ def point_on_right_pad(
     Returns (theta_L, theta_R, cos_arg); where |cos_arg| > 1 the chain does not close
     and the angles are those of the clipped argument (meaningless, but finite).
     """
+    theta_left, theta_right, cos_arg, _, _ = _on_right_pad(qa, qb, s, hand)
+    return theta_left, theta_right, cos_arg
+
+
+def _on_right_pad(
+    qa: ArrayLike, qb: ArrayLike, s: ArrayLike, hand: HandGeometry
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+    """:func:`point_on_right_pad`, and (cos theta_L, sin theta_L), which the object's centre needs too."""
     qa = np.asarray(qa, dtype=float)
     qb = np.asarray(qb, dtype=float)
     s = np.asarray(s, dtype=float)
@@ -104,12 +112,13 @@ def point_on_right_pad(
     q_sq = qa * qa + qb * qb
     q_norm = np.sqrt(q_sq)
     cos_arg = (q_sq + w_p * w_p - s * s - f_w * f_w) / (2.0 * w_p * q_norm)
-    theta_left = np.arccos(np.clip(cos_arg, -1.0, 1.0)) - np.arctan2(qb, qa)
+    # np.minimum(np.maximum(.)) is np.clip (nan stays nan) without its Python wrapper
+    theta_left = np.arccos(np.minimum(np.maximum(cos_arg, -1.0), 1.0)) - np.arctan2(qb, qa)
     c, sn = rotation(theta_left)
     corner_x = c * qa - sn * qb
     corner_y = sn * qa + c * qb
     theta_right = np.arctan2(corner_y, corner_x - w_p) - np.arctan2(f_w, s)
-    return theta_left, theta_right, cos_arg
+    return theta_left, theta_right, cos_arg, c, sn
 
 
 def slide_right_chain(
@@ -118,12 +127,17 @@ def slide_right_chain(
     """Object flush on the left pad, sliding along the right finger ({high, low})."""
     d_left = np.asarray(d_left, dtype=float)
     d_right = np.asarray(d_right, dtype=float)
+    if d_left.size <= SMALL_CHAIN and d_right.size <= SMALL_CHAIN:
+        left, right = np.broadcast_arrays(d_left, d_right)
+        small = _small_slide_right(hand, obj, left, right, quarter_turns)
+        if small is not None:
+            return small
     f_w = hand.finger_width_m
     (top_sigma, top_tau), (bottom_sigma, bottom_tau) = obj.far_vertices(quarter_turns)
-    tl_top, tr_top, cos_top = point_on_right_pad(
+    tl_top, tr_top, cos_top, c_top, s_top = _on_right_pad(
         d_left + top_sigma, -(f_w + top_tau), d_right + top_sigma, hand
     )
-    tl_bot, tr_bot, cos_bot = point_on_right_pad(
+    tl_bot, tr_bot, cos_bot, c_bot, s_bot = _on_right_pad(
         d_left + bottom_sigma, -(f_w + bottom_tau), d_right + bottom_sigma, hand
     )
     # The top corner touches where the fingers converge toward their tips; there the
@@ -138,7 +152,12 @@ def slide_right_chain(
     # A bottom-corner solution must itself be diverging, or neither corner is consistent.
     inconsistent = ~use_top & (tr_bot > tl_bot + 1e-12)
     cos_arg = np.where(inconsistent, np.inf, cos_arg)
-    x, y = object_centre_on_left_pad(hand, obj, d_left, theta_left, quarter_turns)
+    # object_centre_on_left_pad, with the rotation of the chosen corner's theta_L already at hand
+    along, across = obj.extents(quarter_turns)
+    a = d_left - along / 2.0
+    b = -(f_w + across / 2.0)
+    c, sn = np.where(use_top, c_top, c_bot), np.where(use_top, s_top, s_bot)
+    x, y = c * a - sn * b, sn * a + c * b
     yaw = theta_left - HALF_PI + quarter_turns * HALF_PI
     return ChainArrays(theta_left, theta_right, x, y, yaw, cos_arg, ~use_top)
 
@@ -196,6 +215,14 @@ def _f64(value: float) -> FloatArray:
 
 def _scalar_slide_right(hand: HandGeometry, obj: Rectangle, d_left: float, d_right: float,
                         quarter_turns: int) -> ChainArrays:
+    theta_left, theta_right, x, y, yaw, cos_arg, palm = _slide_right_floats(hand, obj, d_left, d_right, quarter_turns)
+    return ChainArrays(_f64(theta_left), _f64(theta_right), _f64(x), _f64(y), _f64(yaw), _f64(cos_arg),
+                       np.bool_(palm))  # type: ignore[arg-type]
+
+
+def _slide_right_floats(hand: HandGeometry, obj: Rectangle, d_left: float, d_right: float,
+                        quarter_turns: int) -> tuple[float, float, float, float, float, float, bool]:
+    """:func:`slide_right_chain` of one state as Python floats: (theta_L, theta_R, x, y, yaw, cos_arg, palm_corner)."""
     f_w = hand.finger_width_m
     (top_sigma, top_tau), (bottom_sigma, bottom_tau) = obj.far_vertices(quarter_turns)
     cos_top, tl_top, tr_top = _scalar_on_right_pad(hand, d_left + top_sigma, -(f_w + top_tau), d_right + top_sigma)
@@ -211,8 +238,28 @@ def _scalar_slide_right(hand: HandGeometry, obj: Rectangle, d_left: float, d_rig
     b = -(f_w + across / 2.0)
     c, sn = math.cos(theta_left), math.sin(theta_left)
     yaw = theta_left - HALF_PI + quarter_turns * HALF_PI
-    return ChainArrays(_f64(theta_left), _f64(theta_right), _f64(c * a - sn * b), _f64(sn * a + c * b), _f64(yaw),
-                       _f64(cos_arg), np.bool_(not use_top))  # type: ignore[arg-type]
+    return theta_left, theta_right, c * a - sn * b, sn * a + c * b, yaw, cos_arg, not use_top
+
+
+SMALL_CHAIN = 8
+"""Arrays of at most this many states take :func:`_small_slide_right` (a loop in ``math``): below it
+numpy's cost per call, some 40 calls a chain, outweighs its cost per state."""
+
+
+def _small_slide_right(hand: HandGeometry, obj: Rectangle, d_left: FloatArray, d_right: FloatArray,
+                       quarter_turns: int) -> ChainArrays | None:
+    """:func:`slide_right_chain` of a few states (broadcast alike), one state at a time in ``math``: the
+    same doubles (tests/model/test_kinematics_small.py). None where ``math`` refuses a state (a value
+    numpy would make inf or nan), for the caller to take the numpy path."""
+    shape = d_left.shape
+    try:
+        rows = [_slide_right_floats(hand, obj, dl, dr, quarter_turns)
+                for dl, dr in zip(d_left.ravel().tolist(), d_right.ravel().tolist())]
+    except (ValueError, ZeroDivisionError, OverflowError):
+        return None
+    columns = list(zip(*rows)) if rows else [()] * 7
+    tl, tr, x, y, yaw, cos_arg = (np.array(col, dtype=float).reshape(shape) for col in columns[:6])
+    return ChainArrays(tl, tr, x, y, yaw, cos_arg, np.array(columns[6], dtype=bool).reshape(shape))
 
 
 def _scalar_on_right_pad(hand: HandGeometry, qa: float, qb: float, s: float) -> tuple[float, float, float]:
