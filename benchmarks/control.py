@@ -18,8 +18,9 @@ Run from the repository root::
 4. The one-state kinematics (``kinematics.chain`` of two scalars, in ``math``) against the
    numpy path it replaced, in this process: one call, and hybrid's recorded decision steps
    under ``--faults hardware`` (Table II task 3) timed with the fast paths on, with chains of
-   a few states (up to ``kinematics.SMALL_CHAIN``) through numpy, and with every chain
-   through numpy (:func:`slow_decisions`, the baseline): median and p95 of the steps.
+   a few states (up to ``kinematics.SMALL_CHAIN``) through numpy, with the slip budget of
+   every candidate slide computed at once (``slides.LAZY_BUDGET`` off), and with all of
+   these off (:func:`slow_decisions`, the baseline): median and p95 of the steps.
 
 Times are ``time.perf_counter`` wall times in this process; the first line prints the load
 average, since other processes on the machine inflate single times.
@@ -190,9 +191,21 @@ def numpy_small_chains() -> Iterator[None]:
 
 
 @contextlib.contextmanager
+def budget_at_once() -> Iterator[None]:
+    """Within: the slip budget of every candidate slide is computed, not the first one's alone."""
+    from vfopt.control import slides
+
+    slides.LAZY_BUDGET = False
+    try:
+        yield
+    finally:
+        slides.LAZY_BUDGET = True
+
+
+@contextlib.contextmanager
 def slow_decisions() -> Iterator[None]:
     """Within: every fast path of the decision step off (the baseline of section 4)."""
-    with numpy_chain():
+    with numpy_chain(), budget_at_once():
         yield
 
 
@@ -224,7 +237,7 @@ def chain_section(repeats: int, rounds: int = 3) -> None:
         recorders.append(recorder)
     variants: dict[str, Callable[[], contextlib.AbstractContextManager[Any]]] = {
         "fast": contextlib.nullcontext, "numpy chains of a few states": numpy_small_chains,
-        "numpy everywhere": slow_decisions}
+        "every slip budget at once": budget_at_once, "numpy everywhere, budgets at once": slow_decisions}
     medians: dict[str, list[float]] = {name: [] for name in variants}
     p95s: dict[str, list[float]] = {name: [] for name in variants}
     for _ in range(rounds):
@@ -233,12 +246,13 @@ def chain_section(repeats: int, rounds: int = 3) -> None:
                 decisions = [t for r in recorders for t in time_steps(r, repeats)[0]]
             medians[name].append(statistics.median(decisions))
             p95s[name].append(float(np.percentile(decisions, 95)))
-    base_median, base_p95 = statistics.median(medians["numpy everywhere"]), statistics.median(p95s["numpy everywhere"])
+    baseline = "numpy everywhere, budgets at once"
+    base_median, base_p95 = statistics.median(medians[baseline]), statistics.median(p95s[baseline])
     print(f"   hybrid decision steps (task 3, hardware faults, {len(decisions)} steps; medians of {rounds} rounds;"
-          f" ratios to numpy everywhere)")
+          f" ratios to {baseline})")
     for name in variants:
         median, p95 = statistics.median(medians[name]), statistics.median(p95s[name])
-        print(f"     {name:30} median {median * 1e3:6.3f} ms ({median / base_median:.2f})"
+        print(f"     {name:34} median {median * 1e3:6.3f} ms ({median / base_median:.2f})"
               f"  p95 {p95 * 1e3:6.3f} ms ({p95 / base_p95:.2f})")
     load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
     print(f"   load average after: {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}")

@@ -30,7 +30,7 @@ from vfopt.control.slides import (
     SlideChoice,
     chains_at,
     clamp_to_travel,
-    creep_clear,
+    first_creep_clear,
     inside_limits,
     quarter_turns_from,
     select_slide,
@@ -323,12 +323,11 @@ class ServoCore:
             margin[0] = JOINT_EDGE_RAD
         ok = kinematics.feasible(hand, ends, dl, dr) & inside_limits(hand, after_l, after_r, margin, margin)
         # the slip budget; a slide onto the goal may end at the joint limit itself in the worst case
-        ok &= creep_clear(self.model, m.contacts or estimate, mode, d, m.creep, m.creep_budget, encoder, seat_chain,
-                          0.0 if goal else JOINT_EDGE_RAD)
-        hits = np.flatnonzero(ok)
-        if len(hits) == 0:
+        first = first_creep_clear(self.model, m.contacts or estimate, mode, d, np.flatnonzero(ok), m.creep,
+                                  m.creep_budget, encoder, seat_chain, 0.0 if goal else JOINT_EDGE_RAD)
+        if first is None:
             return None
-        i = int(hits[0])
+        i = first
         delta_d = float(d[i]) - d0
         action = slide_action(mode, delta_d)
         driver = driver_of(action)

@@ -192,6 +192,38 @@ def creep_clear(model: KinematicModel, estimate: FingerState, mode: Mode, d: np.
     return clear
 
 
+LAZY_BUDGET = True
+""":func:`first_creep_clear` checks the first candidate alone before the rest (False: all at once, the same answer)."""
+
+
+def first_creep_clear(model: KinematicModel, estimate: FingerState, mode: Mode, d: np.ndarray,
+                      candidates: np.ndarray, creep: float, budget: float, encoder: tuple[float, float] | None,
+                      seat_chain: ChainAt | None, joint_margin_rad: float = JOINT_EDGE_RAD) -> int | None:
+    """The first of ``candidates`` (ascending indices into ``d``) whose slide passes :func:`creep_clear`, or None.
+
+    :func:`creep_clear` judges each slide on its own (the driver is the first moving slide's,
+    the same for all where they all go one way), so where they do, the first candidate is
+    checked alone (41 states a worst case, not 41 per slide) and the rest only if it fails:
+    the same index as :func:`creep_clear` over all of ``d``.
+    """
+    d = np.asarray(d, dtype=float)
+    if len(candidates) == 0:
+        return None
+    delta = d - sliding_d(estimate, mode)
+    one_way = bool(np.all(delta >= 0.0)) or bool(np.all(delta <= 0.0))
+    if LAZY_BUDGET and one_way and len(candidates) > 1 and bool(np.all(delta[candidates] != 0.0)):
+        groups = [candidates[:1], candidates[1:]]
+    else:
+        groups = [np.arange(len(d))]
+    wanted = set(candidates.tolist())
+    for rows in groups:
+        clear = creep_clear(model, estimate, mode, d[rows], creep, budget, encoder, seat_chain, joint_margin_rad)
+        passing = [row for row, ok in zip(rows.tolist(), clear.tolist()) if ok and row in wanted]
+        if passing:
+            return passing[0]
+    return None
+
+
 def clamp_to_travel(hand: HandGeometry, state: FingerState) -> tuple[FingerState, FingerState | None]:
     """``state`` with each contact clamped to the finger travel, and ``state`` itself where that moved
     it (else None): a measured contact a little beyond the travel (the pads are longer) counts as at
@@ -381,17 +413,17 @@ def select_slide(
             continue
         d = d0 + deltas
         ends, dl, dr = slide_ends(model, estimate, mode, d, creep)
-        ok = kinematics.feasible(model.hand, ends, dl, dr) & creep_clear(model, contacts or estimate, mode, d, creep,
-                                                                         creep_budget, encoder, seat_chain)
+        ok = kinematics.feasible(model.hand, ends, dl, dr)
         if encoder is not None and seat_chain is not None:
             hand = model.hand
             after_l = encoder[0] + ends.theta_left - seat_chain.theta_left_rad
             after_r = encoder[1] + ends.theta_right - seat_chain.theta_right_rad
             ok &= inside_limits(hand, after_l, after_r, JOINT_MARGIN_RAD, JOINT_MARGIN_RAD)
-        hits = np.flatnonzero(ok)
-        if len(hits) == 0:
+        first = first_creep_clear(model, contacts or estimate, mode, d, np.flatnonzero(ok), creep, creep_budget,
+                                  encoder, seat_chain)  # and the slip budget
+        if first is None:
             continue
-        i = int(hits[0])
+        i = first
         delta_d = float(deltas[i])
         target = with_sliding_d(estimate, mode, float(d[i]), creep)
         end_left, end_right = float(ends.theta_left[i]), float(ends.theta_right[i])
