@@ -19,8 +19,9 @@ Run from the repository root::
    numpy path it replaced, in this process: one call, and hybrid's recorded decision steps
    under ``--faults hardware`` (Table II task 3) timed with the fast paths on, with chains of
    a few states (up to ``kinematics.SMALL_CHAIN``) through numpy, with the slip budget of
-   every candidate slide computed at once (``slides.LAZY_BUDGET`` off), and with all of
-   these off (:func:`slow_decisions`, the baseline): median and p95 of the steps.
+   every candidate slide computed at once (``slides.LAZY_BUDGET`` off), with the servo's
+   state copied by ``dataclasses.replace`` (``frozen.FAST_REPLACE`` off), and with all of
+   these (:func:`slow_decisions`, the baseline): median and p95 of the steps.
 
 Times are ``time.perf_counter`` wall times in this process; the first line prints the load
 average, since other processes on the machine inflate single times.
@@ -203,9 +204,21 @@ def budget_at_once() -> Iterator[None]:
 
 
 @contextlib.contextmanager
+def dataclass_replace() -> Iterator[None]:
+    """Within: the servo's state is copied by :func:`dataclasses.replace`, not by :func:`vfopt.frozen.replace`."""
+    from vfopt import frozen
+
+    frozen.FAST_REPLACE = False
+    try:
+        yield
+    finally:
+        frozen.FAST_REPLACE = True
+
+
+@contextlib.contextmanager
 def slow_decisions() -> Iterator[None]:
     """Within: every fast path of the decision step off (the baseline of section 4)."""
-    with numpy_chain(), budget_at_once():
+    with numpy_chain(), budget_at_once(), dataclass_replace():
         yield
 
 
@@ -236,8 +249,9 @@ def chain_section(repeats: int, rounds: int = 3) -> None:
         run(recorder, SimHand(problem, Faults.hardware(), CameraSettings()), problem, seed=10 + i)
         recorders.append(recorder)
     variants: dict[str, Callable[[], contextlib.AbstractContextManager[Any]]] = {
-        "fast": contextlib.nullcontext, "numpy chains of a few states": numpy_small_chains,
-        "every slip budget at once": budget_at_once, "numpy everywhere, budgets at once": slow_decisions}
+        "none (all fast paths on)": contextlib.nullcontext, "numpy chains of a few states": numpy_small_chains,
+        "every slip budget at once": budget_at_once, "dataclasses.replace": dataclass_replace,
+        "all of these": slow_decisions}
     medians: dict[str, list[float]] = {name: [] for name in variants}
     p95s: dict[str, list[float]] = {name: [] for name in variants}
     for _ in range(rounds):
@@ -246,10 +260,10 @@ def chain_section(repeats: int, rounds: int = 3) -> None:
                 decisions = [t for r in recorders for t in time_steps(r, repeats)[0]]
             medians[name].append(statistics.median(decisions))
             p95s[name].append(float(np.percentile(decisions, 95)))
-    baseline = "numpy everywhere, budgets at once"
+    baseline = "all of these"
     base_median, base_p95 = statistics.median(medians[baseline]), statistics.median(p95s[baseline])
     print(f"   hybrid decision steps (task 3, hardware faults, {len(decisions)} steps; medians of {rounds} rounds;"
-          f" ratios to {baseline})")
+          f" each row with that fast path off; ratios to {baseline} off)")
     for name in variants:
         median, p95 = statistics.median(medians[name]), statistics.median(p95s[name])
         print(f"     {name:34} median {median * 1e3:6.3f} ms ({median / base_median:.2f})"

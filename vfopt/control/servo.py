@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from vfopt.backends import Finger, Observation
@@ -47,6 +47,7 @@ from vfopt.control.servo_state import (
 )
 from vfopt.control.slides import JOINT_EDGE_RAD, RESEAT_LANDING_SIGMAS, SlideChoice, chains_at, clamp_to_travel
 from vfopt.errors import InfeasibleStateError
+from vfopt.frozen import replace
 from vfopt.model import SLIDING_MODES, FingerState, HandGeometry, KinematicModel, Mode
 from vfopt.model.state import ObjectPose
 

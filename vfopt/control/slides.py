@@ -489,6 +489,8 @@ def landing_gradients(model: KinematicModel, mode: Mode, d_left: np.ndarray, d_r
     tl, tr = np.reshape(sol.theta_left, (3, n)), np.reshape(sol.theta_right, (3, n))
     grad_l = np.hypot(tl[1] - tl[0], tl[2] - tl[0]) / h
     grad_r = np.hypot(tr[1] - tr[0], tr[2] - tr[0]) / h
+    if bool(np.isfinite(grad_l).all()) and bool(np.isfinite(grad_r).all()):
+        return grad_l, grad_r  # what nan_to_num would return, without its copies
     return np.nan_to_num(grad_l), np.nan_to_num(grad_r)
 
 
