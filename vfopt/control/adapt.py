@@ -15,7 +15,7 @@ adapted model; replan also plans on it. The paper's servo never adapts.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 from vfopt.control.base import goal_configuration
@@ -26,6 +26,7 @@ from vfopt.control.servo_params import IbvsParams
 from vfopt.control.servo_state import Measurement, ServoState
 from vfopt.control.slides import clamp_to_travel
 from vfopt.errors import ConfigError, InfeasibleStateError
+from vfopt.frozen import replace
 from vfopt.model import SLIDING_MODES, Configuration, KinematicModel, Rectangle
 
 if TYPE_CHECKING:

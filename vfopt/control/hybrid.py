@@ -26,7 +26,7 @@ So the friction switches are the plan's, plus the few the final corrections need
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 from vfopt.control.adapt import ModelSwitch
@@ -37,6 +37,7 @@ from vfopt.control.servo import Servo
 from vfopt.control.servo_params import IbvsParams
 from vfopt.control.servo_state import Decision, Measurement, ServoState, Target
 from vfopt.control.slides import sliding_d
+from vfopt.frozen import replace
 from vfopt.model import SLIDING_MODES
 from vfopt.planning.base import PlanResult
 from vfopt.trajectory import Trajectory

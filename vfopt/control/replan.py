@@ -38,7 +38,7 @@ from __future__ import annotations
 import enum
 import math
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 from vfopt.control.adapt import AdaptParams, ModelSwitch
@@ -51,6 +51,7 @@ from vfopt.control.servo_params import IbvsParams
 from vfopt.control.servo_state import Decision, Measurement, ServoState
 from vfopt.control.slides import clamp_to_travel
 from vfopt.errors import ConfigError
+from vfopt.frozen import replace
 from vfopt.model import FingerState, Mode
 from vfopt.planning.base import Budget, PlanResult
 
