@@ -179,40 +179,35 @@ def numpy_chain() -> Iterator[None]:
 
 
 @contextlib.contextmanager
-def numpy_small_chains() -> Iterator[None]:
+def _switched(module: Any, name: str, value: Any) -> Iterator[None]:
+    """Within: ``module.name`` is ``value`` (a fast path's switch), as it was after."""
+    old = getattr(module, name)
+    setattr(module, name, value)
+    try:
+        yield
+    finally:
+        setattr(module, name, old)
+
+
+def numpy_small_chains() -> contextlib.AbstractContextManager[None]:
     """Within: chains of a few states take numpy's path, not the loop in ``math``."""
     from vfopt.model import kinematics
 
-    small = kinematics.SMALL_CHAIN
-    kinematics.SMALL_CHAIN = -1
-    try:
-        yield
-    finally:
-        kinematics.SMALL_CHAIN = small
+    return _switched(kinematics, "SMALL_CHAIN", -1)
 
 
-@contextlib.contextmanager
-def budget_at_once() -> Iterator[None]:
+def budget_at_once() -> contextlib.AbstractContextManager[None]:
     """Within: the slip budget of every candidate slide is computed, not the first one's alone."""
     from vfopt.control import slides
 
-    slides.LAZY_BUDGET = False
-    try:
-        yield
-    finally:
-        slides.LAZY_BUDGET = True
+    return _switched(slides, "LAZY_BUDGET", False)
 
 
-@contextlib.contextmanager
-def dataclass_replace() -> Iterator[None]:
+def dataclass_replace() -> contextlib.AbstractContextManager[None]:
     """Within: the servo's state is copied by :func:`dataclasses.replace`, not by :func:`vfopt.frozen.replace`."""
     from vfopt import frozen
 
-    frozen.FAST_REPLACE = False
-    try:
-        yield
-    finally:
-        frozen.FAST_REPLACE = True
+    return _switched(frozen, "FAST_REPLACE", False)
 
 
 @contextlib.contextmanager
