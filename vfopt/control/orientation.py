@@ -33,12 +33,11 @@ from vfopt.control.servo_state import (
     track_progress,
 )
 from vfopt.control.slides import (
-    RESEAT_MARGIN_RAD,
-    RESEAT_SPREAD_SIGMAS,
+    RESEAT_LANDING_SIGMAS,
     RESEAT_TRAVEL_SLACK_M,
     clamp_to_travel,
-    inside_limits,
-    landing_gradients,
+    landing_margins,
+    reseat_safe,
     slides_reach,
 )
 from vfopt.model import Action, FingerState, KinematicModel, Mode, kinematics
@@ -51,10 +50,10 @@ CLEARANCE_FALLBACKS = ((1.0, STAGING_STEP_M), (1.0, 0.001), (0.5, 0.001), (0.25,
 ROLL_LANDING_SIGMAS = 1.5
 """A roll that starts on the other pad first re-seats the object onto the roll's seat, and that
 re-seat lands the contacts a couple of millimetres off at random. It is made only where both
-fingers, on the roll's seat, stay :data:`~vfopt.control.slides.RESEAT_MARGIN_RAD` plus
-:data:`~vfopt.control.slides.RESEAT_SPREAD_SIGMAS` times the learnt re-seat spread plus this
-many times the landing's turn of each finger (the learnt landing spread times
-:func:`~vfopt.control.slides.landing_gradients`) inside their joint limits. Set F (session 6):
+fingers, on the roll's seat, keep the margin of a slide's re-seat
+(:func:`~vfopt.control.slides.reseat_safe`) from their joint limits, with this many landing
+sigmas (the learnt landing spread times :func:`~vfopt.control.slides.landing_gradients`)
+instead of :data:`~vfopt.control.slides.RESEAT_LANDING_SIGMAS`. Set F (session 6):
 hybrid rolled from plan roll starts 6.7 deg (1.45 landing sigmas) from the left finger's limit,
 and 3 of 30 runs ended there at the joint limit; the staging grid of a 2.5 cm cube keeps
 8.7 deg (1.9 sigmas), so a slide re-seat's 2 sigmas would leave no roll at all."""
@@ -114,7 +113,7 @@ class RollStaging:
 
     def roll_ready(self, m: Measurement, ccw: bool) -> bool:
         """Whether the believed model lets the roll start here, with the clearance around, and no contact is
-        measured beyond the finger travel by more than the slip budget's slack (the roll's end re-seats the
+        measured beyond the finger travel by more than RESEAT_TRAVEL_SLACK_M (the roll's end re-seats the
         object there: set E1's pair 22 rolled from d_R = 13.33 cm and fell off the right pad)."""
         return (m.estimate is not None and m.beyond_travel_m <= RESEAT_TRAVEL_SLACK_M
                 and self.roll_robust(m.estimate, ccw) and self.reseat_fits(m, ccw))
@@ -136,15 +135,15 @@ class RollStaging:
         assert m.estimate is not None
         hand, obj, seat = self.model.hand, self.model.obj, roll_seat(ccw)
         estimate, _ = clamp_to_travel(hand, m.estimate)
-        here = self.model.chain(estimate, m.seat)
-        offset = (m.theta_left_rad - float(here.theta_left), m.theta_right_rad - float(here.theta_right))
+        offset = m.encoder_offset(self.model.chain(estimate, m.seat))
         dl, dr, k = d[:, 0], d[:, 1], estimate.quarter_turns
         on_seat = kinematics.chain(hand, obj, seat, dl, dr, k)
-        grad_l, grad_r = landing_gradients(self.model, seat, dl, dr, k)
-        base = RESEAT_MARGIN_RAD + RESEAT_SPREAD_SIGMAS * m.reseat_spread_rad
-        landing = ROLL_LANDING_SIGMAS * m.reseat_landing_m
-        return (on_seat.closes & inside_limits(hand, on_seat.theta_left + offset[0], on_seat.theta_right + offset[1],
-                                               base + landing * grad_l, base + landing * grad_r))
+        # the slide re-seat's rule (slides.reseat_safe), with the roll's landing sigmas, and no believed
+        # change to be unsure of (the margin is on the roll seat's own angles: from and to are the same)
+        landing = landing_margins(self.model, seat, dl, dr, k,
+                                  ROLL_LANDING_SIGMAS / RESEAT_LANDING_SIGMAS * m.reseat_landing_m)
+        return on_seat.closes & reseat_safe(hand, on_seat.theta_left, on_seat.theta_right, on_seat.theta_left,
+                                            on_seat.theta_right, offset, m.reseat_spread_rad, landing)
 
     def roll_motion(self, m: Measurement, ccw: bool) -> Motion:
         """The roll: its driver opened past the believed end angle, relative to where it is now."""
@@ -195,9 +194,7 @@ class RollStaging:
         grid = self.grid(ccw, state.quarter_turns)
         if len(grid) == 0:
             return None
-        cost = np.abs(grid[:, 0] - state.d_left_m) + np.abs(grid[:, 1] - state.d_right_m)
-        best = grid[int(np.argmin(cost))]
-        return FingerState(float(best[0]), float(best[1]), state.quarter_turns)
+        return _nearest(grid, state)
 
     def robust_roll_start(self, state: FingerState, ccw: bool, m: Measurement | None = None) -> FingerState | None:
         """``state`` if a roll starts robustly there (:meth:`roll_robust`) and slides can take the
@@ -219,9 +216,7 @@ class RollStaging:
         fits = grid[self._reseat_fit(grid, m, ccw)] if len(grid) else grid
         if len(fits) == 0:
             return start
-        cost = np.abs(fits[:, 0] - state.d_left_m) + np.abs(fits[:, 1] - state.d_right_m)
-        best = fits[int(np.argmin(cost))]
-        return FingerState(float(best[0]), float(best[1]), state.quarter_turns)
+        return _nearest(fits, state)
 
     def roll_robust(self, state: FingerState, ccw: bool) -> bool:
         """Whether the believed model lets a roll start at ``state`` and within the clearance around it.
@@ -234,6 +229,13 @@ class RollStaging:
         dr = np.clip(state.d_right_m + np.array([0.0, 0.0, 0.0, c, -c]), hand.travel_min_m, hand.travel_max_m)
         return bool(np.all(roll_feasible(hand, self.model.obj, ccw, dl, dr, state.quarter_turns)))
 
+
+
+def _nearest(grid: np.ndarray, state: FingerState) -> FingerState:
+    """The row (d_L, d_R) of ``grid`` nearest to ``state`` in |dd_L| + |dd_R|, with ``state``'s label."""
+    cost = np.abs(grid[:, 0] - state.d_left_m) + np.abs(grid[:, 1] - state.d_right_m)
+    best = grid[int(np.argmin(cost))]
+    return FingerState(float(best[0]), float(best[1]), state.quarter_turns)
 
 
 def staging_states(model: KinematicModel, ccw: bool, quarter_turns: int, clearance_m: float,

@@ -72,7 +72,7 @@ def escape_motion(core: ServoCore, m: Measurement) -> Motion | None:
     k = estimate.quarter_turns
     on_seat = kinematics.chain(hand, model.obj, seat, dl, dr, k)
     on_other = kinematics.chain(hand, model.obj, other, dl, dr, k)
-    offset = (m.theta_left_rad - float(here.theta_left), m.theta_right_rad - float(here.theta_right))
+    offset = m.encoder_offset(here)
     ok = (kinematics.feasible(hand, on_seat, dl, dr) & kinematics.feasible(hand, on_other, dl, dr)
           & reseat_safe(hand, on_seat.theta_left, on_seat.theta_right, on_other.theta_left, on_other.theta_right,
                         offset, m.reseat_spread_rad, landing_margins(model, other, dl, dr, k, m.reseat_landing_m)))
@@ -80,10 +80,15 @@ def escape_motion(core: ServoCore, m: Measurement) -> Motion | None:
     if len(hits) == 0:
         return None
     i = int(hits[0])
-    action = slide_action(seat, float(deltas[i]))
+    return _escape_along(seat, here, on_seat, i, float(deltas[i]))
+
+
+def _escape_along(seat: Mode, here: ChainArrays, along: ChainArrays, i: int, delta_m: float) -> Motion:
+    """The escape along the seat's chain from ``here`` to state ``i`` of ``along``, ``delta_m`` of slide away."""
+    action = slide_action(seat, delta_m)
     driver = driver_of(action)
     begin_rad = float(here.theta_left if driver is Finger.LEFT else here.theta_right)
-    end_rad = float(on_seat.theta_left[i] if driver is Finger.LEFT else on_seat.theta_right[i])
+    end_rad = float(along.theta_left[i] if driver is Finger.LEFT else along.theta_right[i])
     return Motion(seat, driver, delta_rad=end_rad - begin_rad, action=action, origin=Origin.ESCAPE)
 
 
@@ -120,19 +125,14 @@ def creep_back_motion(core: ServoCore, m: Measurement) -> Motion | None:
     dl, dr = (fixed, d) if seat is Mode.SLIDE_RIGHT else (d, fixed)
     here = model.chain(estimate, seat)
     sol = kinematics.chain(hand, model.obj, seat, dl, dr, estimate.quarter_turns)
-    offset = (m.theta_left_rad - float(here.theta_left), m.theta_right_rad - float(here.theta_right))
+    offset = m.encoder_offset(here)
     ok = (sol.closes & (d >= hand.travel_min_m + TRAVEL_MARGIN_M) & (d <= hand.travel_max_m - TRAVEL_MARGIN_M)
           & inside_limits(hand, sol.theta_left + offset[0], sol.theta_right + offset[1],
                           JOINT_MARGIN_RAD, JOINT_MARGIN_RAD))
     passable = int(np.argmin(ok)) if not bool(np.all(ok)) else len(ok)  # the way is passable up to the first miss
     if passable == 0:
         return None
-    i = passable - 1
-    action = slide_action(seat, sign)
-    driver = driver_of(action)
-    begin_rad = float(here.theta_left if driver is Finger.LEFT else here.theta_right)
-    end_rad = float(sol.theta_left[i] if driver is Finger.LEFT else sol.theta_right[i])
-    return Motion(seat, driver, delta_rad=end_rad - begin_rad, action=action, origin=Origin.ESCAPE)
+    return _escape_along(seat, here, sol, passable - 1, sign)
 
 
 ROUTE_RANGE_M = 0.04
@@ -172,7 +172,7 @@ def _route(core: ServoCore, m: Measurement, target: Target, creep: float) -> Mot
     model, hand, seat = core.model, core.model.hand, m.seat
     k = estimate.quarter_turns
     here = model.chain(estimate, seat)
-    offset = (m.theta_left_rad - float(here.theta_left), m.theta_right_rad - float(here.theta_right))
+    offset = m.encoder_offset(here)
     low, high = hand.travel_min_m + TRAVEL_MARGIN_M, hand.travel_max_m - TRAVEL_MARGIN_M
 
     def solve(mode: Mode, dl: np.ndarray, dr: np.ndarray, margin: np.ndarray) -> tuple[ChainArrays, np.ndarray]:

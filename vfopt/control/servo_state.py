@@ -29,6 +29,7 @@ from vfopt.model.state import Friction, ObjectPose
 if TYPE_CHECKING:
     from vfopt.control.base import Feedback
     from vfopt.control.slides import SlideChoice
+    from vfopt.model.kinematics import ChainArrays
 
 @dataclass(frozen=True, slots=True)
 class Target:
@@ -90,6 +91,11 @@ class Measurement:
             return 0.0
         return max(abs(self.unclamped.d_left_m - self.estimate.d_left_m),
                    abs(self.unclamped.d_right_m - self.estimate.d_right_m))
+
+    def encoder_offset(self, believed: ChainArrays) -> tuple[float, float]:
+        """The encoders less the ``believed`` chain's angles here: what predicts the fingers elsewhere
+        as the believed angles there plus this (it stays close where the believed model is off)."""
+        return (self.theta_left_rad - float(believed.theta_left), self.theta_right_rad - float(believed.theta_right))
 
 
 class Phase(enum.Enum):
