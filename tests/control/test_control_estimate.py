@@ -1,14 +1,22 @@
-"""The object's size from the camera, the encoders and the closed chain (vfopt/control/estimate.py)."""
+"""The object's size from the camera, the encoders and the closed chain (vfopt/control/estimate.py), and the
+model switch that takes it (vfopt/control/adapt.py)."""
 
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
+from vfopt.backends import Friction, Observation
+from vfopt.control.adapt import ModelSwitch
 from vfopt.control.estimate import SizeEstimate, flush_seat, size_sample
+from vfopt.control.servo import Fresh
+from vfopt.control.servo_params import IbvsParams
+from vfopt.control.servo_state import Measurement, Phase, ServoState
 from vfopt.model import FingerState, KinematicModel, Mode, Rectangle
+from vfopt.problem import Problem, load_problems
 
 TRUE = KinematicModel(obj=Rectangle.square(0.025))
 BELIEVED = Rectangle.square(0.020)
@@ -69,3 +77,28 @@ def test_the_flush_pad_comes_from_the_yaw_not_the_controllers_guess() -> None:
     right = SizeEstimate(BELIEVED).update(TRUE.hand, Mode.SLIDE_RIGHT, o.x_m, o.y_m, o.yaw_rad, 0,
                                           c.theta_left_rad, c.theta_right_rad)  # told the wrong pad
     assert right.width_m == pytest.approx(0.025, abs=0.0005)
+
+
+def _fresh_with_size(problem: Problem, width_m: float, quarter_turns: int) -> Fresh:
+    """A fresh measurement at the start state (with ``quarter_turns``) whose size estimate is sure of ``width_m``."""
+    scale = width_m / problem.model.obj.width_m
+    size = SizeEstimate(problem.model.obj, sum_w=1e8, sum_wx=1e8 * scale)
+    state = replace(ServoState(Phase.MEASURE, Mode.ROTATE.friction, Mode.SLIDE_RIGHT, 0.0), size=size)
+    start = replace(problem.start, quarter_turns=quarter_turns)
+    pose = problem.model.configuration(problem.start, Mode.SLIDE_RIGHT).object
+    m = Measurement(0.0, pose, np.zeros(3), quarter_turns, Mode.SLIDE_RIGHT, start, 1.0, 1.0)
+    return Fresh(state, m, Observation(0.0, 1.0, 1.0, Friction.HIGH, Friction.HIGH))
+
+
+def test_the_model_never_takes_a_size_on_which_no_roll_the_goal_still_needs_fits() -> None:
+    """Set E1 pair 6 (session 6): the first frames said 2.93 cm for the 2.5 cm cube; no roll fits a cube that
+    wide, and IBVS ended at once. The switch stays on its model then, and takes the size once no roll is needed."""
+    problem = load_problems("problems/table2_task3.toml")[0]  # believed 2.0 cm, a label to change
+    assert problem.start.quarter_turns % 4 != problem.goal.quarter_turns % 4
+    models = ModelSwitch(problem, IbvsParams())
+    _, fresh, moved = models.follow(_fresh_with_size(problem, 0.025, problem.start.quarter_turns))
+    assert moved and fresh.state.model_width_m == pytest.approx(0.025)  # a cube that rolls: taken
+    _, fresh, moved = models.follow(_fresh_with_size(problem, 0.0293, problem.start.quarter_turns))
+    assert not moved and fresh.state.model_width_m is None  # too wide to roll while a roll is needed
+    _, fresh, moved = models.follow(_fresh_with_size(problem, 0.0293, problem.goal.quarter_turns))
+    assert moved and fresh.state.model_width_m == pytest.approx(0.0292)  # the label is made: taken (0.2 mm steps)
