@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from vfopt.lazy import lazy_module
 from vfopt.model.geometry import HandGeometry, Rectangle
@@ -152,12 +152,8 @@ def slide_right_chain(
     # A bottom-corner solution must itself be diverging, or neither corner is consistent.
     inconsistent = ~use_top & (tr_bot > tl_bot + 1e-12)
     cos_arg = np.where(inconsistent, np.inf, cos_arg)
-    # object_centre_on_left_pad, with the rotation of the chosen corner's theta_L already at hand
-    along, across = obj.extents(quarter_turns)
-    a = d_left - along / 2.0
-    b = -(f_w + across / 2.0)
-    c, sn = np.where(use_top, c_top, c_bot), np.where(use_top, s_top, s_bot)
-    x, y = c * a - sn * b, sn * a + c * b
+    # the rotation of the chosen corner's theta_L is already at hand
+    x, y = _centre(hand, obj, d_left, np.where(use_top, c_top, c_bot), np.where(use_top, s_top, s_bot), quarter_turns)
     yaw = theta_left - HALF_PI + quarter_turns * HALF_PI
     return ChainArrays(theta_left, theta_right, x, y, yaw, cos_arg, ~use_top)
 
@@ -224,12 +220,9 @@ def _slide_right_floats(hand: HandGeometry, obj: Rectangle, d_left: float, d_rig
                         quarter_turns: int) -> tuple[float, float, float, float, float, float, bool]:
     """:func:`slide_right_chain` of one state as Python floats: (theta_L, theta_R, x, y, yaw, cos_arg, palm_corner)."""
     cos_arg, theta_left, theta_right, palm_corner = _slide_right_corner(hand, obj, d_left, d_right, quarter_turns)
-    along, across = obj.extents(quarter_turns)
-    a = d_left - along / 2.0
-    b = -(hand.finger_width_m + across / 2.0)
-    c, sn = math.cos(theta_left), math.sin(theta_left)
+    x, y = _centre(hand, obj, d_left, math.cos(theta_left), math.sin(theta_left), quarter_turns)
     yaw = theta_left - HALF_PI + quarter_turns * HALF_PI
-    return theta_left, theta_right, c * a - sn * b, sn * a + c * b, yaw, cos_arg, palm_corner
+    return theta_left, theta_right, x, y, yaw, cos_arg, palm_corner
 
 
 SMALL_CHAIN = 8
@@ -308,11 +301,17 @@ def object_centre_on_left_pad(
     hand: HandGeometry, obj: Rectangle, d_left: ArrayLike, theta_left: ArrayLike, quarter_turns: int
 ) -> tuple[FloatArray, FloatArray]:
     """c = R(theta_L) (d_L - along/2, -(f_w + across/2)) for an object flush on the left pad."""
-    along, across = obj.extents(quarter_turns)
-    a = np.asarray(d_left, dtype=float) - along / 2.0
-    b = -(hand.finger_width_m + across / 2.0)
     c, s = rotation(theta_left)
-    return c * a - s * b, s * a + c * b
+    return _centre(hand, obj, np.asarray(d_left, dtype=float), c, s, quarter_turns)
+
+
+def _centre(hand: HandGeometry, obj: Rectangle, d_left: Any, cos_left: Any, sin_left: Any,
+            quarter_turns: int) -> tuple[Any, Any]:
+    """:func:`object_centre_on_left_pad` from cos and sin of theta_L, for arrays or plain floats alike."""
+    along, across = obj.extents(quarter_turns)
+    a = d_left - along / 2.0
+    b = -(hand.finger_width_m + across / 2.0)
+    return cos_left * a - sin_left * b, sin_left * a + cos_left * b
 
 
 def within_limits(
