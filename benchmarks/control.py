@@ -41,8 +41,10 @@ from pathlib import Path
 from typing import Any
 
 REPO = Path(__file__).resolve().parent.parent
-if str(REPO) not in sys.path:  # run as a script from anywhere, without installing
-    sys.path.insert(0, str(REPO))
+TREE = Path(sys.argv[sys.argv.index("--tree") + 1]).resolve() if "--tree" in sys.argv[:-1] else REPO
+"""The tree whose vfopt runs: this one, or ``--tree DIR``'s (section 5's baseline processes)."""
+if str(TREE) not in sys.path or TREE != REPO:  # run as a script from anywhere, without installing
+    sys.path.insert(0, str(TREE))
 
 import numpy as np  # noqa: E402
 
@@ -69,9 +71,14 @@ class Recorder:
 
     def step(self, state: Any, feedback: Feedback) -> Any:
         out = self.controller.step(state, feedback)
-        decided = getattr(out.state, "iteration", 0) != getattr(state, "iteration", 0)
+        decided = _iteration(out.state) != _iteration(state)
         self.calls.append((state, feedback, decided))
         return out
+
+
+def _iteration(state: Any) -> int:
+    """The servo's iteration count of a controller state (replan's is its servo's)."""
+    return int(getattr(state, "iteration", getattr(getattr(state, "servo", None), "iteration", 0)))
 
 
 def time_steps(recorder: Recorder, repeats: int) -> tuple[list[float], list[float]]:
@@ -267,12 +274,96 @@ def chain_section(repeats: int, rounds: int = 3) -> None:
     print(f"   load average after: {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}")
 
 
+BASELINE_METHODS = ("hybrid", "ibvs", "replan")
+
+
+def recorded_decisions(pairs: int) -> list[tuple[str, Recorder]]:
+    """Hybrid, IBVS and replan on the first ``pairs`` Table II task 3 pairs under ``--faults hardware``
+    (experiments/table2.py's jobs, seeds and plans): each run's controller, recorded."""
+    sys.path.insert(0, str(TREE / "experiments"))
+    import table2
+
+    from vfopt.commands.common import resolve_solver
+    from vfopt.control.ibvs import IbvsParams
+    from vfopt.sim.faults import fault_preset
+
+    recorders = []
+    for job in table2.jobs(faults="hardware", pairs=pairs, tasks=(3,), methods=BASELINE_METHODS, fig5=False):
+        problem = table2.task_problem(job.path, job.case, job.pairs, job.pair_seed)
+        plan = None
+        if job.method in table2.PLAN_ROWS:
+            solver, params, source = resolve_solver(str(TREE / job.solver), [])
+            plan = REGISTRY.create(solver, source=source, **params).solve(problem)
+        if job.method in table2.SERVO_ROWS:
+            roll_at, servo = table2.SERVO_ROWS[job.method]
+            controller = make_controller("ibvs", problem, ibvs=IbvsParams(roll_at=roll_at, servo=servo))
+        else:
+            controller = make_controller(job.method, problem, plan=plan)
+        recorder = Recorder(controller)
+        run(recorder, SimHand(problem, fault_preset("hardware"), CameraSettings()), problem, seed=job.seed)
+        recorders.append((job.method, recorder))
+    return recorders
+
+
+def decision_child(pairs: int, repeats: int) -> None:
+    """In a process of one tree: the median time of each recorded decision step, one JSON line per method."""
+    import json
+
+    import vfopt
+
+    assert Path(vfopt.__file__).resolve().is_relative_to(TREE), (vfopt.__file__, TREE)
+    recorders = recorded_decisions(pairs)
+    for method in BASELINE_METHODS:
+        times = [t for m, r in recorders if m == method for t in time_steps(r, repeats)[0]]
+        print(json.dumps({"method": method, "times": times}), flush=True)
+
+
+def baseline_section(baseline: Path, pairs: int, repeats: int, rounds: int) -> None:
+    """Decision steps of this tree against ``baseline``'s (a ``git archive`` of another commit), alternately."""
+    import json
+    import subprocess
+
+    print(f"5. Decision steps inside runs (hybrid, IBVS, replan on {pairs} Table II task 3 pairs, hardware faults):"
+          f" this tree / {baseline}, {rounds} alternating rounds, each a process of its own")
+    medians: dict[tuple[str, str], list[float]] = {}
+    p95s: dict[tuple[str, str], list[float]] = {}
+    counts: dict[str, int] = {}
+    for _ in range(rounds):
+        for name, tree in (("baseline", baseline), ("this", REPO)):
+            cmd = [sys.executable, str(Path(__file__).resolve()), "--decision-child", "--pairs", str(pairs),
+                   "--repeats", str(repeats), "--tree", str(tree)]
+            out = subprocess.run(cmd, check=True, capture_output=True, text=True).stdout
+            for line in out.splitlines():
+                row = json.loads(line)
+                times = row["times"] or [float("nan")]
+                medians.setdefault((name, row["method"]), []).append(statistics.median(times))
+                p95s.setdefault((name, row["method"]), []).append(float(np.percentile(times, 95)))
+                counts[row["method"]] = len(row["times"])
+    for method in BASELINE_METHODS:
+        base_m, this_m = (statistics.median(medians[(n, method)]) for n in ("baseline", "this"))
+        base_p, this_p = (statistics.median(p95s[(n, method)]) for n in ("baseline", "this"))
+        print(f"   {method:8} {counts[method]:4d} steps  median {this_m * 1e3:6.3f} ms (baseline {base_m * 1e3:6.3f},"
+              f" ratio {this_m / base_m:.2f})  p95 {this_p * 1e3:6.3f} ms (baseline {base_p * 1e3:6.3f},"
+              f" ratio {this_p / base_p:.2f})")
+    load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
+    print(f"   load average after: {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--repeats", type=int, default=15, help="timed repeats of each recorded step (default 15)")
     parser.add_argument("--frames", type=int, default=60, help="frames rendered and detected (default 60)")
     parser.add_argument("--sections", default="1234", help="which sections to run (default 1234)")
+    parser.add_argument("--baseline", type=Path,
+                        help="section 5: decision steps against this tree (a git archive's root), alternately")
+    parser.add_argument("--pairs", type=int, default=2, help="section 5: Table II task 3 pairs (default 2)")
+    parser.add_argument("--rounds", type=int, default=3, help="section 5: alternating rounds (default 3)")
+    parser.add_argument("--decision-child", action="store_true", help=argparse.SUPPRESS)
+    parser.add_argument("--tree", type=Path, help=argparse.SUPPRESS)  # read before the imports: TREE
     args = parser.parse_args(argv)
+    if args.decision_child:
+        decision_child(args.pairs, args.repeats)
+        return 0
     load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
     print(f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}; python {sys.version.split()[0]}")
     fig5 = load_problem(REPO / "problems" / "fig5.toml")
@@ -285,6 +376,10 @@ def main(argv: list[str] | None = None) -> int:
         plant_section(fig5)
     if "4" in args.sections:
         chain_section(max(3, args.repeats // 3))
+    if "5" in args.sections or args.baseline is not None:
+        if args.baseline is None:
+            parser.error("section 5 needs --baseline TREE")
+        baseline_section(args.baseline, args.pairs, max(3, args.repeats // 3), args.rounds)
     return 0
 
 

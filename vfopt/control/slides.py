@@ -115,6 +115,8 @@ refused, did worse on set F (session 6: replan 27 -> 23, IBVS 21 -> 17 of 30): g
 of the travel need the slides it refuses."""
 BUDGET_MAX_FACTOR, BUDGET_FACTORS = 4.0, 41
 """The slip budget follows the worst slide out to this many times its predicted length, in these many states."""
+_BUDGET_FACTORS = np.linspace(0.0, BUDGET_MAX_FACTOR, BUDGET_FACTORS)
+_BUDGET_FACTORS.setflags(write=False)
 
 
 def sticking_d(state: FingerState, mode: Mode) -> float:
@@ -132,9 +134,10 @@ def with_sliding_d(state: FingerState, mode: Mode, d: float, creep: float = 0.0)
 
 
 def slide_ends(model: KinematicModel, estimate: FingerState, mode: Mode, d: np.ndarray,
-               creep: float = 0.0) -> tuple[ChainArrays, np.ndarray, np.ndarray]:
+               creep: float | np.ndarray = 0.0) -> tuple[ChainArrays, np.ndarray, np.ndarray]:
     """The believed chain of ``mode`` where slides from ``estimate`` to sliding coordinates ``d`` end,
-    the sticking contact crept by ``creep`` times each slide; and the (d_L, d_R) there."""
+    the sticking contact crept by ``creep`` times each slide (one kappa, or one per slide); and the
+    (d_L, d_R) there."""
     stick = sticking_d(estimate, mode) + creep * (d - sliding_d(estimate, mode))
     dl, dr = (stick, d) if mode is Mode.SLIDE_RIGHT else (d, stick)
     return kinematics.chain(model.hand, model.obj, mode, dl, dr, estimate.quarter_turns), dl, dr
@@ -167,28 +170,31 @@ def creep_clear(model: KinematicModel, estimate: FingerState, mode: Mode, d: np.
     driver = driver_of(slide_action(mode, float(delta[np.flatnonzero(delta)[0]])))
     here = model.chain(estimate, mode)
     start = float(here.theta_left if driver is Finger.LEFT else here.theta_right)
-    nominal, _, _ = slide_ends(model, estimate, mode, d, creep)
-    commanded = np.abs((nominal.theta_left if driver is Finger.LEFT else nominal.theta_right) - start)
-    factors = np.linspace(0.0, BUDGET_MAX_FACTOR, BUDGET_FACTORS)
-    wide = d0 + np.outer(delta, factors)  # (n, F): the way there, and beyond
-    clear = np.ones(len(d), dtype=bool)
+    factors = _BUDGET_FACTORS
+    n, f = len(d), len(factors)
+    wide = (d0 + np.outer(delta, factors)).ravel()  # (n F): the way there, and beyond
+    # the nominal ends and both worst cases (further along the slide, or the sticking contact dragged further
+    # back) in one chain: each state's doubles are those of a chain of its own
+    along = np.concatenate((d, wide, wide))
+    creeps = np.concatenate((np.full(n, creep), np.full(n * f, creep + budget), np.full(n * f, creep - budget)))
+    sol, dl, dr = slide_ends(model, estimate, mode, along, creeps)
+    theta = sol.theta_left if driver is Finger.LEFT else sol.theta_right
+    commanded = np.abs(theta[:n] - start)
+    turned = np.abs(theta[n:] - start).reshape(2, n, f)
     outside_left = float(_beyond_travel(hand, np.asarray(estimate.d_left_m)))
     outside_right = float(_beyond_travel(hand, np.asarray(estimate.d_right_m)))
-    for worst_creep in (creep + budget, creep - budget):  # further along the slide, or the sticking contact
-        worst, dl, dr = slide_ends(model, estimate, mode, wide.ravel(), worst_creep)  # dragged further back
-        turned = np.abs((worst.theta_left if driver is Finger.LEFT else worst.theta_right) - start)
-        ok = (worst.closes
-              & (_beyond_travel(hand, dl) <= max(BUDGET_TRAVEL_SLACK_M, outside_left) + 1e-12)
-              & (_beyond_travel(hand, dr) <= max(BUDGET_TRAVEL_SLACK_M, outside_right) + 1e-12)).reshape(wide.shape)
-        if encoder is not None and seat_chain is not None:
-            after_l = encoder[0] + worst.theta_left - seat_chain.theta_left_rad
-            after_r = encoder[1] + worst.theta_right - seat_chain.theta_right_rad
-            ok &= inside_limits(hand, after_l, after_r, joint_margin_rad, joint_margin_rad).reshape(wide.shape)
-        # the driver's angle grows along the way: the states up to the first beyond the worst end are passed
-        # (all of them, if the driver turns too little to get there within the widest factor)
-        beyond = np.sum(turned.reshape(wide.shape) <= (commanded * (1.0 + STEP_BUDGET))[:, None], axis=1)
-        passed = np.arange(len(factors))[None, :] <= beyond[:, None]
-        clear &= np.all(ok | ~passed, axis=1)
+    ok = (sol.closes[n:]
+          & (_beyond_travel(hand, dl[n:]) <= max(BUDGET_TRAVEL_SLACK_M, outside_left) + 1e-12)
+          & (_beyond_travel(hand, dr[n:]) <= max(BUDGET_TRAVEL_SLACK_M, outside_right) + 1e-12))
+    if encoder is not None and seat_chain is not None:
+        after_l = encoder[0] + sol.theta_left[n:] - seat_chain.theta_left_rad
+        after_r = encoder[1] + sol.theta_right[n:] - seat_chain.theta_right_rad
+        ok &= inside_limits(hand, after_l, after_r, joint_margin_rad, joint_margin_rad)
+    # the driver's angle grows along the way: the states up to the first beyond the worst end are passed
+    # (all of them, if the driver turns too little to get there within the widest factor)
+    beyond = np.sum(turned <= (commanded * (1.0 + STEP_BUDGET))[None, :, None], axis=2)  # (2, n)
+    passed = np.arange(f)[None, None, :] <= beyond[..., None]
+    clear: np.ndarray = np.all(ok.reshape(2, n, f) | ~passed, axis=(0, 2))
     return clear
 
 
