@@ -21,7 +21,16 @@ import numpy as np
 
 from vfopt.backends import Finger
 from vfopt.control.motion import driver_of, slide_action
-from vfopt.model import SLIDING_MODES, Action, FingerState, HandGeometry, KinematicModel, Mode, kinematics
+from vfopt.model import (
+    SLIDING_MODES,
+    Action,
+    FingerState,
+    HandGeometry,
+    KinematicModel,
+    Mode,
+    Rectangle,
+    kinematics,
+)
 from vfopt.model.kinematics import ChainArrays
 
 HALF_PI = math.pi / 2.0
@@ -292,43 +301,41 @@ def chains_at(
     k = estimate.quarter_turns
     dl, dr = estimate.d_left_m, estimate.d_right_m
     h = FD_STEP_M
-    here = model.chain(estimate, seat)
+    # one state at a time in ``math`` (kinematics.chain_floats): the doubles of the array path, which
+    # tests/control/test_chains_at_floats.py holds this to
+    here = kinematics.chain_floats(hand, obj, seat, dl, dr, k)
     chains: dict[Mode, ChainAt] = {}
     c = creep * h
     for mode in SLIDING_MODES:
         if mode is Mode.SLIDE_RIGHT:
-            sol = kinematics.chain(hand, obj, mode, np.array([dl, dl - c, dl + c]), np.array([dr, dr - h, dr + h]), k)
-            stick = sol.theta_left
+            states = ((dl, dr), (dl - c, dr - h), (dl + c, dr + h))
         else:
-            sol = kinematics.chain(hand, obj, mode, np.array([dl, dl - h, dl + h]), np.array([dr, dr - c, dr + c]), k)
-            stick = sol.theta_right
-        if not bool(np.all(sol.closes)):
+            states = ((dl, dr), (dl - h, dr - c), (dl + h, dr + c))
+        sol = [kinematics.chain_floats(hand, obj, mode, a, b, k) for a, b in states]
+        if not all(abs(s[5]) <= 1.0 for s in sol):
             continue
-        dtheta_dd = float(stick[2] - stick[1]) / (2.0 * h)
+        stick = 0 if mode is Mode.SLIDE_RIGHT else 1  # theta_L, or theta_R
+        turn = sol[2][stick] - sol[1][stick]
+        dtheta_dd = turn / (2.0 * h)
         if creep == 0.0:
-            jac = kinematics.object_jacobian(hand, obj, mode, sol, dl, dr, k)[0, :2]
+            jac = _object_jacobian_one(hand, obj, mode, sol[0][stick], dl, dr, k)
         else:  # along the crept direction: (dx, dy) per rad of the sticking finger
-            turn = float(stick[2] - stick[1])
-            jac = np.array([float(sol.x[2] - sol.x[1]), float(sol.y[2] - sol.y[1])]) / turn if turn else np.zeros(2)
+            jac = np.array([sol[2][2] - sol[1][2], sol[2][3] - sol[1][3]]) / turn if turn else np.zeros(2)
         if float(jac @ jac) == 0.0 or dtheta_dd == 0.0:
             continue
-        tl, tr = float(sol.theta_left[0]), float(sol.theta_right[0])
+        tl, tr = sol[0][0], sol[0][1]
         jump = np.zeros(2)
         if mode is not seat:
-            offset = (0.0, 0.0) if encoder is None else (encoder[0] - float(here.theta_left),
-                                                          encoder[1] - float(here.theta_right))
-            grad_l, grad_r = landing_gradients(model, mode, np.array([dl]), np.array([dr]), k)
+            offset = (0.0, 0.0) if encoder is None else (encoder[0] - here[0], encoder[1] - here[1])
+            grad_l, grad_r = _landing_gradients_one(hand, obj, mode, dl, dr, k)
             landing = (RESEAT_LANDING_SIGMAS * landing_m * grad_l, RESEAT_LANDING_SIGMAS * landing_m * grad_r)
             reachable = beyond_travel_m <= RESEAT_TRAVEL_SLACK_M and bool(
-                reseat_safe(hand, np.array([float(here.theta_left)]), np.array([float(here.theta_right)]),
-                            np.array([tl]), np.array([tr]), offset, reseat_spread_rad, landing)[0])
+                reseat_safe(hand, here[0], here[1], tl, tr, offset, reseat_spread_rad, landing))
             sign = 1.0 if mode is Mode.SLIDE_LEFT else -1.0
-            jump = np.array([float(sol.x[0] - here.x) + sign * jump_bias[0],
-                             float(sol.y[0] - here.y) + sign * jump_bias[1]])
-            chains[mode] = ChainAt(mode, np.asarray(jac), dtheta_dd, jump, tl, tr, reachable,
-                                   (float(grad_l[0]), float(grad_r[0])))
+            jump = np.array([sol[0][2] - here[2] + sign * jump_bias[0], sol[0][3] - here[3] + sign * jump_bias[1]])
+            chains[mode] = ChainAt(mode, jac, dtheta_dd, jump, tl, tr, reachable, (grad_l, grad_r))
             continue
-        chains[mode] = ChainAt(mode, np.asarray(jac), dtheta_dd, jump, tl, tr)
+        chains[mode] = ChainAt(mode, jac, dtheta_dd, jump, tl, tr)
     return MappingProxyType(chains)
 
 
@@ -454,17 +461,18 @@ def quarter_turns_from(yaw_rad: float, theta_sticking_rad: float) -> int:
     return round((yaw_rad - theta_sticking_rad + HALF_PI) / HALF_PI) % 4
 
 
-def inside_limits(hand: HandGeometry, theta_left: np.ndarray, theta_right: np.ndarray,
+def inside_limits(hand: HandGeometry, theta_left: np.ndarray | float, theta_right: np.ndarray | float,
           margin_left: float | np.ndarray, margin_right: float | np.ndarray) -> np.ndarray:
-    """Where the angles stay their margins inside the joint limits."""
-    return ((theta_left >= hand.left_range.min_rad + margin_left)
-            & (theta_left <= hand.left_range.max_rad - margin_left)
-            & (theta_right >= hand.right_range.min_rad + margin_right)
-            & (theta_right <= hand.right_range.max_rad - margin_right))
+    """Where the angles stay their margins inside the joint limits (0-d for float angles)."""
+    return np.asarray((theta_left >= hand.left_range.min_rad + margin_left)
+                      & (theta_left <= hand.left_range.max_rad - margin_left)
+                      & (theta_right >= hand.right_range.min_rad + margin_right)
+                      & (theta_right <= hand.right_range.max_rad - margin_right))
 
 
-def reseat_safe(hand: HandGeometry, from_left: np.ndarray, from_right: np.ndarray, to_left: np.ndarray,
-                to_right: np.ndarray, offset: tuple[float, float], spread_rad: float = 0.0,
+def reseat_safe(hand: HandGeometry, from_left: np.ndarray | float, from_right: np.ndarray | float,
+                to_left: np.ndarray | float, to_right: np.ndarray | float, offset: tuple[float, float],
+                spread_rad: float = 0.0,
                 landing: tuple[np.ndarray | float, np.ndarray | float] = (0.0, 0.0)) -> np.ndarray:
     """Where re-seating from the believed angles ``from_*`` to ``to_*`` keeps the fingers inside their
     joint limits by RESEAT_MARGIN_RAD plus RESEAT_UNCERTAINTY times each finger's believed change plus
@@ -498,6 +506,33 @@ def landing_gradients(model: KinematicModel, mode: Mode, d_left: np.ndarray, d_r
     if bool(np.isfinite(grad_l).all()) and bool(np.isfinite(grad_r).all()):
         return grad_l, grad_r  # what nan_to_num would return, without its copies
     return np.nan_to_num(grad_l), np.nan_to_num(grad_r)
+
+
+def _landing_gradients_one(hand: HandGeometry, obj: Rectangle, mode: Mode, d_left: float, d_right: float,
+                           quarter_turns: int) -> tuple[float, float]:
+    """:func:`landing_gradients` of one state, in ``math`` (the same doubles: np.hypot on the same
+    differences, nan_to_num where either is not finite)."""
+    h = FD_STEP_M
+    t0, t1, t2 = (kinematics.chain_floats(hand, obj, mode, a, b, quarter_turns)
+                  for a, b in ((d_left, d_right), (d_left + h, d_right), (d_left, d_right + h)))
+    grad_l = float(np.hypot(t1[0] - t0[0], t2[0] - t0[0])) / h
+    grad_r = float(np.hypot(t1[1] - t0[1], t2[1] - t0[1])) / h
+    if math.isfinite(grad_l) and math.isfinite(grad_r):
+        return grad_l, grad_r
+    return float(np.nan_to_num(grad_l)), float(np.nan_to_num(grad_r))
+
+
+def _object_jacobian_one(hand: HandGeometry, obj: Rectangle, mode: Mode, theta: float, d_left: float,
+                         d_right: float, quarter_turns: int) -> np.ndarray:
+    """(dx, dy) of :func:`~vfopt.model.kinematics.object_jacobian` of one state, the sticking finger at
+    ``theta``: the same operations on floats."""
+    along, across = obj.extents(quarter_turns)
+    if mode is Mode.SLIDE_RIGHT:
+        a, b = d_left - along / 2.0, -(hand.finger_width_m + across / 2.0)
+    else:
+        a, b = d_right - along / 2.0, hand.finger_width_m + across / 2.0
+    c, s = math.cos(theta), math.sin(theta)
+    return np.array([-s * a - c * b, c * a - s * b])
 
 
 def landing_margins(model: KinematicModel, mode: Mode, d_left: np.ndarray, d_right: np.ndarray,

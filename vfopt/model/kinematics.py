@@ -204,6 +204,21 @@ def _scalar_chain(hand: HandGeometry, obj: Rectangle, mode: Mode, d_left: float,
     raise ValueError(f"expected a sliding mode, found {mode}")
 
 
+def chain_floats(hand: HandGeometry, obj: Rectangle, mode: Mode, d_left: float, d_right: float,
+                 quarter_turns: int) -> tuple[float, float, float, float, float, float, bool]:
+    """:func:`chain` of one state as Python floats: (theta_L, theta_R, x, y, yaw, cos_arg, palm_corner).
+
+    The doubles of :func:`_scalar_chain` (and so of the array path), without the numpy scalars: for
+    callers that go on computing with them in ``math``.
+    """
+    if mode is Mode.SLIDE_RIGHT:
+        return _slide_right_floats(hand, obj, d_left, d_right, quarter_turns)
+    if mode is Mode.SLIDE_LEFT:
+        tl, tr, x, y, yaw, cos_arg, palm = _slide_right_floats(hand.mirrored(), obj, d_right, d_left, -quarter_turns)
+        return math.pi - tr, math.pi - tl, hand.palm_width_m - x, y, -yaw, cos_arg, palm
+    raise ValueError(f"expected a sliding mode, found {mode}")
+
+
 def _f64(value: float) -> FloatArray:
     """A double as the numpy scalar the array functions return for one state."""
     return np.float64(value)
