@@ -38,8 +38,9 @@ samples share (the camera's calibration, the contact model).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
+from vfopt.frozen import replace
 from vfopt.model import HandGeometry, Mode, Rectangle
 
 PRIOR_STD = 0.25

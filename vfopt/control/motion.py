@@ -16,11 +16,12 @@ from __future__ import annotations
 
 import enum
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
 from vfopt.backends import Command, Finger, FingerCommand, Observation
+from vfopt.frozen import replace
 from vfopt.model import SLIDING_MODES, Action, HandGeometry, Mode
 from vfopt.model.state import Friction
 

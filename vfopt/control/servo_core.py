@@ -53,6 +53,10 @@ SEAT_EVIDENCE_RAD = math.radians(0.5)
 """At the start the object is judged flush on the right pad (the slide-on-left chain) only if that
 chain fits the encoders this much better than the other (:meth:`ServoCore.infer_seat`)."""
 
+_FRACTIONS = np.linspace(1.0, 0.05, 20)
+""":meth:`ServoCore.slide_to`'s tries: the whole way, then shorter (built once, read-only)."""
+_FRACTIONS.setflags(write=False)
+
 
 @dataclass(frozen=True, slots=True)
 class ServoCore:
@@ -313,8 +317,7 @@ class ServoCore:
         if whole == 0.0:
             return None
         # the whole way if the believed model allows it, else as far as it does
-        fractions = np.linspace(1.0, 0.05, 20)
-        d = d0 + whole * fractions
+        d = d0 + whole * _FRACTIONS
         ends, dl, dr = slide_ends(self.model, estimate, mode, d, m.creep)
         after_l = m.theta_left_rad + ends.theta_left - seat_chain.theta_left_rad
         after_r = m.theta_right_rad + ends.theta_right - seat_chain.theta_right_rad

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import enum
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -23,6 +23,7 @@ from vfopt.control.motion import Motion, MotionProgress
 from vfopt.control.servo_params import IbvsParams
 from vfopt.control.slip import SlipEstimate
 from vfopt.errors import ConfigError
+from vfopt.frozen import replace
 from vfopt.model import SLIDING_MODES, FingerState, Mode
 from vfopt.model.state import Friction, ObjectPose
 

@@ -177,21 +177,22 @@ def creep_clear(model: KinematicModel, estimate: FingerState, mode: Mode, d: np.
         return np.ones(len(d), dtype=bool)
     hand = model.hand
     driver = driver_of(slide_action(mode, float(delta[np.flatnonzero(delta)[0]])))
-    here = model.chain(estimate, mode)
-    start = float(here.theta_left if driver is Finger.LEFT else here.theta_right)
+    here = kinematics.chain_floats(hand, model.obj, mode, estimate.d_left_m, estimate.d_right_m,
+                                   estimate.quarter_turns)
+    start = here[0] if driver is Finger.LEFT else here[1]
     factors = _BUDGET_FACTORS
     n, f = len(d), len(factors)
     wide = (d0 + np.outer(delta, factors)).ravel()  # (n F): the way there, and beyond
     # the nominal ends and both worst cases (further along the slide, or the sticking contact dragged further
     # back) in one chain: each state's doubles are those of a chain of its own
     along = np.concatenate((d, wide, wide))
-    creeps = np.concatenate((np.full(n, creep), np.full(n * f, creep + budget), np.full(n * f, creep - budget)))
+    creeps = np.repeat(np.array([creep, creep + budget, creep - budget]), (n, n * f, n * f))
     sol, dl, dr = slide_ends(model, estimate, mode, along, creeps)
     theta = sol.theta_left if driver is Finger.LEFT else sol.theta_right
     commanded = np.abs(theta[:n] - start)
     turned = np.abs(theta[n:] - start).reshape(2, n, f)
-    outside_left = float(_beyond_travel(hand, np.asarray(estimate.d_left_m)))
-    outside_right = float(_beyond_travel(hand, np.asarray(estimate.d_right_m)))
+    outside_left = _beyond_travel_one(hand, estimate.d_left_m)
+    outside_right = _beyond_travel_one(hand, estimate.d_right_m)
     ok = (sol.closes[n:]
           & (_beyond_travel(hand, dl[n:]) <= max(BUDGET_TRAVEL_SLACK_M, outside_left) + 1e-12)
           & (_beyond_travel(hand, dr[n:]) <= max(BUDGET_TRAVEL_SLACK_M, outside_right) + 1e-12))
@@ -253,6 +254,11 @@ def clamp_to_travel(hand: HandGeometry, state: FingerState) -> tuple[FingerState
 def _beyond_travel(hand: HandGeometry, d: np.ndarray) -> np.ndarray:
     """How far contacts ``d`` lie outside the finger travel (0 inside)."""
     return np.maximum(np.maximum(hand.travel_min_m - d, d - hand.travel_max_m), 0.0)
+
+
+def _beyond_travel_one(hand: HandGeometry, d: float) -> float:
+    """:func:`_beyond_travel` of one finite contact, in floats."""
+    return max(hand.travel_min_m - d, d - hand.travel_max_m, 0.0)
 
 
 def slides_reach(hand: HandGeometry, d: np.ndarray) -> np.ndarray:

@@ -303,9 +303,11 @@ def _slide_right_corner(
     f_w = hand.finger_width_m
     (top_sigma, top_tau), (bottom_sigma, bottom_tau) = obj.far_vertices(quarter_turns)
     top = _scalar_on_right_pad(hand, d_left + top_sigma, -(f_w + top_tau), d_right + top_sigma)
-    bottom = _scalar_on_right_pad(hand, d_left + bottom_sigma, -(f_w + bottom_tau), d_right + bottom_sigma)
     top_closes = abs(top[0]) <= 1.0
-    if (top_closes and top[2] >= top[1]) or not (top_closes or abs(bottom[0]) <= 1.0):
+    if top_closes and top[2] >= top[1]:  # the top corner touches: the bottom one is not looked at
+        return top[0], top[1], top[2], False
+    bottom = _scalar_on_right_pad(hand, d_left + bottom_sigma, -(f_w + bottom_tau), d_right + bottom_sigma)
+    if not (top_closes or abs(bottom[0]) <= 1.0):
         return top[0], top[1], top[2], False
     if bottom[2] > bottom[1] + 1e-12:  # a bottom-corner solution must itself be diverging
         return math.inf, bottom[1], bottom[2], True
