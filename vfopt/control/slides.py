@@ -309,15 +309,16 @@ def chains_at(
     h = FD_STEP_M
     # one state at a time in ``math`` (kinematics.chain_floats): the doubles of the array path, which
     # tests/control/test_chains_at_floats.py holds this to
-    here = kinematics.chain_floats(hand, obj, seat, dl, dr, k)
+    at = {mode: kinematics.chain_floats(hand, obj, mode, dl, dr, k) for mode in SLIDING_MODES}  # each chain here
+    here = at[seat]
     chains: dict[Mode, ChainAt] = {}
     c = creep * h
     for mode in SLIDING_MODES:
         if mode is Mode.SLIDE_RIGHT:
-            states = ((dl, dr), (dl - c, dr - h), (dl + c, dr + h))
+            states = ((dl - c, dr - h), (dl + c, dr + h))
         else:
-            states = ((dl, dr), (dl - h, dr - c), (dl + h, dr + c))
-        sol = [kinematics.chain_floats(hand, obj, mode, a, b, k) for a, b in states]
+            states = ((dl - h, dr - c), (dl + h, dr + c))
+        sol = [at[mode], *(kinematics.chain_floats(hand, obj, mode, a, b, k) for a, b in states)]
         if not all(abs(s[5]) <= 1.0 for s in sol):
             continue
         stick = 0 if mode is Mode.SLIDE_RIGHT else 1  # theta_L, or theta_R
@@ -333,7 +334,7 @@ def chains_at(
         jump = np.zeros(2)
         if mode is not seat:
             offset = (0.0, 0.0) if encoder is None else (encoder[0] - here[0], encoder[1] - here[1])
-            grad_l, grad_r = _landing_gradients_one(hand, obj, mode, dl, dr, k)
+            grad_l, grad_r = _landing_gradients_one(hand, obj, mode, dl, dr, k, at[mode])
             landing = (RESEAT_LANDING_SIGMAS * landing_m * grad_l, RESEAT_LANDING_SIGMAS * landing_m * grad_r)
             reachable = beyond_travel_m <= RESEAT_TRAVEL_SLACK_M and bool(
                 reseat_safe(hand, here[0], here[1], tl, tr, offset, reseat_spread_rad, landing))
@@ -515,12 +516,13 @@ def landing_gradients(model: KinematicModel, mode: Mode, d_left: np.ndarray, d_r
 
 
 def _landing_gradients_one(hand: HandGeometry, obj: Rectangle, mode: Mode, d_left: float, d_right: float,
-                           quarter_turns: int) -> tuple[float, float]:
+                           quarter_turns: int, here: tuple[float, ...] | None = None) -> tuple[float, float]:
     """:func:`landing_gradients` of one state, in ``math`` (the same doubles: np.hypot on the same
-    differences, nan_to_num where either is not finite)."""
+    differences, nan_to_num where either is not finite); ``here``, the chain at the state, if at hand."""
     h = FD_STEP_M
-    t0, t1, t2 = (kinematics.chain_floats(hand, obj, mode, a, b, quarter_turns)
-                  for a, b in ((d_left, d_right), (d_left + h, d_right), (d_left, d_right + h)))
+    t0 = here or kinematics.chain_floats(hand, obj, mode, d_left, d_right, quarter_turns)
+    t1, t2 = (kinematics.chain_floats(hand, obj, mode, a, b, quarter_turns)
+              for a, b in ((d_left + h, d_right), (d_left, d_right + h)))
     grad_l = float(np.hypot(t1[0] - t0[0], t2[0] - t0[0])) / h
     grad_r = float(np.hypot(t1[1] - t0[1], t2[1] - t0[1])) / h
     if math.isfinite(grad_l) and math.isfinite(grad_r):
