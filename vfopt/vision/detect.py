@@ -469,6 +469,7 @@ _NEXT = np.array([1, 2, 3, 0])  # corner j + 1 (np.roll(c, -1, axis=1), by index
 _PREVIOUS = np.array([3, 0, 1, 2])  # corner j - 1
 _UNIT = np.linspace(-1.0, 1.0, PROFILE_SAMPLES)  # a profile's samples, in half-lengths
 _ALONG = np.linspace(0.15, 0.85, EDGE_SAMPLES)  # the profiles' places along a side
+_TURN = np.array([1.0, -1.0])  # a side's direction (x, y) reversed and times this: its normal (y, -x)
 
 
 def _norm(v: FloatArray) -> FloatArray:
@@ -520,7 +521,7 @@ def _refine_once(grey: np.ndarray, c: FloatArray, cells: int) -> tuple[FloatArra
     vec = nxt - c  # (k, 4, 2): side j from corner j to corner j + 1
     length = _norm(vec)
     d = vec / length[..., None]
-    n = np.stack([d[..., 1], -d[..., 0]], axis=-1)
+    n = d[..., ::-1] * _TURN  # (d_y, -d_x): a multiplication by +-1 is exact
     centre = (c[:, 0:1] + c[:, 1:2] + c[:, 2:3] + c[:, 3:4]) / 4.0  # c.mean(axis=1, keepdims=True), summed alike
     outward = np.sign(_add(((c + nxt) / 2.0 - centre) * n, axis=-1))
     n = n * outward[..., None]
@@ -540,7 +541,7 @@ def _refine_once(grey: np.ndarray, c: FloatArray, cells: int) -> tuple[FloatArra
     dark = (prof[:, 0] + prof[:, 1]) / 2.0  # the mean of the first two samples, as np.mean adds and divides
     bright = (prof[:, -2] + prof[:, -1]) / 2.0
     level = 0.5 * (dark + bright)
-    idx = np.argmax(prof >= level[:, None], axis=1)
+    idx = (prof >= level[:, None]).argmax(axis=1)
     valid = ((bright - dark) > MIN_CONTRAST) & (idx >= 1)
     idx = np.maximum(idx, 1)
     r = np.arange(rows)
@@ -577,10 +578,14 @@ _add = np.add.reduce
 
 
 def _median(values: FloatArray, w: FloatArray) -> FloatArray:
-    """The median of ``values`` where ``w`` > 0, along the last axis (0 where there are none)."""
-    count = np.count_nonzero(w > 0, axis=-1)
-    ordered = np.sort(np.where(w > 0, values, np.inf), axis=-1)
-    middle = np.take_along_axis(ordered, np.maximum(count - 1, 0)[..., None] // 2, axis=-1)[..., 0]
+    """The median of ``values`` where ``w`` > 0, along the last axis (0 where there are none): the lower
+    middle of the sorted values, picked by plain indexing (``np.take_along_axis`` and ``np.count_nonzero``
+    along an axis pick and count the same, through more Python)."""
+    used = w > 0
+    count = _add(used, axis=-1)
+    ordered = np.sort(np.where(used, values, np.inf), axis=-1)
+    rows = ordered.reshape(-1, ordered.shape[-1])
+    middle = rows[np.arange(len(rows)), (np.maximum(count - 1, 0) // 2).ravel()].reshape(count.shape)
     return np.where(count > 0, middle, 0.0)
 
 
@@ -591,7 +596,8 @@ def _rms(resid: FloatArray, w: FloatArray) -> FloatArray:
 def _line_fit(t: FloatArray, x: FloatArray, w: FloatArray) -> tuple[FloatArray, FloatArray]:
     """Weighted least squares x = a + b t along the last axis; (a, b) of the leading shape."""
     wt = w * t
-    s0, s1, s2, sx, stx = _add(np.stack([w, wt, wt * t, w * x, wt * x]), axis=-1)  # one reduction, row by row
+    # each sum along a contiguous row of its own (stacking them for one reduction adds a copy, not a saving)
+    s0, s1, s2, sx, stx = (_add(v, axis=-1) for v in (w, wt, wt * t, w * x, wt * x))
     det = s0 * s2 - s1 * s1
     det = np.where(np.abs(det) < 1e-12, np.nan, det)
     return (s2 * sx - s1 * stx) / det, (s0 * stx - s1 * sx) / det

@@ -1,0 +1,54 @@
+"""The edge refinement's robust line fit gives the doubles of the forms it replaced.
+
+:func:`vfopt.vision.detect.refine_corners` takes a median of the residuals (to reject the edge points
+a wire or a finger moved) and fits lines by weighted least squares; both were rewritten with fewer numpy
+calls. A corner off in the last place changes the measured pose and so the closed loop: the results
+must be the same doubles as the old forms', kept here as the reference.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from vfopt.vision import detect
+
+
+def _median_reference(values: np.ndarray, w: np.ndarray) -> np.ndarray:
+    count = np.count_nonzero(w > 0, axis=-1)
+    ordered = np.sort(np.where(w > 0, values, np.inf), axis=-1)
+    middle = np.take_along_axis(ordered, np.maximum(count - 1, 0)[..., None] // 2, axis=-1)[..., 0]
+    return np.where(count > 0, middle, 0.0)
+
+
+def _line_fit_reference(t: np.ndarray, x: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    wt = w * t
+    s0, s1, s2, sx, stx = np.add.reduce(np.stack([w, wt, wt * t, w * x, wt * x]), axis=-1)
+    det = s0 * s2 - s1 * s1
+    det = np.where(np.abs(det) < 1e-12, np.nan, det)
+    return (s2 * sx - s1 * stx) / det, (s0 * stx - s1 * sx) / det
+
+
+def _same(a: np.ndarray, b: np.ndarray) -> bool:
+    return a.shape == b.shape and a.dtype == b.dtype and bool(np.array_equal(a, b, equal_nan=True))
+
+
+@pytest.mark.parametrize("markers", (1, 2, 3))
+def test_the_median_and_the_line_fit_are_the_old_forms_doubles(markers: int) -> None:
+    rng = np.random.default_rng(21)
+    t = np.linspace(0.15, 0.85, detect.EDGE_SAMPLES)
+    empty_rows = 0
+    for trial in range(300):
+        shape = (markers, 4, detect.EDGE_SAMPLES)
+        x = rng.normal(0.0, 2.0, shape) + rng.uniform(-3, 3, shape[:-1])[..., None]
+        if trial % 3 == 0:  # ties, as quantised edge positions make them
+            x = np.round(x, 1)
+        w = (rng.random(shape) > rng.uniform(0.0, 0.9)).astype(np.float64)
+        if trial % 5 == 0:
+            w[0, int(rng.integers(0, 4))] = 0.0  # a side with no clean profile
+        empty_rows += int((w.sum(axis=-1) == 0).sum())
+        resid = np.abs(x - rng.normal(0, 0.5, shape))
+        assert _same(detect._median(resid, w), _median_reference(resid, w)), trial
+        for a, b in zip(detect._line_fit(t, x, w), _line_fit_reference(t, x, w)):
+            assert _same(a, b), trial
+    assert empty_rows > 10  # the no-point rows (median 0, a nan fit) were compared too
