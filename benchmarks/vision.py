@@ -22,6 +22,13 @@ Sections:
    (IBVS and hybrid on Fig. 5 and Table II task 3, default and hardware faults): the
    tracker's time per frame against the full-frame path's on the same frames, and
    detection + decision step per decision.
+6. With ``--baseline TREE`` (a ``git archive`` of another commit, e.g. main's) only: the same
+   closed-loop runs (IBVS and hybrid on ``--pairs`` Table II task 3 pairs, hardware faults) in
+   this tree and in TREE, each in a process of its own, alternately for ``--rounds`` rounds: the
+   tracker's time per frame, detection + decision step per decision, and the runs' own
+   ``decision_p95_s`` (detection plus the step, over every period with a frame); medians over the
+   rounds and this tree / TREE ratios. The runs are the same (benchmarks/identity.py checks it),
+   so both trees detect the same frames and take the same decisions.
 
 Every time is ``time.perf_counter`` wall time in this process: the median of ``--repeats``
 calls after one warm-up call, with the 90th (or 95th) percentile beside it (other processes
@@ -43,8 +50,10 @@ from typing import Any
 import numpy as np
 
 REPO = Path(__file__).resolve().parent.parent
-if str(REPO) not in sys.path:  # run as a script from anywhere, without installing
-    sys.path.insert(0, str(REPO))
+TREE = Path(sys.argv[sys.argv.index("--tree") + 1]).resolve() if "--tree" in sys.argv[:-1] else REPO
+"""The tree whose vfopt runs: this one, or ``--tree DIR``'s (``--baseline``'s processes)."""
+if str(TREE) not in sys.path or TREE != REPO:  # run as a script from anywhere, without installing
+    sys.path.insert(0, str(TREE))
 
 from vfopt.backends import Observation  # noqa: E402
 from vfopt.model import KinematicModel, Mode  # noqa: E402
@@ -374,16 +383,100 @@ class _Timed:
         return out
 
 
+def runs_child(pairs: int) -> None:
+    """In a process of one tree: IBVS and hybrid on ``pairs`` Table II task 3 pairs (hardware faults), timed
+    inside the runs; one JSON line."""
+    import json
+
+    import vfopt
+    from vfopt.control import make_controller
+    from vfopt.execution import run
+    from vfopt.planning.registry import REGISTRY
+    from vfopt.problem import load_problems
+    from vfopt.sim import CameraSettings, SimHand
+    from vfopt.sim.faults import fault_preset
+
+    assert Path(vfopt.__file__).resolve().is_relative_to(TREE), (vfopt.__file__, TREE)
+    planner = REGISTRY.create("wastar-smooth", epsilon=2.0, beta=0.1)
+    tracked: list[float] = []
+    decisions: list[float] = []
+    run_p95: list[float] = []
+    for i, problem in enumerate(load_problems(TREE / "problems" / "table2_task3.toml")[:pairs]):
+        for method in ("ibvs", "hybrid"):
+            plan = planner.solve(problem) if method == "hybrid" else None
+            timer = _Timed(make_controller(method, problem, plan=plan))
+            tracker = MarkerTracker(MarkerDetector(Camera(), MarkerLayout()))
+
+            def perceive(obs: Observation, timer: _Timed = timer, tracker: MarkerTracker = tracker
+                         ) -> MarkerObservation | None:
+                if obs.frame is None:
+                    timer.detect_s = 0.0
+                    return None
+                t0 = time.perf_counter()
+                found = tracker.detect(obs.frame)
+                timer.detect_s = time.perf_counter() - t0
+                timer.tracked.append(timer.detect_s)
+                return found
+
+            result = run(timer, SimHand(problem, fault_preset("hardware"), CameraSettings()), problem,
+                         seed=300 + i, perceive=perceive)
+            tracked += timer.tracked
+            decisions += timer.decisions
+            run_p95.append(result.stats.decision_p95_s)
+    print(json.dumps({"tracked": tracked, "decisions": decisions, "run_p95": run_p95}), flush=True)
+
+
+def section_baseline(baseline: Path, pairs: int, rounds: int) -> None:
+    """Section 6: this tree against ``baseline`` inside the same runs, alternately (see the module docstring)."""
+    import json
+    import subprocess
+
+    print(f"\n## 6. Inside runs, this tree / {baseline} (IBVS and hybrid, {pairs} Table II task 3 pairs, hardware"
+          f" faults; {rounds} alternating rounds, medians over them)\n")
+    figures: dict[tuple[str, str], list[float]] = {}
+    for _ in range(rounds):
+        for name, tree in (("baseline", baseline), ("this", REPO)):
+            cmd = [sys.executable, str(Path(__file__).resolve()), "--runs-child", "--pairs", str(pairs),
+                   "--tree", str(tree)]
+            row = json.loads(subprocess.run(cmd, check=True, capture_output=True, text=True).stdout.splitlines()[-1])
+            for what in ("tracked", "decisions"):
+                figures.setdefault((name, f"{what} median"), []).append(statistics.median(row[what]))
+                figures.setdefault((name, f"{what} p95"), []).append(float(np.percentile(row[what], 95)))
+            figures.setdefault((name, "run p95 median"), []).append(statistics.median(row["run_p95"]))
+            counts = (len(row["tracked"]), len(row["decisions"]), len(row["run_p95"]))
+    print(f"{'ms':<44}{'this':>8}{'baseline':>10}{'ratio':>8}")
+    labels = {"tracked median": "detection per frame, median", "tracked p95": "detection per frame, p95",
+              "decisions median": "detection + decision step, median",
+              "decisions p95": "detection + decision step, p95",
+              "run p95 median": "runs' decision_p95 (every frame), median"}
+    for key, label in labels.items():
+        this, base = (statistics.median(figures[(n, key)]) for n in ("this", "baseline"))
+        print(f"{label:<44}{this * 1e3:>8.3f}{base * 1e3:>10.3f}{this / base:>8.2f}")
+    print(f"\n{counts[0]} frames, {counts[1]} decisions, {counts[2]} runs per round; load average after "
+          f"{os.getloadavg()[0]:.2f}")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=200, help="timed calls behind every median (default 200)")
     parser.add_argument("--poses", type=int, default=200, help="configurations in the pose sweep (default 200)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the sweep and the noise (default 0)")
     parser.add_argument("--runs", action="store_true", help="also time detection inside closed-loop runs (slow)")
+    parser.add_argument("--baseline", type=Path, help="only section 6: inside runs against this tree, alternately")
+    parser.add_argument("--pairs", type=int, default=2, help="section 6: Table II task 3 pairs (default 2)")
+    parser.add_argument("--rounds", type=int, default=3, help="section 6: alternating rounds (default 3)")
+    parser.add_argument("--runs-child", action="store_true", help=argparse.SUPPRESS)
+    parser.add_argument("--tree", type=Path, help=argparse.SUPPRESS)  # read before the imports: TREE
     args = parser.parse_args(argv)
     why_not = available()
     if why_not:
         print(f"vision benchmark skipped: {why_not}")
+        return 0
+    if args.runs_child:
+        runs_child(args.pairs)
+        return 0
+    if args.baseline is not None:
+        section_baseline(args.baseline, args.pairs, args.rounds)
         return 0
     import cv2
 
