@@ -146,9 +146,11 @@ class ModelSwitch:
         measurement: Measurement = servo.remeasure(fresh) if moved else fresh.measurement
         return servo, replace(fresh, state=state, measurement=measurement), moved
 
-    def segments_for(self, segments: tuple[Segment, ...], width_m: float) -> tuple[Segment, ...]:
-        """``segments`` (on the believed model) with their ends on the model ``width_m`` wide: the same poses."""
-        if width_m == self.believed_width_m:
+    def segments_for(self, segments: tuple[Segment, ...], width_m: float,
+                     made_on_m: float | None = None) -> tuple[Segment, ...]:
+        """``segments`` (on the believed model, or the one ``made_on_m`` wide) with their ends on the
+        model ``width_m`` wide: the same poses."""
+        if width_m == (self.believed_width_m if made_on_m is None else made_on_m):
             return segments
         key = (width_m, segments)
         found = self._segments.get(key)

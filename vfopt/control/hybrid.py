@@ -21,6 +21,14 @@ feeds them to the visual servo one by one:
   servo's tolerance once the last segment's own slide has done what it can.
 
 So the friction switches are the plan's, plus the few the final corrections need.
+
+Where following the plan stalls (no progress over the servo's stall window, a roll start
+out of reach, a roll that does not turn the object), vfopt's servo plans again from the
+measured state, on the object size it has taken (:func:`vfopt.control.replans.plan_from`),
+and follows the new plan's segments: at most ``stuck_replans`` times a run, each one a
+sample event. A run that reaches without stalling is the same as without them. Replan
+(:mod:`vfopt.control.replan`) plans again on every segment; hybrid keeps the offline
+plan while it leads somewhere. The paper's servo never plans again.
 """
 
 from __future__ import annotations
@@ -30,13 +38,15 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 from vfopt.control.adapt import ModelSwitch
-from vfopt.control.base import ControlOutput, Feedback, Verdict
-from vfopt.control.motion import MotionSettings
+from vfopt.control.base import ControlEvent, ControlOutput, Feedback, StepNote, Verdict
+from vfopt.control.motion import MotionProgress, MotionSettings
+from vfopt.control.replans import Planned, Reason, ReplanParams, plan_from, replan_event
 from vfopt.control.segments import Segment, plan_segments, trajectory_segments
 from vfopt.control.servo import Servo
 from vfopt.control.servo_params import IbvsParams
 from vfopt.control.servo_state import Decision, Measurement, ServoState, Target
 from vfopt.control.slides import sliding_d
+from vfopt.errors import ConfigError
 from vfopt.frozen import replace
 from vfopt.model import SLIDING_MODES
 from vfopt.planning.base import PlanResult
@@ -60,11 +70,20 @@ class HybridParams:
         Most servo iterations spent on one intermediate goal.
     roll_approach_iterations
         Most iterations spent bringing the object to a roll's start.
+    stuck_replans
+        Plans made again from the measured state in a run where following the plan stalls
+        (vfopt's servo; 0: never, as the paper's hybrid). Hybrid's own: replan plans again
+        by its own rules (:class:`~vfopt.control.replans.ReplanParams`).
     """
 
     intermediate_tolerance_m: float = 0.002
     segment_iterations: int = 4
     roll_approach_iterations: int = 8
+    stuck_replans: int = 3
+
+    def __post_init__(self) -> None:
+        if self.stuck_replans < 0:
+            raise ConfigError(f"expected an integer >= 0, found {self.stuck_replans!r}", key="hybrid.stuck_replans")
 
 
 ESCAPE_FOR_M = 0.005
@@ -80,12 +99,27 @@ after the plan's rolls is fixed as soon as a roll fits (the plan chose where to 
 
 
 @dataclass(frozen=True, slots=True)
+class HybridState:
+    """The servo's state, and the plan made where following the offline one stalled (None: the offline plan)."""
+
+    servo: ServoState
+    replanned: Planned | None = None
+    replans: int = 0  # plans made again, found or not
+
+    @property
+    def progress(self) -> MotionProgress | None:
+        """The motion under way (the servo's)."""
+        return self.servo.progress
+
+
+@dataclass(frozen=True, slots=True)
 class Hybrid:
     """The plan's segments fed to IBVS (build with :meth:`from_plan` or :meth:`from_trajectory`).
 
     With ``models`` (vfopt's servo) the servo moves onto the object size the frames show
     (:mod:`vfopt.control.adapt`) and the segments' ends with it (the same poses); with None
-    (the paper's servo) everything stays on the believed model.
+    (the paper's servo) everything stays on the believed model, and no plan is made again.
+    ``replan`` holds the planner's settings for the plans made where following the plan stalls.
     """
 
     servo: Servo
@@ -93,6 +127,7 @@ class Hybrid:
     hybrid: HybridParams = field(default_factory=HybridParams)
     models: ModelSwitch | None = None
     name: str = "hybrid"
+    replan: ReplanParams = field(default_factory=ReplanParams)
 
     @classmethod
     def from_plan(
@@ -122,20 +157,55 @@ class Hybrid:
         servo, models = _servos(problem, params or HYBRID_SERVO, camera, layout, settings)
         return cls(servo, trajectory_segments(trajectory, problem.model), hybrid or HybridParams(), models)
 
-    def start(self, feedback: Feedback) -> ServoState:
-        return self.servo.start(feedback)
+    def start(self, feedback: Feedback) -> HybridState:
+        return HybridState(self.servo.start(feedback))
 
-    def step(self, state: ServoState, feedback: Feedback) -> ControlOutput[ServoState]:
+    def step(self, state: HybridState, feedback: Feedback) -> ControlOutput[HybridState]:
         models = self.models
         if models is None:
-            return self.servo.tick(state, feedback, lambda s, m: self._decide(self.servo, self.segments, s, m))
-        servo = models.servo_for(models.width_of(state))
-        polled = servo.poll(state, feedback)
+            ticked = self.servo.tick(state.servo, feedback,
+                                     lambda s, m: self._decide(self.servo, self.segments, s, m))
+            return _carrying(ticked, state)
+        servo = models.servo_for(models.width_of(state.servo))
+        polled = servo.poll(state.servo, feedback)
         if isinstance(polled, ControlOutput):
-            return polled
+            return _carrying(polled, state)
         servo, polled, _ = models.follow(polled)
-        segments = models.segments_for(self.segments, models.width_of(polled.state))
-        return servo.act(self._decide(servo, segments, polled.state, polled.measurement), polled)
+        m = polled.measurement
+        width = models.width_of(polled.state)
+        if state.replanned is None:
+            segments = models.segments_for(self.segments, width)
+        else:
+            segments = models.segments_for(state.replanned.segments, width, state.replanned.width_m)
+        decision = self._decide(servo, segments, polled.state, m)
+        events: tuple[ControlEvent, ...] = ()
+        if (decision.verdict in (Verdict.STALLED, Verdict.NOT_REACHED) and not m.predicted
+                and state.replans < self.hybrid.stuck_replans):
+            state, decision, event = self._unstick(state, servo, models, width, segments, decision, m)
+            events = (event,)
+        out = _carrying(servo.act(decision, polled), state)
+        if not events:
+            return out
+        note = out.note or StepNote()
+        return replace(out, note=replace(note, events=events + note.events))
+
+    def _unstick(self, state: HybridState, servo: Servo, models: ModelSwitch, width: float,
+                 segments: tuple[Segment, ...], stuck: Decision,
+                 m: Measurement) -> tuple[HybridState, Decision, ControlEvent]:
+        """Plan again from the measured state and follow the new plan, where following this one stalled."""
+        replanned = plan_from(models.problem_for(width), servo, m, self.replan)
+        state = replace(state, replans=state.replans + 1)
+        if not replanned.success:
+            event = replan_event(Reason.STUCK, replanned, width, len(segments), ("adopted", False))
+            return state, replace(stuck, message=(f"{stuck.message}; no plan from here either "
+                                                  f"({replanned.status}: {replanned.message})")), event
+        assert replanned.result is not None
+        metrics = replanned.result.metrics
+        plan = Planned(plan_segments(replanned.result, servo.model), width, metrics.path_length_m, metrics.switches)
+        event = replan_event(Reason.STUCK, replanned, width, len(plan.segments), ("adopted", True))
+        afresh = replace(stuck.state, target_key=(), goal_index=0, goal_iterations=0, roll_attempts=0)
+        return (replace(state, replanned=plan), follow_segments(servo, self.hybrid, plan.segments, afresh, m),
+                event)
 
     # -- the goals -------------------------------------------------------------------
     def _decide(self, servo: Servo, segments: tuple[Segment, ...], state: ServoState, m: Measurement) -> Decision:
@@ -149,6 +219,11 @@ class Hybrid:
         if capped is not None:
             return capped
         return follow_segments(servo, self.hybrid, segments, state, m)
+
+
+def _carrying(out: ControlOutput[ServoState], state: HybridState) -> ControlOutput[HybridState]:
+    """The servo's answer, with hybrid's state around its next servo state."""
+    return ControlOutput(out.command, replace(state, servo=out.state), out.verdict, out.message, out.note)
 
 
 def _servos(problem: Problem, params: IbvsParams, camera: Camera | None, layout: MarkerLayout | None,

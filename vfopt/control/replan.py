@@ -35,25 +35,23 @@ row end the run as stalled, with the last planner status in the message.
 
 from __future__ import annotations
 
-import enum
-import math
-import time
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 from vfopt.control.adapt import AdaptParams, ModelSwitch
-from vfopt.control.base import ControlEvent, ControlOutput, EventKind, Feedback, StepNote, Verdict
+from vfopt.control.base import ControlEvent, ControlOutput, Feedback, StepNote, Verdict
 from vfopt.control.hybrid import HYBRID_SERVO, HybridParams, follow_segments
-from vfopt.control.motion import MotionSettings, Origin
+from vfopt.control.motion import MotionProgress, MotionSettings, Origin
+from vfopt.control.replans import Planned, Reason, ReplanParams, plan_from, replan_event
 from vfopt.control.segments import Segment, plan_segments
 from vfopt.control.servo import Fresh, Servo
 from vfopt.control.servo_params import IbvsParams
 from vfopt.control.servo_state import Decision, Measurement, ServoState
-from vfopt.control.slides import clamp_to_travel
-from vfopt.errors import ConfigError
 from vfopt.frozen import replace
 from vfopt.model import FingerState, Mode
-from vfopt.planning.base import Budget, PlanResult
+from vfopt.planning.base import PlanResult
+
+__all__ = ["REPLAN_SERVO", "Planned", "Reason", "Replan", "ReplanParams", "ReplanState", "switches_from"]
 
 if TYPE_CHECKING:
     from vfopt.problem import Problem
@@ -61,73 +59,11 @@ if TYPE_CHECKING:
     from vfopt.vision.markers import MarkerLayout
 
 
-class Reason(enum.Enum):
-    """Why the controller planned again."""
-
-    MODEL = "model"  # the object's size estimate moved the model
-    SEGMENT = "segment"  # a segment was passed
-    TUBE = "tube"  # the measured state left the plan's tube (or showed another label)
-    STUCK = "stuck"  # following the plan stalled (a roll start out of reach, no progress)
-
-
-@dataclass(frozen=True, slots=True)
-class ReplanParams:
-    """How and when the controller plans again.
-
-    Parameters
-    ----------
-    solver, solver_params
-        The planner (a registered name) and its parameters: the paper's weighted A*
-        with the smoothness term, the start snapped to the lattice (so that every replan
-        on one model shares one lattice).
-    max_expansions
-        Node expansions a replan may take (a budget in work, so runs are reproducible).
-    tube_m
-        A replan when the measured finger state is further than this from the segment
-        under way (|dd_L| + |dd_R| to the segment's line in finger space).
-    max_failures
-        Failed replans in a row that end the run (stalled).
-    adapt_std_m
-        The model takes the estimated object size once its standard deviation is below this,
-        and moves again when the estimate is two standard deviations (and at least one
-        ``width_step_m``) from the model's width ...
-    width_step_m
-        ... rounded to this (each width is one lattice; the cache keeps the recent ones).
-    """
-
-    solver: str = "wastar-smooth"
-    solver_params: tuple[tuple[str, object], ...] = (("epsilon", 2.0), ("beta", 0.1), ("snap_start", True))
-    max_expansions: int = 20000
-    tube_m: float = 0.004
-    max_failures: int = 3
-    adapt_std_m: float = 0.0008
-    width_step_m: float = 0.0002
-
-    def __post_init__(self) -> None:
-        for name in ("tube_m", "adapt_std_m", "width_step_m"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ConfigError(f"expected a number > 0, found {value!r}", key=f"replan.{name}")
-        for name in ("max_expansions", "max_failures"):
-            if getattr(self, name) < 1:
-                raise ConfigError(f"expected an integer >= 1, found {getattr(self, name)!r}", key=f"replan.{name}")
-
-
 REPLAN_SERVO = replace(HYBRID_SERVO, roll_clearance_m=0.0005)
 """Replan's servo: hybrid's, but a roll may start with 0.5 mm of clearance, not 1.5 mm. The margin is
 for a model that may be wrong; replan's is the adapted one, and a roll the planner put where the
 servo's larger margin refuses it sent the servo to another staging state, off the plan, and the next
 plan back to the same roll."""
-
-
-@dataclass(frozen=True, slots=True)
-class Planned:
-    """The plan in force: its segments, the object width it was made for, and how it came."""
-
-    segments: tuple[Segment, ...]
-    width_m: float
-    path_length_m: float = math.nan
-    switches: int = 0
 
 
 @dataclass(frozen=True, slots=True)
@@ -141,6 +77,11 @@ class ReplanState:
     replans: int = 0
     stuck: int = 0  # replans in a row because following the plan stalled
     pending: tuple[ControlEvent, ...] = ()  # events of the start, for the first decided sample
+
+    @property
+    def progress(self) -> MotionProgress | None:
+        """The motion under way (the servo's)."""
+        return self.servo.progress
 
 
 @dataclass(frozen=True, slots=True)
@@ -325,48 +266,30 @@ class Replan:
         replan does not add switches unless the plan in force no longer holds. Either way
         the replan is a sample event (``adopted`` says whether the new plan is in force).
         """
-        import vfopt
-
-        p = self.replan
         width = self.models.width_of(state.servo)
-        problem = servo_problem = self.models.problem_for(width)
-        started = time.perf_counter()
-        status, message = "invalid_start", "the marker gives no finger state on the object's chain"
-        result: PlanResult | None = None
-        if m.estimate is not None:
-            start = replace(clamp_to_travel(servo.model.hand, m.estimate)[0], quarter_turns=m.quarter_turns)
-            problem = replace(servo_problem, start=start, true_model=servo_problem.model)
-            result = vfopt.plan(problem, p.solver, Budget(time_s=None, max_expansions=p.max_expansions),
-                                **dict(p.solver_params))
-            status, message = result.status.value, result.message
-        elapsed = time.perf_counter() - started
+        replanned = plan_from(self.models.problem_for(width), servo, m, self.replan)
         adopted = False
         kept = None if keep is None else switches_from(m.seat, keep)
         needs = None
-        if result is not None and result.success and len(result.waypoints) > 0:
-            segments = plan_segments(result, servo.model)
+        if replanned.success:
+            assert replanned.result is not None
+            segments = plan_segments(replanned.result, servo.model)
             needs = switches_from(m.seat, segments)
             adopted = kept is None or needs <= kept
             if adopted:
-                plan = Planned(segments, width, result.metrics.path_length_m, result.metrics.switches)
+                metrics = replanned.result.metrics
+                plan = Planned(segments, width, metrics.path_length_m, metrics.switches)
                 state = replace(state, plan=plan, servo=replace(state.servo, goal_index=0, goal_iterations=0,
                                                                 roll_attempts=0))
-            state = replace(state, failures=0, last_status=f"{status}: {message}", replans=state.replans + 1)
+            failures = 0
         else:
-            state = replace(state, failures=state.failures + 1, last_status=f"{status}: {message}",
-                            replans=state.replans + 1)
-        event = ControlEvent(EventKind.REPLAN, f"{reason.value}: {status}", (
-            ("reason", reason.value),
-            ("status", status),
-            ("planning_time_s", elapsed),
-            ("object_width_m", width),
-            ("segments", len(state.plan.segments)),
-            ("path_length_m", result.metrics.path_length_m if result is not None and result.success else None),
-            ("switches", result.metrics.switches if result is not None and result.success else None),
-            ("switches_from_seat", needs),  # the new plan's, from the measured seat
-            ("kept_switches", kept),  # the rest of the plan in force's (None: it no longer held)
-            ("adopted", adopted),
-        ))
+            failures = state.failures + 1
+        state = replace(state, failures=failures, last_status=f"{replanned.status}: {replanned.message}",
+                        replans=state.replans + 1)
+        event = replan_event(reason, replanned, width, len(state.plan.segments),
+                             ("switches_from_seat", needs),  # the new plan's, from the measured seat
+                             ("kept_switches", kept),  # the rest of the plan in force's (None: it no longer held)
+                             ("adopted", adopted))
         return state, event
 
 
