@@ -173,10 +173,10 @@ def creep_clear(model: KinematicModel, estimate: FingerState, mode: Mode, d: np.
     d = np.asarray(d, dtype=float)
     d0 = sliding_d(estimate, mode)
     delta = d - d0
-    if len(d) == 0 or not np.any(delta):
+    if len(d) == 0 or not delta.any():
         return np.ones(len(d), dtype=bool)
     hand = model.hand
-    driver = driver_of(slide_action(mode, float(delta[np.flatnonzero(delta)[0]])))
+    driver = driver_of(slide_action(mode, float(delta[delta.nonzero()[0][0]])))  # the first moving slide's
     here = kinematics.chain_floats(hand, model.obj, mode, estimate.d_left_m, estimate.d_right_m,
                                    estimate.quarter_turns)
     start = here[0] if driver is Finger.LEFT else here[1]
