@@ -3,6 +3,7 @@
 Run from the repository root::
 
     .venv/bin/python benchmarks/control.py [--repeats 15] [--frames 60]
+    .venv/bin/python benchmarks/control.py --sections 5 --baseline /tmp/main_tree [--pairs 3] [--rounds 3]
 
 1. Controller step: the issue's budget is 1 ms per step, so that the loop runs at the
    camera's 30 frames/s with room to spare. Each method (IBVS, hybrid, feedforward) runs
@@ -22,6 +23,13 @@ Run from the repository root::
    every candidate slide computed at once (``slides.LAZY_BUDGET`` off), with the servo's
    state copied by ``dataclasses.replace`` (``frozen.FAST_REPLACE`` off), and with all of
    these (:func:`slow_decisions`, the baseline): median and p95 of the steps.
+
+5. With ``--baseline TREE`` (a ``git archive`` of another commit, e.g. main's): hybrid, IBVS and
+   replan on ``--pairs`` Table II task 3 pairs under ``--faults hardware`` (experiments/table2.py's
+   jobs and seeds), recorded and each decision step timed again as in section 1, in this tree and
+   in TREE, each in a process of its own (``--tree``), alternately for ``--rounds`` rounds: median
+   and p95 of the decision steps, medians over the rounds, and this tree / TREE ratios. The runs
+   are the same in both trees (benchmarks/identity.py checks that), so the same steps are timed.
 
 Times are ``time.perf_counter`` wall times in this process; the first line prints the load
 average, since other processes on the machine inflate single times.
