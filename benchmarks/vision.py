@@ -26,8 +26,11 @@ Sections:
    closed-loop runs (IBVS and hybrid on ``--pairs`` Table II task 3 pairs, hardware faults) in
    this tree and in TREE, each in a process of its own, alternately for ``--rounds`` rounds: the
    tracker's time per frame, detection + decision step per decision, and the runs' own
-   ``decision_p95_s`` (detection plus the step, over every period with a frame); medians over the
-   rounds and this tree / TREE ratios. The runs are the same (benchmarks/identity.py checks it),
+   ``decision_p95_s`` (detection plus the step, over every period with a frame), and that p95 in
+   CPU time (``time.process_time`` of the whole process: OpenCV spreads a full-frame detection over
+   its threads, so this bounds from above what the work takes where no other process takes the
+   cores away; on a loaded machine the wall-time p95 is mostly time slices lost to others); medians
+   over the rounds and this tree / TREE ratios. The runs are the same (benchmarks/identity.py checks it),
    so both trees detect the same frames and take the same decisions.
 
 Every time is ``time.perf_counter`` wall time in this process: the median of ``--repeats``
@@ -370,16 +373,21 @@ class _Timed:
         self.tracked: list[float] = []
         self.decisions: list[float] = []
         self.detect_s = 0.0
+        self.detect_cpu_s: float | None = None  # the last frame's detection in CPU time (None: no frame since)
+        self.frames_cpu: list[float] = []  # detection + the step after it, CPU time, every period with a frame
 
     def start(self, feedback: Any) -> Any:
         return self.controller.start(feedback)
 
     def step(self, state: Any, feedback: Any) -> Any:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         out = self.controller.step(state, feedback)
-        spent = time.perf_counter() - t0
+        spent, cpu = time.perf_counter() - t0, time.process_time() - c0
         if getattr(out.state, "iteration", 0) != getattr(state, "iteration", 0):  # a fresh measurement, a new move
             self.decisions.append(self.detect_s + spent)
+        if self.detect_cpu_s is not None:
+            self.frames_cpu.append(self.detect_cpu_s + cpu)
+            self.detect_cpu_s = None
         return out
 
 
@@ -401,6 +409,7 @@ def runs_child(pairs: int) -> None:
     tracked: list[float] = []
     decisions: list[float] = []
     run_p95: list[float] = []
+    cpu_p95: list[float] = []
     for i, problem in enumerate(load_problems(TREE / "problems" / "table2_task3.toml")[:pairs]):
         for method in ("ibvs", "hybrid"):
             plan = planner.solve(problem) if method == "hybrid" else None
@@ -410,11 +419,11 @@ def runs_child(pairs: int) -> None:
             def perceive(obs: Observation, timer: _Timed = timer, tracker: MarkerTracker = tracker
                          ) -> MarkerObservation | None:
                 if obs.frame is None:
-                    timer.detect_s = 0.0
+                    timer.detect_s, timer.detect_cpu_s = 0.0, None
                     return None
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.process_time()
                 found = tracker.detect(obs.frame)
-                timer.detect_s = time.perf_counter() - t0
+                timer.detect_s, timer.detect_cpu_s = time.perf_counter() - t0, time.process_time() - c0
                 timer.tracked.append(timer.detect_s)
                 return found
 
@@ -423,7 +432,9 @@ def runs_child(pairs: int) -> None:
             tracked += timer.tracked
             decisions += timer.decisions
             run_p95.append(result.stats.decision_p95_s)
-    print(json.dumps({"tracked": tracked, "decisions": decisions, "run_p95": run_p95}), flush=True)
+            cpu_p95.append(float(np.percentile(timer.frames_cpu, 95)))
+    print(json.dumps({"tracked": tracked, "decisions": decisions, "run_p95": run_p95, "cpu_p95": cpu_p95}),
+          flush=True)
 
 
 def section_baseline(baseline: Path, pairs: int, rounds: int) -> None:
@@ -443,12 +454,14 @@ def section_baseline(baseline: Path, pairs: int, rounds: int) -> None:
                 figures.setdefault((name, f"{what} median"), []).append(statistics.median(row[what]))
                 figures.setdefault((name, f"{what} p95"), []).append(float(np.percentile(row[what], 95)))
             figures.setdefault((name, "run p95 median"), []).append(statistics.median(row["run_p95"]))
+            figures.setdefault((name, "cpu p95 median"), []).append(statistics.median(row["cpu_p95"]))
             counts = (len(row["tracked"]), len(row["decisions"]), len(row["run_p95"]))
     print(f"{'ms':<44}{'this':>8}{'baseline':>10}{'ratio':>8}")
     labels = {"tracked median": "detection per frame, median", "tracked p95": "detection per frame, p95",
               "decisions median": "detection + decision step, median",
               "decisions p95": "detection + decision step, p95",
-              "run p95 median": "runs' decision_p95 (every frame), median"}
+              "run p95 median": "runs' decision_p95 (every frame), median",
+              "cpu p95 median": "the same in CPU time (process_time), median"}
     for key, label in labels.items():
         this, base = (statistics.median(figures[(n, key)]) for n in ("this", "baseline"))
         print(f"{label:<44}{this * 1e3:>8.3f}{base * 1e3:>10.3f}{this / base:>8.2f}")
