@@ -371,9 +371,10 @@ class MarkerDetector:
             self._object_points[marker_id], corners_px, self._matrix, None, flags=cv2.SOLVEPNP_IPPE_SQUARE
         )
         found = []
-        for i in range(int(count)):
-            rvec, tvec, err = np.ravel(rvecs[i]), np.ravel(tvecs[i]), float(np.ravel(errors)[i])
-            if np.all(np.isfinite(rvec)) and np.all(np.isfinite(tvec)) and tvec[2] > 0 and math.isfinite(err):
+        errors = np.asarray(errors).ravel()
+        for i in range(int(count)):  # (ndarray methods, not numpy's function wrappers: a frame's hot path)
+            rvec, tvec, err = np.asarray(rvecs[i]).ravel(), np.asarray(tvecs[i]).ravel(), float(errors[i])
+            if np.isfinite(rvec).all() and np.isfinite(tvec).all() and tvec[2] > 0 and math.isfinite(err):
                 found.append((err, rvec, tvec))
         if not found:
             log.debug("solvePnP found no pose of marker %d", marker_id)
