@@ -22,7 +22,10 @@ Run from the repository root::
    a few states (up to ``kinematics.SMALL_CHAIN``) through numpy, with the slip budget of
    every candidate slide computed at once (``slides.LAZY_BUDGET`` off), with the servo's
    state copied by ``dataclasses.replace`` (``frozen.FAST_REPLACE`` off), and with all of
-   these (:func:`slow_decisions`, the baseline): median and p95 of the steps.
+   these (:func:`slow_decisions`, the baseline): median and p95 of the steps. Since session 7
+   :func:`~vfopt.control.slides.chains_at` and the slip budget's start run in ``math`` without
+   these switches (``kinematics.chain_floats``), so the baseline is no longer the whole old
+   path: section 5 compares with an old tree itself.
 
 5. With ``--baseline TREE`` (a ``git archive`` of another commit, e.g. main's): hybrid, IBVS and
    replan on ``--pairs`` Table II task 3 pairs under ``--faults hardware`` (experiments/table2.py's
