@@ -125,6 +125,7 @@ of the travel need the slides it refuses."""
 BUDGET_MAX_FACTOR, BUDGET_FACTORS = 4.0, 41
 """The slip budget follows the worst slide out to this many times its predicted length, in these many states."""
 _BUDGET_FACTORS = np.linspace(0.0, BUDGET_MAX_FACTOR, BUDGET_FACTORS)
+"""Those states' factors of the predicted slide (built once, read-only)."""
 _BUDGET_FACTORS.setflags(write=False)
 
 
@@ -307,8 +308,8 @@ def chains_at(
     k = estimate.quarter_turns
     dl, dr = estimate.d_left_m, estimate.d_right_m
     h = FD_STEP_M
-    # one state at a time in ``math`` (kinematics.chain_floats): the doubles of the array path, which
-    # tests/control/test_chains_at_floats.py holds this to
+    # one state at a time in ``math`` (kinematics.chain_floats): the doubles of the three-state arrays it
+    # replaced (tests/control/test_slides_fast_forms.py holds it to them)
     at = {mode: kinematics.chain_floats(hand, obj, mode, dl, dr, k) for mode in SLIDING_MODES}  # each chain here
     here = at[seat]
     chains: dict[Mode, ChainAt] = {}

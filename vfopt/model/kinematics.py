@@ -25,7 +25,9 @@ right swapped) and is computed that way, so the two cannot drift apart.
 Every function here takes numpy arrays (or scalars) and broadcasts, so the feasibility
 of a whole lattice is one call. :func:`chain_angles` is the same closed form for one
 state in plain ``math`` (about 20 times faster than numpy on scalars), for checks of a
-single state; the two agree to a few units in the last place.
+single state; the two agree to a few units in the last place. :func:`chain` of one state, and
+:func:`chain_floats`, run the array path's operations in ``math`` in the same order: the same
+doubles (tests/model/test_kinematics_scalar.py), which the servo's decisions rely on.
 """
 
 from __future__ import annotations
