@@ -1,10 +1,11 @@
-"""This tree against another (main's, exported): `vfopt.plan` repeated, or the marker edge refinement.
+"""This tree against another (main's, exported): `vfopt.plan` repeated, refinement, or the marker edge refinement.
 
 Measures, never asserts. Run from the repository root::
 
     git -C ../main archive HEAD | tar -x -C /tmp/main_tree      # once: the baseline's source
     .venv/bin/python benchmarks/versus.py /tmp/main_tree [--rounds 7] [--calls 40] [--solver wastar-smooth]
     .venv/bin/python benchmarks/versus.py /tmp/main_tree --what corners [--rounds 5]
+    .venv/bin/python benchmarks/versus.py /tmp/main_tree --what refine [--rounds 7] [--calls 15]
 
 ``--what plan`` (the default):
 Each round starts one interpreter per tree (this tree first, then the baseline), each
@@ -14,6 +15,14 @@ problem a few times to warm up and then ``--calls`` times, timed with
 ``time.perf_counter`` (wall). Printed: each round's medians and the ratio this / baseline,
 then the medians over the rounds, and the load average before and after. Both trees use
 the same lattice disk cache, each its own file (the key includes the code).
+
+``--what refine``: issue 11's refinement rows. Each round starts one interpreter per tree, as
+``plan`` does; each refines the Fig. 4 wastar-smooth plan with the default ``CasadiRefiner``
+(the NLP built: a first refine is not timed), then ``--calls`` times again ("built"), and warm
+starts from that solution toward a goal 0.75 mm away (the same plan object each call: "warm";
+a copy of it each call: "warm, new plan"). Printed per round: the medians of each, CPU and
+wall, and the ratios this / baseline; then the medians over rounds, the iterations and
+objectives (the same in both trees when the change is bit for bit), and the load average.
 
 ``--what corners``: ``vfopt.vision.detect.refine_corners`` of both trees in this process (the
 baseline's module loaded from its file), on the detector's corners of seeded frames of the
@@ -53,6 +62,70 @@ for _ in range(calls):
     wall.append(time.perf_counter() - w)
 print(json.dumps([statistics.median(cpu), statistics.median(wall)]))
 """
+
+
+_REFINE_CHILD = """
+import json, statistics, sys, time
+from dataclasses import replace
+tree, calls = sys.argv[1], int(sys.argv[2])
+sys.path.insert(0, tree)
+import vfopt
+assert vfopt.__file__.startswith(tree), vfopt.__file__
+from vfopt.model import FingerState
+from vfopt.optimize.refine import CasadiRefiner
+from vfopt.problem import Problem
+fig4 = Problem(FingerState(0.070, 0.075, 3), FingerState(0.120, 0.120, 0), name="fig4")
+near = replace(fig4, goal=FingerState(0.12075, 0.11925, 0))
+plan, near_plan = vfopt.plan(fig4, "wastar-smooth"), vfopt.plan(near, "wastar-smooth")
+refiner = CasadiRefiner()
+first = refiner.refine(fig4, plan)
+refiner.refine(near, near_plan, warm_start=first)  # builds the warm solver
+out = {}
+for name, call in (
+    ("built", lambda: refiner.refine(fig4, plan)),
+    ("warm", lambda: refiner.refine(near, near_plan, warm_start=first)),
+    ("fresh", lambda: refiner.refine(near, replace(near_plan), warm_start=first)),
+):
+    call()
+    cpu, wall = [], []
+    for _ in range(calls):
+        c, w = time.process_time(), time.perf_counter()
+        result = call()
+        cpu.append(time.process_time() - c)
+        wall.append(time.perf_counter() - w)
+    out[name] = [statistics.median(cpu), statistics.median(wall), result.stats.iterations, result.objective,
+                 result.status.value]
+print(json.dumps(out))
+"""
+
+
+def refine(baseline: Path, rounds: int, calls: int) -> None:
+    """``--what refine``: the two trees' built and warm refinements, alternately in fresh interpreters."""
+    def one(tree: Path) -> dict[str, list[float]]:
+        out = subprocess.run([sys.executable, "-c", _REFINE_CHILD, str(tree), str(calls)],
+                             capture_output=True, text=True, check=True, cwd="/")
+        return dict(json.loads(out.stdout.strip().splitlines()[-1]))
+
+    names = {"built": "built", "warm": "warm", "fresh": "warm, new plan"}
+    print(f"refine Fig. 4 (wastar-smooth plan), {calls} calls a process; this tree {REPO} against {baseline}; "
+          f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")
+    print(f"{'round':>5}  " + "  ".join(f"{label + ' ms (this/base)':>30}" for label in names.values()))
+    rows = []
+    for i in range(rounds):
+        mine, theirs = one(REPO), one(baseline)
+        rows.append((mine, theirs))
+        print(f"{i + 1:>5}  " + "  ".join(
+            f"{mine[k][1] * 1e3:>9.2f} / {theirs[k][1] * 1e3:>6.2f} = {mine[k][1] / theirs[k][1]:5.2f}" for k in names))
+    print("medians over rounds (wall; CPU in brackets), and the median of the per-round ratios:")
+    for key, label in names.items():
+        m = [statistics.median(r[s][key][j] for r in rows) for s in (0, 1) for j in (0, 1)]
+        ratio = statistics.median(r[0][key][1] / r[1][key][1] for r in rows)
+        cpu_ratio = statistics.median(r[0][key][0] / r[1][key][0] for r in rows)
+        mine, theirs = rows[-1][0][key], rows[-1][1][key]
+        print(f"   {label:15s} this {m[1] * 1e3:7.2f} ms ({m[0] * 1e3:.2f}), baseline {m[3] * 1e3:7.2f} ms "
+              f"({m[2] * 1e3:.2f}): wall ratio {ratio:.2f}, CPU ratio {cpu_ratio:.2f}; iterations {mine[2]} / "
+              f"{theirs[2]}, objective {mine[3]:.10f} / {theirs[3]:.10f}, {mine[4]} / {theirs[4]}")
+    print(f"load average at the end {os.getloadavg()[0]:.2f}")
 
 
 def _one(tree: Path, args: argparse.Namespace) -> tuple[float, float]:
@@ -129,8 +202,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--params", default=None,
                         help='JSON parameters (default {"epsilon": 2, "beta": 0.1} for wastar-smooth, else {})')
     parser.add_argument("--problem", type=Path, default=REPO / "problems" / "fig4.toml", help="problem file")
-    parser.add_argument("--what", choices=("plan", "corners"), default="plan", help="what to compare (default plan)")
+    parser.add_argument("--what", choices=("plan", "refine", "corners"), default="plan",
+                        help="what to compare (default plan)")
     args = parser.parse_args(argv)
+    if args.what == "refine":
+        refine(args.baseline.resolve(), args.rounds, args.calls if args.calls != 40 else 15)
+        return 0
     if args.what == "corners":
         corners(args.baseline.resolve(), args.rounds)
         return 0

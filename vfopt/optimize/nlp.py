@@ -494,6 +494,7 @@ class SequenceNlp:
         self._const_label = [g_label[i] for i in const]
         self._g_codes = np.array([_BOUNDS.index(t) for t in self._g_bound], dtype=np.intp)
         self._const_codes = np.array([_BOUNDS.index(t) for t in self._const_bound], dtype=np.intp)
+        self._const_margin = np.array([0.0 if t is _Bound.ZERO else MARGIN for t in self._const_bound])
         g = g_all[keep.tolist()] if keep.size else ca.SX(0, 1)
         self._const_g = ca.Function("const_g", [p], [g_all[const.tolist()] if const.size else ca.SX(0, 1)])
 
@@ -505,7 +506,15 @@ class SequenceNlp:
         self.n_g = int(g.numel())
         self.n_p = int(p.numel())
         self.samples = tuple(infos)
-        self._intervals = tuple(intervals)
+        self._interval_arrays = (
+            np.array([i.a for i in intervals], dtype=np.intp),
+            np.array([i.b for i in intervals], dtype=np.intp),
+            np.array([i.var for i in intervals], dtype=np.intp),
+            np.array([i.divisor for i in intervals], dtype=float),
+        )
+        self._var_kind_index = {
+            kind: np.array([i for i, k in enumerate(var_kind) if k is kind], dtype=np.intp) for kind in _VARS
+        }
         self._slide_ids = tuple(slide_ids)
         self._slide_offsets = {i: x_offset[f"d{i}"] for i in slide_ids}
         trace_out = {
@@ -606,17 +615,16 @@ class SequenceNlp:
         """Evaluate the constraints that no decision variable can change."""
         if not self._const_bound:
             return Precheck(True, "")
-        values = np.asarray(self._const_g(p), dtype=float).ravel()
+        values = self._const_g(p).full().ravel()
         low, high = self._g_bounds(self._const_codes, data)
-        # Constants need no margin: compare with the exact limits (and a hair of round-off).
+        # Constants need no margin: compare with the exact limits (and a hair of round-off),
+        # the same sums as a loop over the constants would make, on arrays.
         slack = 1e-9
-        for value, lo, hi, label, tag in zip(values, low, high, self._const_label, self._const_bound):
-            lo_exact = lo - (MARGIN if tag is not _Bound.ZERO else 0.0) - slack
-            hi_exact = hi + (MARGIN if tag is not _Bound.ZERO else 0.0) + slack
-            if not (lo_exact <= value <= hi_exact):
-                return Precheck(
-                    False, f"{label}: {value:.6g} is outside [{lo:.6g}, {hi:.6g}] whatever the switch points"
-                )
+        margin = self._const_margin
+        outside = ~(((low - margin) - slack <= values) & (values <= (high + margin) + slack))
+        for i in np.flatnonzero(outside)[:1]:
+            label, value, lo, hi = self._const_label[i], values[i], low[i], high[i]
+            return Precheck(False, f"{label}: {value:.6g} is outside [{lo:.6g}, {hi:.6g}] whatever the switch points")
         return Precheck(True, "")
 
     def evaluate(self, x: np.ndarray, p: np.ndarray) -> dict[str, np.ndarray]:
@@ -632,20 +640,20 @@ class SequenceNlp:
         p = self.parameters(data)
         trace = self.evaluate(x0, p)
         speed = data.limits.max_finger_speed_rad_s
+        a, b, var, divisor = self._interval_arrays
+        left = np.abs(trace["theta_left"][b] - trace["theta_left"][a])
+        right = np.abs(trace["theta_right"][b] - trace["theta_right"][a])
+        # On arrays, what a loop over the intervals computed with Python's max: max(u, v) is
+        # v where v > u, else u (a NaN move leaves the duration as it was: fmax).
+        move = np.where(right > left, right, left)
         needed = np.zeros(self.n_x)
-        for interval in self._intervals:
-            move = max(
-                abs(trace["theta_left"][interval.b] - trace["theta_left"][interval.a]),
-                abs(trace["theta_right"][interval.b] - trace["theta_right"][interval.a]),
-            )
-            needed[interval.var] = max(needed[interval.var], move / speed * interval.divisor)
-        for i, kind in enumerate(self._var_kind):
-            if kind is _Var.SLIDE_T:
-                x0[i] = max(needed[i] * (1.0 + 1e-6), SLIDE_DT_MIN_S * self.shape.slide_knots * 2)
-            elif kind is _Var.ROLL_TAU:
-                x0[i] = max(needed[i] * (1.0 + 1e-6), ROLL_TAU_MIN_S * 2)
-            elif kind is _Var.SWITCH_TAU:
-                x0[i] = needed[i] * (1.0 + 1e-6) + 1e-6
+        np.fmax.at(needed, var, move / speed * divisor)
+        scaled = needed * (1.0 + 1e-6)
+        for kind, floor in ((_Var.SLIDE_T, SLIDE_DT_MIN_S * self.shape.slide_knots * 2), (_Var.ROLL_TAU, ROLL_TAU_MIN_S * 2)):
+            at = self._var_kind_index[kind]
+            x0[at] = np.where(floor > scaled[at], floor, scaled[at])
+        at = self._var_kind_index[_Var.SWITCH_TAU]
+        x0[at] = scaled[at] + 1e-6
         return x0
 
     def slide_knots_of(self, x: np.ndarray) -> list[np.ndarray]:

@@ -520,10 +520,14 @@ class CasadiRefiner:
             return None
         lattice, start, end = found
         speed = problem.limits.max_finger_speed_rad_s
-        walked = self._walk(
-            (problem.model, lattice.grid, start, kinds, speed), lambda: timed_walk(lattice, start, kinds, speed)
-        )
-        return fastest_ends(lattice, walked, end, speed) if walked is not None else None
+        key = (problem.model, lattice.grid, start, kinds, speed)
+        walked = self._walk(key, lambda: timed_walk(lattice, start, kinds, speed))
+        if walked is None:
+            return None
+        # A pure function of the walk and the end node: kept too, so that refining the same
+        # plan again (another objective, a repeated refine) does not trace it back again.
+        ends: tuple[float, ...] | None = self._walk((*key, end), lambda: fastest_ends(lattice, walked, end, speed))
+        return ends
 
     # ------------------------------------------------------------------------------
     def nlp_for(self, kinds: Sequence[SegmentKind]) -> tuple[SequenceNlp, bool]:
