@@ -121,10 +121,10 @@ def refine(baseline: Path, rounds: int, calls: int) -> None:
         m = [statistics.median(r[s][key][j] for r in rows) for s in (0, 1) for j in (0, 1)]
         ratio = statistics.median(r[0][key][1] / r[1][key][1] for r in rows)
         cpu_ratio = statistics.median(r[0][key][0] / r[1][key][0] for r in rows)
-        mine, theirs = rows[-1][0][key], rows[-1][1][key]
+        last, other = rows[-1][0][key], rows[-1][1][key]
         print(f"   {label:15s} this {m[1] * 1e3:7.2f} ms ({m[0] * 1e3:.2f}), baseline {m[3] * 1e3:7.2f} ms "
-              f"({m[2] * 1e3:.2f}): wall ratio {ratio:.2f}, CPU ratio {cpu_ratio:.2f}; iterations {mine[2]} / "
-              f"{theirs[2]}, objective {mine[3]:.10f} / {theirs[3]:.10f}, {mine[4]} / {theirs[4]}")
+              f"({m[2] * 1e3:.2f}): wall ratio {ratio:.2f}, CPU ratio {cpu_ratio:.2f}; iterations {last[2]} / "
+              f"{other[2]}, objective {last[3]:.10f} / {other[3]:.10f}, {last[4]} / {other[4]}")
     print(f"load average at the end {os.getloadavg()[0]:.2f}")
 
 

@@ -649,7 +649,8 @@ class SequenceNlp:
         needed = np.zeros(self.n_x)
         np.fmax.at(needed, var, move / speed * divisor)
         scaled = needed * (1.0 + 1e-6)
-        for kind, floor in ((_Var.SLIDE_T, SLIDE_DT_MIN_S * self.shape.slide_knots * 2), (_Var.ROLL_TAU, ROLL_TAU_MIN_S * 2)):
+        floors = ((_Var.SLIDE_T, SLIDE_DT_MIN_S * self.shape.slide_knots * 2), (_Var.ROLL_TAU, ROLL_TAU_MIN_S * 2))
+        for kind, floor in floors:
             at = self._var_kind_index[kind]
             x0[at] = np.where(floor > scaled[at], floor, scaled[at])
         at = self._var_kind_index[_Var.SWITCH_TAU]
