@@ -130,7 +130,7 @@ def test_the_plan_cache_is_bounded(plan: PlanResult) -> None:
 
 
 def test_sqpmethod_then_ipopt_solves_fig4_in_few_iterations(plan: PlanResult) -> None:
-    ipopt = CasadiRefiner().refine(FIG4, plan)
+    ipopt = CasadiRefiner("ipopt").refine(FIG4, plan)
     both = CasadiRefiner("sqpmethod+ipopt").refine(FIG4, plan)
     assert both.success and both.stats.nlp_solves == 1 and both.message.startswith("sqpmethod: ")
     assert both.stats.iterations < ipopt.stats.iterations

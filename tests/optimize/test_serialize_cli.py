@@ -163,7 +163,7 @@ def test_bad_plan_files_exit_2(capsys: pytest.CaptureFixture[str], tmp_path: Pat
 
 def test_a_fallback_exits_1_with_a_valid_trajectory(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     plan_path = _plan_json(capsys, tmp_path)
-    code, out, err = run(capsys, "refine", str(plan_path), "--option", "max_iter=2", "--json")
+    code, out, err = run(capsys, "refine", str(plan_path), "--nlp-solver", "ipopt", "--option", "max_iter=2", "--json")
     assert code == 1, err
     doc = json.loads(out)
     assert doc["status"] == "fallback" and doc["objective_value"] is None

@@ -33,7 +33,7 @@ if TYPE_CHECKING:
     from vfopt.problem import Problem
 
 OBJECTIVES = ("time", "length", "smooth")
-DEFAULT_NLP_SOLVER = "ipopt"
+DEFAULT_NLP_SOLVER = "sqpmethod+ipopt"  # vfopt.optimize.refine.default_solver()
 DEFAULT_KNOTS = 12
 REFINE_ONLY: tuple[tuple[str, str, object], ...] = (("objective", "--objective", None), ("weights", "--weight", []),
                ("nlp_solver", "--nlp-solver", DEFAULT_NLP_SOLVER), ("knots", "--knots", DEFAULT_KNOTS),
@@ -59,7 +59,7 @@ def add_refine_arguments(parser: argparse.ArgumentParser, *, flag: bool) -> None
     )
     parser.add_argument(
         "--nlp-solver", default=DEFAULT_NLP_SOLVER,
-        help="ipopt (default), sqpmethod, sqpmethod+ipopt (IPOPT where sqpmethod fails) or fatrop",
+        help="sqpmethod+ipopt (default: IPOPT where sqpmethod fails), ipopt, sqpmethod or fatrop",
     )
     parser.add_argument("--knots", type=Integer(1), default=DEFAULT_KNOTS,
                         help=f"knot intervals per slide segment (default {DEFAULT_KNOTS})")

@@ -83,6 +83,19 @@ class NlpSolverName(enum.Enum):
     FATROP = "fatrop"
 
 
+def default_solver() -> NlpSolverName:
+    """The refiner's NLP solver when none is named: ``sqpmethod+ipopt``, or ``ipopt`` where
+    this CasADi has no qpOASES (sqpmethod's QP solver; the PyPI wheels have it).
+
+    sqpmethod from the timed guess needs about 4 iterations where IPOPT needs 12-17, and
+    IPOPT (from the same start) takes what sqpmethod does not solve, so the two solve the
+    same problems (``docs/refine.md``, "Measured"); IPOPT alone: ``CasadiRefiner("ipopt")``.
+    """
+    if available(NlpSolverName.SQPMETHOD_IPOPT) is None:
+        return NlpSolverName.SQPMETHOD_IPOPT
+    return NlpSolverName.IPOPT
+
+
 def available(solver: NlpSolverName | str = NlpSolverName.IPOPT) -> str | None:
     """None if the refiner can run with ``solver``, else why not and what to install."""
     name = solver.value if isinstance(solver, NlpSolverName) else str(solver)
@@ -208,17 +221,18 @@ class _Prepared:
 
 
 class CasadiRefiner:
-    """The CasADi refiner (IPOPT by default).
+    """The CasADi refiner (sqpmethod, then IPOPT where it fails, by default: :func:`default_solver`).
 
     Parameters
     ----------
     solver
-        ``"ipopt"`` (default) or ``"sqpmethod"`` (SQP with qpOASES; the chains are then
-        evaluated with a clipped law-of-cosines argument so that no trial step is NaN), or
-        ``"sqpmethod+ipopt"``: sqpmethod, and IPOPT (from the same start, with its own NLP,
-        built when first needed) on an NLP that sqpmethod does not solve; ``solver_options``
-        are then IPOPT's. From the timed guess sqpmethod needs about 4 iterations where IPOPT
-        needs 11-20, and solves all but a few of the NLPs IPOPT solves (``docs/refine.md``).
+        ``"sqpmethod+ipopt"`` (the default, None: :func:`default_solver`): sqpmethod, and
+        IPOPT (from the same start, with its own NLP, built when first needed) on an NLP that
+        sqpmethod does not solve; ``solver_options`` are then IPOPT's. From the timed guess
+        sqpmethod needs about 4 iterations where IPOPT needs 11-20, and solves all but a few
+        of the NLPs IPOPT solves (``docs/refine.md``). ``"ipopt"``: IPOPT alone;
+        ``"sqpmethod"`` (SQP with qpOASES; the chains are then evaluated with a clipped
+        law-of-cosines argument so that no trial step is NaN) alone.
         ``"fatrop"`` is refused with the reason (see :func:`available`).
     slide_knots
         Knot intervals per slide segment (2..200).
@@ -257,7 +271,7 @@ class CasadiRefiner:
 
     def __init__(
         self,
-        solver: NlpSolverName | str = NlpSolverName.IPOPT,
+        solver: NlpSolverName | str | None = None,
         *,
         slide_knots: int = 12,
         time_limit_s: float = 5.0,
@@ -269,6 +283,8 @@ class CasadiRefiner:
         simplify: bool = True,
         timed_guess: bool = True,
     ) -> None:
+        if solver is None:
+            solver = default_solver()
         try:
             self.solver = solver if isinstance(solver, NlpSolverName) else NlpSolverName(solver)
         except ValueError:
