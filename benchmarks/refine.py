@@ -15,11 +15,11 @@ Sections (issue 3's speed targets in brackets):
 4. The same refinement with sqpmethod (qpOASES).
 5. ``problems/one_roll50.toml`` (issue 11: solved on >= 95 %): wastar-smooth plans refined
    with the plan's sequence simplified (the default) and kept as it is (``simplify=False``),
-   seeded at the plan's own switch points (``timed_guess=False``), and solved by sqpmethod
-   with IPOPT where it fails (``sqpmethod+ipopt``).
+   seeded at the plan's own switch points (``timed_guess=False``), and by IPOPT alone
+   (the default solver is sqpmethod with IPOPT where it fails, ``sqpmethod+ipopt``).
 6. Issue 11's targets (built <= 20 ms, warm <= 5 ms) and IPOPT's floor on the Fig. 4 NLP:
-   the refiner as it is (IPOPT, and ``sqpmethod+ipopt``) against the previous settings
-   (``timed_guess=False``, ``mu_init`` 1e-2) in the same process; a warm start of the same
+   the refiner as it is (``sqpmethod+ipopt`` since session 7), IPOPT alone and IPOPT's
+   previous settings (``timed_guess=False``, ``mu_init`` 1e-2) in the same process; a warm start of the same
    plan object (checked once) and of a new one (checked again); the solver's fixed cost per
    call (``max_iter`` 0) and its cost per iteration, so that the floor is fixed + iterations
    x per iteration + the Python around it.
@@ -48,7 +48,7 @@ if str(REPO) not in sys.path:  # run as a script from anywhere, without installi
     sys.path.insert(0, str(REPO))
 
 from vfopt.model import FingerState  # noqa: E402
-from vfopt.optimize.refine import CasadiRefiner, RefineResult, available  # noqa: E402
+from vfopt.optimize.refine import CasadiRefiner, RefineResult, available, default_solver  # noqa: E402
 from vfopt.planning.registry import REGISTRY  # noqa: E402
 from vfopt.problem import Problem  # noqa: E402
 
@@ -185,13 +185,12 @@ def _floor(plan: Any, repeats: int) -> None:
     near_plan = REGISTRY.create("wastar-smooth").solve(near)
     print("\n6. issue 11: refine Fig. 4 with the NLP built (target <= 20 ms) and warm (<= 5 ms), medians")
     print("   refiner                                  built ms  iters   warm ms  iters   warm, new plan object ms")
-    previous = CasadiRefiner(timed_guess=False, solver_options={"mu_init": 1e-2})
+    previous = CasadiRefiner("ipopt", timed_guess=False, solver_options={"mu_init": 1e-2})
     rows: list[tuple[str, CasadiRefiner]] = [
-        ("ipopt (the default)", CasadiRefiner()),
-        ("previous (timed_guess off, mu_init 1e-2)", previous),
+        (f"{default_solver().value} (the default)", CasadiRefiner()),
+        ("ipopt (the default before session 7)", CasadiRefiner("ipopt")),
+        ("ipopt, timed_guess off, mu_init 1e-2", previous),
     ]
-    if available("sqpmethod+ipopt") is None:
-        rows.insert(1, ("sqpmethod+ipopt", CasadiRefiner("sqpmethod+ipopt")))
     for label, refiner in rows:
         first = refiner.refine(FIG4, plan)
         refiner.refine(near, near_plan, warm_start=first)  # builds the warm solver
@@ -201,12 +200,18 @@ def _floor(plan: Any, repeats: int) -> None:
         print(f"   {label:40s} {built_t * 1000:8.1f} {built.stats.iterations:6d}  {warm_t * 1000:8.1f}"
               f" {warm.stats.iterations:6d}   {fresh_t * 1000:8.1f}   objective {built.objective:.9f}, "
               f"warm {warm.objective:.9f}")
-    refiner = CasadiRefiner()
+    default = CasadiRefiner()
+    first_default = default.refine(FIG4, plan)
+    _split(default.refine(FIG4, plan), indent="   split of a built refine (the default): ")
+    default.refine(near, near_plan, warm_start=first_default)
+    warm_default = default.refine(near, near_plan, warm_start=first_default)
+    _split(warm_default, indent="   split of a warm refine (the default): ")
+    refiner = CasadiRefiner("ipopt")  # IPOPT's floor: its own statistics and options
     result = refiner.refine(FIG4, plan)
-    _split(refiner.refine(FIG4, plan), indent="   split of a built refine: ")
+    _split(refiner.refine(FIG4, plan), indent="   split of a built refine (ipopt): ")
     refiner.refine(near, near_plan, warm_start=result)  # builds the warm solver
     warm_r = refiner.refine(near, near_plan, warm_start=result)
-    _split(warm_r, indent="   split of a warm refine: ")
+    _split(warm_r, indent="   split of a warm refine (ipopt): ")
     built_nlp, _ = refiner.nlp_for(result.sequence)
     if built_nlp._warm_options is None or result.solution is None:
         return
@@ -283,12 +288,11 @@ def _one_roll(count: int, base_s: float) -> None:
     print(f"\n5. problems/one_roll50.toml, first {len(problems)}: wastar-smooth plans refined (objective time)")
     print("   refiner                 solved  median iters  max iters  median ms  x A*")
     refiners = [
-        ("simplified (default)", CasadiRefiner()),
+        (f"default ({default_solver().value})", CasadiRefiner()),
         ("plan's sequence", CasadiRefiner(simplify=False)),
         ("plan's switch points", CasadiRefiner(timed_guess=False)),
+        ("ipopt", CasadiRefiner("ipopt")),
     ]
-    if available("sqpmethod+ipopt") is None:
-        refiners.append(("sqpmethod+ipopt", CasadiRefiner("sqpmethod+ipopt")))
     for label, refiner in refiners:
         times, results = [], []
         for p, plan in zip(problems, plans):
