@@ -32,6 +32,11 @@ Sections:
    cores away; on a loaded machine the wall-time p95 is mostly time slices lost to others); medians
    over the rounds and this tree / TREE ratios. The runs are the same (benchmarks/identity.py checks it),
    so both trees detect the same frames and take the same decisions.
+7. With ``--kinds`` only: replan, hybrid and IBVS on ``--pairs`` Table II task 3 pairs (hardware faults),
+   every period with a frame classed by the tracker's frame kind (found in the region, in the whole
+   frame, followed, missed) and whether the step planned: each kind's share, its share of the periods
+   at or above their run's p95 of detection + step, and its detection and step times. This says which
+   frames set the p95.
 
 Every time is ``time.perf_counter`` wall time in this process: the median of ``--repeats``
 calls after one warm-up call, with the 90th (or 95th) percentile beside it (other processes
@@ -437,6 +442,84 @@ def runs_child(pairs: int) -> None:
           flush=True)
 
 
+_KINDS = ("regional", "full", "followed", "missed")
+
+
+def section_kinds(pairs: int) -> None:
+    """Section 7: inside runs, where each period's detection + step goes, by frame kind and step kind."""
+    from vfopt.control import make_controller
+    from vfopt.execution import run
+    from vfopt.planning.registry import REGISTRY
+    from vfopt.problem import load_problems
+    from vfopt.sim import CameraSettings, SimHand
+    from vfopt.sim.faults import fault_preset
+
+    print(f"\n## 7. Inside runs, by frame kind ({pairs} Table II task 3 pairs, hardware faults; load average "
+          f"{os.getloadavg()[0]:.2f})\n")
+    print("kind: the tracker's (found in the region, in the whole frame, followed, missed), '+replan' where the step"
+          " planned;\n'at p95': of the periods at or above their run's p95 of detection + step, the share of this"
+          " kind\n")
+    planner = REGISTRY.create("wastar-smooth", epsilon=2.0, beta=0.1)
+    print(f"{'controller':<12}{'kind':<18}{'share':>7}{'at p95':>8}{'detect ms':>16}{'step ms':>16}")
+    for method in ("replan", "hybrid", "ibvs"):
+        periods: list[tuple[str, float, float]] = []
+        top: dict[str, int] = {}
+        for i, problem in enumerate(load_problems(REPO / "problems" / "table2_task3.toml")[:pairs]):
+            plan = planner.solve(problem) if method != "ibvs" else None
+            timer = _Kinds(make_controller(method, problem, plan=plan))
+            tracker = MarkerTracker(MarkerDetector(Camera(), MarkerLayout()))
+
+            def perceive(obs: Observation, timer: _Kinds = timer, tracker: MarkerTracker = tracker
+                         ) -> MarkerObservation | None:
+                if obs.frame is None:
+                    return None
+                before = [getattr(tracker.stats, k) for k in _KINDS]
+                t0 = time.perf_counter()
+                found = tracker.detect(obs.frame)
+                timer.detect_s = time.perf_counter() - t0
+                timer.kind = next(k for k, b in zip(_KINDS, before) if getattr(tracker.stats, k) > b)
+                return found
+
+            run(timer, SimHand(problem, fault_preset("hardware"), CameraSettings()), problem, seed=300 + i,
+                perceive=perceive)
+            threshold = float(np.percentile([d + s for _, d, s in timer.periods], 95))
+            for kind, d, s in timer.periods:
+                top[kind] = top.get(kind, 0) + (d + s >= threshold)
+            periods += timer.periods
+        kinds = sorted({k for k, _, _ in periods}, key=lambda k: -sum(1 for p in periods if p[0] == k))
+        for kind in kinds:
+            det = np.array([d for k, d, _ in periods if k == kind]) * 1e3
+            step = np.array([s for k, _, s in periods if k == kind]) * 1e3
+            print(f"{method:<12}{kind:<18}{len(det) / len(periods):>7.1%}{top[kind] / sum(top.values()):>8.1%}"
+                  f"{np.median(det):>8.2f}/{np.percentile(det, 95):<7.2f}"
+                  f"{np.median(step):>8.2f}/{np.percentile(step, 95):<7.2f}")
+    print("\nms as median/p95 over the periods of that kind.")
+
+
+class _Kinds:
+    """Wraps a controller: each period with a frame as (frame kind, detection s, step s)."""
+
+    def __init__(self, controller: Any) -> None:
+        self.controller = controller
+        self.name: str = controller.name
+        self.detect_s: float | None = None
+        self.kind = ""
+        self.periods: list[tuple[str, float, float]] = []
+
+    def start(self, feedback: Any) -> Any:
+        return self.controller.start(feedback)
+
+    def step(self, state: Any, feedback: Any) -> Any:
+        t0 = time.perf_counter()
+        out = self.controller.step(state, feedback)
+        spent = time.perf_counter() - t0
+        if self.detect_s is not None:
+            planned = out.note is not None and bool(out.note.events)
+            self.periods.append((self.kind + ("+replan" if planned else ""), self.detect_s, spent))
+            self.detect_s = None
+        return out
+
+
 def section_baseline(baseline: Path, pairs: int, rounds: int) -> None:
     """Section 6: this tree against ``baseline`` inside the same runs, alternately (see the module docstring)."""
     import json
@@ -478,6 +561,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--baseline", type=Path, help="only section 6: inside runs against this tree, alternately")
     parser.add_argument("--pairs", type=int, default=2, help="section 6: Table II task 3 pairs (default 2)")
     parser.add_argument("--rounds", type=int, default=3, help="section 6: alternating rounds (default 3)")
+    parser.add_argument("--kinds", action="store_true", help="only section 7: inside runs, by frame kind")
     parser.add_argument("--runs-child", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--tree", type=Path, help=argparse.SUPPRESS)  # read before the imports: TREE
     args = parser.parse_args(argv)
@@ -487,6 +571,9 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.runs_child:
         runs_child(args.pairs)
+        return 0
+    if args.kinds:
+        section_kinds(args.pairs)
         return 0
     if args.baseline is not None:
         section_baseline(args.baseline, args.pairs, args.rounds)
