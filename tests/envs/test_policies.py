@@ -36,6 +36,22 @@ def test_the_controllers_reach_fig5_choosing_among_the_envs_actions(kind: str, m
     assert any("slide" in label for label in chosen)
 
 
+@pytest.mark.parametrize("kind", ["ibvs", "hybrid"])
+def test_the_controllers_wait_for_the_frame_at_the_end_of_a_long_action(kind: str) -> None:
+    """docs/gym.md's random problems (seed 77, mocap): a step runs its action to the end without a frame,
+    and the replayed controller waited for one; with its 2 s frame timeout, 5 of these first 6 episodes
+    of IBVS ended lost_marker ("no camera frame for 2 s") before any progress."""
+    from vfopt.envs.problems import RandomProblems
+
+    env = VFHandEnv(RandomProblems(count=30, seed=77), perception="mocap")
+    episodes = []
+    for i in range(6):
+        policy = ControllerPolicy(kind)
+        episodes.append(run_episode(env, policy, seed=i, case=i + 1))
+        assert "lost_marker" not in str(policy.finished), (i, policy.finished)
+    assert summarize(episodes).reached >= 5
+
+
 def test_a_controller_that_gives_up_ends_the_episode_where_the_object_is() -> None:
     env = VFHandEnv(FIG5, perception="mocap")
     policy = ControllerPolicy("ibvs", controller_options={"ibvs": IbvsParams(max_iterations=2)})

@@ -15,11 +15,20 @@ both IBVS and hybrid keep it in). Where the controller has not decided (no fresh
 the marker not seen) the answer is ``measure``. When the controller's verdict is final
 (reached, stalled, lost marker, a cap) the policy says so (:attr:`finished`) and answers
 None; an evaluation ends the episode there, as :func:`vfopt.execution.run` would.
+
+One step of the (non-period) environment runs its action to the end without a frame,
+and the controller, replaying it, may have called its own motion over (its finger did not
+start within ``still_s`` of where its own friction switch would have let it) while the
+environment's still runs: the controller then waits for a frame for as long as the action
+takes. Its frame timeout (``IbvsParams.frame_timeout_s``, 2 s: a camera that stopped) is
+therefore raised by the environment's motion timeout; before, 18 of 30 episodes of the
+random problems below (seed 77, ``mocap``) ended ``lost_marker`` with "no camera frame for
+2 s", for IBVS and hybrid alike.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any
 
 from vfopt.control import ControllerKind, make_controller
@@ -31,6 +40,7 @@ if TYPE_CHECKING:
     import gymnasium
 
     from vfopt.control.base import Controller, Feedback
+    from vfopt.control.servo_params import IbvsParams
     from vfopt.envs.hand_env import VFHandEnv
     from vfopt.planning.base import Budget, PlanResult
     from vfopt.problem import Problem
@@ -90,8 +100,12 @@ class ControllerPolicy:
             self.finished = f"no plan: {self.plan.status.value}: {self.plan.message}"
             self._controller = None
             return
+        assert isinstance(self.kind, ControllerKind)
+        options = dict(self.controller_options)
+        if not raw.period:  # a frame only where an action ends (see the module docstring)
+            options["ibvs"] = _waiting_for_actions(options.get("ibvs"), self.kind)
         self._controller = make_controller(self.kind, raw.problem, plan=self.plan, camera=raw.vision_camera,
-                                           layout=raw.layout, **self.controller_options)
+                                           layout=raw.layout, **options)
         self._state = None
         self._replayed = (None, None)
         self.finished = None
@@ -155,6 +169,17 @@ def _raw(env: gymnasium.Env[Any, Any]) -> VFHandEnv:
     if not isinstance(raw, VFHandEnv) or raw.continuous or raw.period:
         raise ConfigError(f"expected a discrete VFHandEnv (vfopt/VFHand-v0), found {type(raw).__name__}", key="env")
     return raw
+
+
+def _waiting_for_actions(params: IbvsParams | None, kind: ControllerKind) -> IbvsParams:
+    """The servo's parameters (the controller's own by default) with a frame timeout that outlasts an action."""
+    from vfopt.control.hybrid import HYBRID_SERVO
+    from vfopt.control.servo_params import IbvsParams
+    from vfopt.envs.hand_env import MOTION_TIMEOUT_S
+
+    if params is None:
+        params = HYBRID_SERVO if kind is ControllerKind.HYBRID else IbvsParams()
+    return replace(params, frame_timeout_s=params.frame_timeout_s + MOTION_TIMEOUT_S)
 
 
 def _progress(state: object) -> MotionProgress | None:
