@@ -25,3 +25,16 @@ def set_a_pair(case: int) -> Problem:
     start, goal = SET_A[case]
     return replace(load_problems("problems/table2_task3.toml")[0], start=start, goal=goal,
                    name=f"table2_task3-setA-{case + 1}")
+
+
+LATER = {  # (set, case) -> (start, goal): pairs of sets drawn later (docs/execution.md), pinned the same way
+    ("H", 3): (FingerState(0.106, 0.073, 0), FingerState(0.072, 0.103, 1)),  # --pair-seed 44563, 30 pairs
+    ("E1", 1): (FingerState(0.067, 0.073, 3), FingerState(0.082, 0.069, 0)),  # --pair-seed 5151, 30 pairs
+}
+
+
+def later_pair(name: str, case: int) -> Problem:
+    """Set ``name``'s task 3 pair ``case`` (0-based), as drawn then."""
+    start, goal = LATER[(name, case)]
+    return replace(load_problems("problems/table2_task3.toml")[0], start=start, goal=goal,
+                   name=f"table2_task3-set{name}-{case + 1}")

@@ -3,33 +3,25 @@
 from __future__ import annotations
 
 import pytest
+from task3_pairs import later_pair
 
 import vfopt
 from vfopt.control.hybrid import Hybrid, HybridParams
 from vfopt.errors import ConfigError
 from vfopt.execution import RunStatus, run
-from vfopt.problem import problems_from_dict
 from vfopt.run_serialize import run_to_json
 from vfopt.sim import CameraSettings, SimHand
 from vfopt.sim.faults import fault_preset
-from vfopt.tomlio import read_toml
-
-
-def _task3_pair(case: int, pairs: int, seed: int) -> vfopt.Problem:
-    """Pair ``case`` of Table II task 3 drawn as ``experiments/table2.py --pairs N --pair-seed S`` draws it."""
-    data = read_toml("problems/table2_task3.toml", "a problem file (TOML)")
-    data["set"] = {**data["set"], "count": pairs, "seed": seed}
-    return problems_from_dict(data, "problems/table2_task3.toml")[case]
 
 
 def test_a_hybrid_run_that_stalls_plans_again_from_where_the_object_is_and_reaches() -> None:
-    """Set H's task 3 pair 3 (drawn at the end of session 6: --pair-seed 44563, this task's seed 44565;
-    run seed 36751) under hardware faults: the offline plan, made on the 2.0 cm cube, leads the 2.5 cm
-    one to a stall 0.24 cm from the goal. Without replans hybrid ends there; with them it plans from
+    """Set H's task 3 pair 3 (drawn at the end of session 6: --pair-seed 44563; run seed 36751) under
+    hardware faults: the offline plan, made on the 2.0 cm cube, leads the 2.5 cm one to a stall 0.24 cm
+    from the goal. Without replans hybrid ends there; with them it plans from
     the measured state on the size it has taken, and reaches. Closed-loop runs change with every change
     to the servo: if the first half stops stalling, find another stalling run (experiments/table2.py
     --controllers hybrid with ``stuck_replans=0``) rather than loosen the test."""
-    problem = _task3_pair(3, 30, 44565)
+    problem = later_pair("H", 3)
     plan = vfopt.plan(problem, epsilon=2.0, beta=0.1)
     results = {}
     for replans in (0, 3):

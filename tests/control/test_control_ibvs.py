@@ -380,3 +380,36 @@ def test_the_papers_servo_makes_no_route_or_escape_moves(path: str, case: int,
     hand = SimHand(problem, Faults(), CameraSettings())
     run(Ibvs.for_problem(problem, IbvsParams(servo="paper")), hand, problem, seed=101 + case, perceive=truth(hand))
     assert origins and set(origins) == {Origin.LAW} and not abandoned
+
+
+def test_where_no_slide_leads_to_the_extreme_roll_position_ibvs_rolls_where_it_fits_nearest() -> None:
+    """Set E1's task 3 pair 1 under hardware faults (run seed 6462): after the first slide the object sits at
+    the end of the left finger's travel, and no slide moves it toward the extreme position where the paper
+    rolls. IBVS ended there ("no slide moves the object toward the ccw roll's staging position"); now it
+    rolls at the nearest place where the roll fits, as it does where the approach stalls, and reaches."""
+    from dataclasses import replace
+
+    from task3_pairs import later_pair
+
+    import vfopt.control.orientation as orientation
+    from vfopt.execution import RunStatus, run
+    from vfopt.sim import CameraSettings, SimHand
+    from vfopt.sim.faults import fault_preset
+
+    problem = later_pair("E1", 1)
+    abandoned = []
+    original = orientation._toward_roll
+
+    def recording(core, rolls, state, m, ccw):  # type: ignore[no-untyped-def]
+        if state.extreme_abandoned is not None:
+            abandoned.append(state.iteration)
+        return original(core, rolls, state, m, ccw)
+
+    orientation._toward_roll = recording  # type: ignore[assignment]
+    try:
+        hand = SimHand(problem, fault_preset("hardware"), CameraSettings())
+        result = run(Ibvs.for_problem(problem, replace(IbvsParams(), roll_at="extreme")), hand, problem, seed=6462)
+    finally:
+        orientation._toward_roll = original  # type: ignore[assignment]
+    assert abandoned, "the extreme position was never given up: the case tests nothing"
+    assert result.status is RunStatus.REACHED, result.message

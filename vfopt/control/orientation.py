@@ -320,5 +320,9 @@ def _toward_roll(core: ServoCore, rolls: RollStaging, state: ServoState, m: Meas
             other = Mode.SLIDE_LEFT if m.seat is Mode.SLIDE_RIGHT else Mode.SLIDE_RIGHT
             return Decision.move(replace(state, prediction=None, next_mode=other), escape)
     if choice is None:
+        if p.roll_at == "extreme" and not abandoned and not p.paper:
+            # no slide leads to the extreme position from here: roll at the nearest place where it fits,
+            # as where the approach stalls
+            return _toward_roll(core, rolls, replace(state, extreme_abandoned=(ccw, m.quarter_turns)), m, ccw)
         return Decision.end(Verdict.STALLED, state, f"no slide moves the object toward the {target.label}")
     return Decision.move(expect(state, m, choice), core.slide_motion(choice))
