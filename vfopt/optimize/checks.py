@@ -25,7 +25,7 @@ import numpy as np
 
 from vfopt.model import Configuration, FingerState, KinematicModel, Mode, ObjectPose
 from vfopt.model import kinematics as kin
-from vfopt.model.contact import pad_gaps_of
+from vfopt.model.contact import pad_gaps
 from vfopt.problem import Problem
 from vfopt.trajectory import Trajectory, TrajectorySample
 
@@ -81,19 +81,55 @@ def step_time(limits_speed: float, switch_s: float, a: TrajectorySample, b: Traj
     return (switch_s if friction_changes(a.mode, b.mode) else 0.0) + move / limits_speed
 
 
-def chain_residuals(trajectory: Trajectory, model: KinematicModel) -> np.ndarray:
-    """Distance (m) of each sample from the closed chain of its mode (0 when exact)."""
+@dataclass(frozen=True, slots=True)
+class TrajectoryColumns:
+    """A trajectory's samples as columns, read in one pass: what the checks and metrics compute on.
+
+    Each array holds the samples' own floats in order (contiguous float64), so a check on the
+    columns computes what it computed on arrays made from the samples one attribute at a time.
+    """
+
+    t: np.ndarray
+    theta_left: np.ndarray
+    theta_right: np.ndarray
+    d_left: np.ndarray
+    d_right: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    yaw: np.ndarray
+    modes: tuple[Mode, ...]
+    quarter_turns: tuple[int, ...]
+
+    @classmethod
+    def of(cls, trajectory: Trajectory) -> TrajectoryColumns:
+        samples = trajectory.samples
+        rows = [
+            (s.t_s, s.theta_left_rad, s.theta_right_rad, s.state.d_left_m, s.state.d_right_m, s.object.x_m,
+             s.object.y_m, s.object.yaw_rad)
+            for s in samples
+        ]
+        # One array, then one contiguous row per column (a transposed copy).
+        table = np.array(rows, dtype=float).reshape(len(rows), 8).T.copy()
+        return cls(*table, tuple(s.mode for s in samples), tuple(s.state.quarter_turns for s in samples))
+
+
+def chain_residuals(
+    trajectory: Trajectory, model: KinematicModel, *, columns: TrajectoryColumns | None = None
+) -> np.ndarray:
+    """Distance (m) of each sample from the closed chain of its mode (0 when exact); ``columns``
+    is the trajectory's :class:`TrajectoryColumns` when the caller has them."""
     samples = trajectory.samples
     if not samples:
         return np.zeros(0)
-    gaps = pad_gaps_of(model.hand, model.obj, samples)
+    cols = columns if columns is not None else TrajectoryColumns.of(trajectory)
+    gaps = pad_gaps(model.hand, model.obj, cols.theta_left, cols.theta_right, cols.x, cols.y, cols.yaw)
     left = np.asarray(gaps.residual("left"))
     right = np.asarray(gaps.residual("right"))
     # A roll: one corner pinned on each pad, no corner in a pad (not flush on either).
     pinned = np.maximum(np.abs(gaps.left.min(axis=-1)), np.abs(gaps.right.min(axis=-1)))
     penetration = np.maximum(0.0, -np.minimum(gaps.left.min(axis=-1), gaps.right.min(axis=-1)))
     roll = np.maximum(pinned, penetration)
-    modes = [s.mode for s in samples]
+    modes = cols.modes
     out = np.where(
         [m is Mode.SLIDE_RIGHT for m in modes],
         left,
@@ -124,15 +160,21 @@ def _final_chain(trajectory: Trajectory) -> Mode:
 
 
 def trajectory_metrics(
-    trajectory: Trajectory, problem: Problem, *, residuals: np.ndarray | None = None
+    trajectory: Trajectory,
+    problem: Problem,
+    *,
+    residuals: np.ndarray | None = None,
+    columns: TrajectoryColumns | None = None,
 ) -> TrajectoryMetrics:
-    """The metrics of ``trajectory``; ``residuals`` is its :func:`chain_residuals` when the caller has them."""
+    """The metrics of ``trajectory``; ``residuals`` is its :func:`chain_residuals` and ``columns``
+    its :class:`TrajectoryColumns` when the caller has them."""
     model = problem.model
     samples = trajectory.samples
     if not samples:
         return TrajectoryMetrics(0.0, 0.0, 0, math.inf, False, 0.0, 0.0, 0)
+    cols = columns if columns is not None else TrajectoryColumns.of(trajectory)
     if residuals is None:
-        residuals = chain_residuals(trajectory, model)
+        residuals = chain_residuals(trajectory, model, columns=cols)
     last = samples[-1]
     reached = _state_error(last.state, problem.goal) <= GOAL_STATE_TOL_M
     target = goal_pose(model, problem.goal, _final_chain(trajectory))
@@ -144,18 +186,16 @@ def trajectory_metrics(
         goal_error_m=error,
         goal_reached=reached,
         max_violation_m=float(residuals.max()),
-        max_finger_speed_rad_s=_fastest(*_steps(samples)),
+        max_finger_speed_rad_s=_fastest(*_steps(cols)),
         samples=len(samples),
     )
 
 
-def _steps(samples: Sequence[TrajectorySample]) -> tuple[np.ndarray, np.ndarray]:
+def _steps(cols: TrajectoryColumns) -> tuple[np.ndarray, np.ndarray]:
     r"""(dt, move) of each pair of consecutive samples: the time between them and the larger
     finger rotation, :math:`\max(|\Delta\theta_L|, |\Delta\theta_R|)`."""
-    t = np.array([s.t_s for s in samples], dtype=float)
-    left = np.array([s.theta_left_rad for s in samples], dtype=float)
-    right = np.array([s.theta_right_rad for s in samples], dtype=float)
-    return np.diff(t), np.maximum(np.abs(np.diff(left)), np.abs(np.diff(right)))
+    left, right = cols.theta_left, cols.theta_right
+    return np.diff(cols.t), np.maximum(np.abs(np.diff(left)), np.abs(np.diff(right)))
 
 
 def _fastest(dt: np.ndarray, move: np.ndarray) -> float:
@@ -170,13 +210,19 @@ def _fastest(dt: np.ndarray, move: np.ndarray) -> float:
 
 
 def trajectory_violations(
-    trajectory: Trajectory, problem: Problem, *, require_goal: bool = True, residuals: np.ndarray | None = None
+    trajectory: Trajectory,
+    problem: Problem,
+    *,
+    require_goal: bool = True,
+    residuals: np.ndarray | None = None,
+    columns: TrajectoryColumns | None = None,
 ) -> list[str]:
     """Everything wrong with ``trajectory`` for ``problem``; an empty list when it is valid.
 
     With ``require_goal`` the last finger state must be the problem's goal (within
     ``GOAL_STATE_TOL_M``). The first sample must be the problem's start. ``residuals`` is
-    the trajectory's :func:`chain_residuals` when the caller has them.
+    the trajectory's :func:`chain_residuals` and ``columns`` its :class:`TrajectoryColumns` when
+    the caller has them.
 
     Each family of checks runs on arrays first; only a family that finds something is
     walked sample by sample, for the messages (the same list, in the same order, as a walk
@@ -189,17 +235,18 @@ def trajectory_violations(
     found: list[str] = []
     if _state_error(samples[0].state, problem.start) > GOAL_STATE_TOL_M:
         found.append(f"sample 0: state {_fmt(samples[0].state)} is not the problem's start {_fmt(problem.start)}")
+    cols = columns if columns is not None else TrajectoryColumns.of(trajectory)
     if residuals is None:
-        residuals = chain_residuals(trajectory, model)
+        residuals = chain_residuals(trajectory, model, columns=cols)
     for i in np.flatnonzero(residuals > CHAIN_TOL_M)[:5]:
         found.append(f"sample {i} ({samples[i].mode.value}): off its closed chain by {residuals[i]:.2e} m")
-    if not _within_limits(samples, model):
+    if not _within_limits(cols, model):
         found += _limit_violations(samples, model)
-    found += _closed_form_mismatches(trajectory, model)
+    found += _closed_form_mismatches(cols, model)
     speed = problem.limits.max_finger_speed_rad_s
     switch_s = problem.limits.friction_switch_s
-    dt, move = _steps(samples)
-    modes = [s.mode for s in samples]
+    dt, move = _steps(cols)
+    modes = cols.modes
     switches = np.array([a is not b and friction_changes(a, b) for a, b in zip(modes, modes[1:])], dtype=bool)
     needed = np.where(switches, switch_s, 0.0) + move / (speed * (1.0 + SPEED_RTOL))
     for i in np.flatnonzero(dt < needed - TIME_TOL_S) + 1:
@@ -214,18 +261,19 @@ def trajectory_violations(
     return found
 
 
-def _within_limits(samples: Sequence[TrajectorySample], model: KinematicModel) -> bool:
+def _within_limits(cols: TrajectoryColumns, model: KinematicModel) -> bool:
     """Whether every sample's joint angles and finger travel are within the hand's limits (NaN is not)."""
     hand = model.hand
-    left = np.array([s.theta_left_rad for s in samples], dtype=float)
-    right = np.array([s.theta_right_rad for s in samples], dtype=float)
-    d = np.array([(s.state.d_left_m, s.state.d_right_m) for s in samples], dtype=float)
+    left, right = cols.theta_left, cols.theta_right
     return bool(
         np.all((hand.left_range.min_rad - ANGLE_TOL_RAD <= left) & (left <= hand.left_range.max_rad + ANGLE_TOL_RAD))
         and np.all(
             (hand.right_range.min_rad - ANGLE_TOL_RAD <= right) & (right <= hand.right_range.max_rad + ANGLE_TOL_RAD)
         )
-        and np.all((hand.travel_min_m - TRAVEL_TOL_M <= d) & (d <= hand.travel_max_m + TRAVEL_TOL_M))
+        and all(
+            np.all((hand.travel_min_m - TRAVEL_TOL_M <= d) & (d <= hand.travel_max_m + TRAVEL_TOL_M))
+            for d in (cols.d_left, cols.d_right)
+        )
     )
 
 
@@ -249,21 +297,18 @@ def _limit_violations(samples: Sequence[TrajectorySample], model: KinematicModel
     return found
 
 
-def _closed_form_mismatches(trajectory: Trajectory, model: KinematicModel) -> list[str]:
+def _closed_form_mismatches(cols: TrajectoryColumns, model: KinematicModel) -> list[str]:
     """A slide sample's angles must be the closed form's at its state (one call per chain and k)."""
     found: list[str] = []
     groups: dict[tuple[Mode, int], list[int]] = {}
-    for i, s in enumerate(trajectory.samples):
-        if s.mode in (Mode.SLIDE_LEFT, Mode.SLIDE_RIGHT):
-            groups.setdefault((s.mode, s.state.quarter_turns), []).append(i)
+    for i, (mode, k) in enumerate(zip(cols.modes, cols.quarter_turns)):
+        if mode is Mode.SLIDE_LEFT or mode is Mode.SLIDE_RIGHT:
+            groups.setdefault((mode, k), []).append(i)
     for (mode, k), indices in groups.items():
-        chosen = [trajectory.samples[i] for i in indices]
-        d_left = np.array([s.state.d_left_m for s in chosen])
-        d_right = np.array([s.state.d_right_m for s in chosen])
-        sol = kin.chain(model.hand, model.obj, mode, d_left, d_right, k)
+        sol = kin.chain(model.hand, model.obj, mode, cols.d_left[indices], cols.d_right[indices], k)
         off = np.maximum(
-            np.abs(sol.theta_left - np.array([s.theta_left_rad for s in chosen])),
-            np.abs(sol.theta_right - np.array([s.theta_right_rad for s in chosen])),
+            np.abs(sol.theta_left - cols.theta_left[indices]),
+            np.abs(sol.theta_right - cols.theta_right[indices]),
         )
         bad = ~(off <= ANGLE_TOL_RAD)
         for j in np.flatnonzero(bad)[:3]:

@@ -34,6 +34,7 @@ from vfopt.model import FingerState, ObjectPose
 from vfopt.model.direct import direct_constructor
 from vfopt.model.roll import roll_feasible
 from vfopt.optimize.checks import (
+    TrajectoryColumns,
     TrajectoryMetrics,
     chain_residuals,
     trajectory_metrics,
@@ -651,15 +652,16 @@ class CasadiRefiner:
                 False, f"the NLP did not converge: {outcome.message}{detail}", None, math.nan, stats, None, ()
             )
         trajectory = _trajectory(built, outcome, kinds, turns, problem)
-        residuals = chain_residuals(trajectory, model)
-        problems = _check(trajectory, problem, kinds, built, residuals)
+        columns = TrajectoryColumns.of(trajectory)  # read once, for every check and metric below
+        residuals = chain_residuals(trajectory, model, columns=columns)
+        problems = _check(trajectory, problem, kinds, built, residuals, columns)
         if problems:
             more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
             return SequenceOutcome(
                 False, f"the NLP's solution failed a check: {problems[0]}{more}", None, math.nan, stats, None, ()
             )
         slide_ends = tuple(float(k[-1]) for k in built.slide_knots_of(outcome.x))
-        metrics = trajectory_metrics(trajectory, problem, residuals=residuals)
+        metrics = trajectory_metrics(trajectory, problem, residuals=residuals, columns=columns)
         return SequenceOutcome(True, outcome.message, trajectory, outcome.objective, stats, outcome.solution,
                                slide_ends, metrics)
 
@@ -742,11 +744,16 @@ def _trajectory(
 
 
 def _check(
-    trajectory: Trajectory, problem: Problem, kinds: Sequence[SegmentKind], built: SequenceNlp, residuals: np.ndarray
+    trajectory: Trajectory,
+    problem: Problem,
+    kinds: Sequence[SegmentKind],
+    built: SequenceNlp,
+    residuals: np.ndarray,
+    columns: TrajectoryColumns,
 ) -> list[str]:
     """The trajectory checks, every roll's start feasible by the numpy four-bar (31 samples),
     and the friction switches those of the mode sequence."""
-    found = trajectory_violations(trajectory, problem, residuals=residuals)
+    found = trajectory_violations(trajectory, problem, residuals=residuals, columns=columns)
     if found:
         return found
     model = problem.model
