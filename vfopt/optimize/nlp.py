@@ -540,6 +540,9 @@ class SequenceNlp:
         self._nlp = nlp
         self._solver = self._make_solver(self._options)
         self._warm_solver: Any = None
+        # The last bounds computed, by what they depend on (a warm refine asks again for the same):
+        # read-only arrays, so a caller cannot change the next solve's.
+        self._bounds_memo: tuple[Any, Any] | None = None
 
     def _make_solver(self, options: dict[str, Any]) -> Any:
         buffer = io.StringIO()
@@ -577,7 +580,11 @@ class SequenceNlp:
         return p
 
     def bounds(self, data: NlpData) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(lbx, ubx, lbg, ubg): they depend on the hand and the not-worse bounds only (read-only arrays)."""
         hand = data.model.hand
+        key = (hand, data.baseline_motion_s, data.baseline_length_m)
+        if self._bounds_memo is not None and self._bounds_memo[0] == key:
+            return self._bounds_memo[1]
         by_kind = {
             _Var.TRAVEL: (hand.travel_min_m / D_SCALE_M, hand.travel_max_m / D_SCALE_M),
             _Var.SLIDE_T: (SLIDE_DT_MIN_S * self.shape.slide_knots, T_MAX_S),
@@ -587,7 +594,11 @@ class SequenceNlp:
         low = np.array([by_kind[kind][0] for kind in _VARS])
         high = np.array([by_kind[kind][1] for kind in _VARS])
         lbg, ubg = self._g_bounds(self._g_codes, data)
-        return low[self._x_codes], high[self._x_codes], lbg, ubg
+        out = (low[self._x_codes], high[self._x_codes], lbg, ubg)
+        for array in out:
+            array.setflags(write=False)
+        self._bounds_memo = (key, out)
+        return out
 
     @staticmethod
     def _g_bounds(codes: np.ndarray, data: NlpData) -> tuple[np.ndarray, np.ndarray]:
