@@ -543,6 +543,7 @@ class SequenceNlp:
         # The last bounds computed, by what they depend on (a warm refine asks again for the same):
         # read-only arrays, so a caller cannot change the next solve's.
         self._bounds_memo: tuple[Any, Any] | None = None
+        self._const_bounds_memo: tuple[Any, Any] | None = None
 
     def _make_solver(self, options: dict[str, Any]) -> Any:
         buffer = io.StringIO()
@@ -627,7 +628,10 @@ class SequenceNlp:
         if not self._const_bound:
             return Precheck(True, "")
         values = self._const_g(p).full().ravel()
-        low, high = self._g_bounds(self._const_codes, data)
+        key = (data.model.hand, data.baseline_motion_s, data.baseline_length_m)  # what the bounds depend on
+        if self._const_bounds_memo is None or self._const_bounds_memo[0] != key:
+            self._const_bounds_memo = (key, self._g_bounds(self._const_codes, data))
+        low, high = self._const_bounds_memo[1]
         # Constants need no margin: compare with the exact limits (and a hair of round-off),
         # the same sums as a loop over the constants would make, on arrays.
         slack = 1e-9
