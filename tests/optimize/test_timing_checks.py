@@ -8,7 +8,7 @@ from dataclasses import replace
 import pytest
 
 from vfopt.model import FingerState, Mode
-from vfopt.optimize.checks import chain_residuals, trajectory_metrics, trajectory_violations
+from vfopt.optimize.checks import TrajectoryColumns, chain_residuals, trajectory_metrics, trajectory_violations
 from vfopt.optimize.segments import SegmentKind, kinds_of, segments_from_plan
 from vfopt.optimize.timing import time_parametrize
 from vfopt.planning.registry import REGISTRY
@@ -95,3 +95,32 @@ def test_checks_catch_an_off_chain_sample_a_speeding_step_and_a_missed_switch(pl
     elsewhere = Problem(problem.start, FingerState(0.11, 0.12, 0))
     assert any("is not the goal" in f for f in trajectory_violations(trajectory, elsewhere))
     assert not math.isfinite(trajectory_metrics(Trajectory(()), problem).goal_error_m)
+
+
+def test_columns_hold_each_samples_own_floats_and_the_checks_agree_with_or_without_them(plans) -> None:  # type: ignore[no-untyped-def]
+    problem, plan = plans["fig4"]
+    samples = list(time_parametrize(problem, plan).samples)
+    # A finger beyond its travel and a joint beyond its range: the limit checks must see both.
+    samples[5] = replace(samples[5], state=replace(samples[5].state, d_right_m=problem.model.hand.travel_max_m + 1e-3))
+    samples[7] = replace(samples[7], theta_left_rad=problem.model.hand.left_range.max_rad + 1e-3)
+    trajectory = Trajectory(tuple(samples))
+    cols = TrajectoryColumns.of(trajectory)
+    for name, read in (
+        ("t", lambda s: s.t_s), ("theta_left", lambda s: s.theta_left_rad),
+        ("theta_right", lambda s: s.theta_right_rad),
+        ("d_left", lambda s: s.state.d_left_m), ("d_right", lambda s: s.state.d_right_m),
+        ("x", lambda s: s.object.x_m), ("y", lambda s: s.object.y_m), ("yaw", lambda s: s.object.yaw_rad),
+    ):
+        column = getattr(cols, name)
+        assert column.flags.c_contiguous and column.dtype.kind == "f"
+        assert [float(v).hex() for v in column] == [float(read(s)).hex() for s in samples], name
+    assert cols.modes == tuple(s.mode for s in samples)
+    assert cols.quarter_turns == tuple(s.state.quarter_turns for s in samples)
+    found = trajectory_violations(trajectory, problem)
+    assert any(f.startswith("sample 5: d_right") and "outside finger travel" in f for f in found)
+    assert any(f.startswith("sample 7: theta_left") and "outside its range" in f for f in found)
+    assert trajectory_violations(trajectory, problem, columns=cols) == found
+    residuals = chain_residuals(trajectory, problem.model)
+    assert chain_residuals(trajectory, problem.model, columns=cols).tobytes() == residuals.tobytes()
+    assert trajectory_metrics(trajectory, problem, columns=cols) == trajectory_metrics(trajectory, problem)
+    assert TrajectoryColumns.of(Trajectory(())).t.size == 0
