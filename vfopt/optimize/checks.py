@@ -110,7 +110,9 @@ class TrajectoryColumns:
         ]
         # One array, then one contiguous row per column (a transposed copy).
         table = np.array(rows, dtype=float).reshape(len(rows), 8).T.copy()
-        return cls(*table, tuple(s.mode for s in samples), tuple(s.state.quarter_turns for s in samples))
+        t, theta_left, theta_right, d_left, d_right, x, y, yaw = table
+        modes, turns = tuple(s.mode for s in samples), tuple(s.state.quarter_turns for s in samples)
+        return cls(t, theta_left, theta_right, d_left, d_right, x, y, yaw, modes, turns)
 
 
 def chain_residuals(
