@@ -12,14 +12,6 @@ answer is the same, since the corners are refined on the whole frame either way 
 region is far larger than the marker and its quiet zone. A reference marker that moved
 (the camera bumped) fails its refinement and is found again in the whole frame.
 
-An object marker not found in its region at the first threshold is looked for there again
-at OpenCV's default thresholds (a glare spot or an occluder over its border can split its
-outline at one threshold and not at another). Where it is hidden at both (an occlusion),
-the whole frame is searched at the first threshold on every frame, but at OpenCV's
-defaults too only every :data:`FULL_LOOK_EVERY`-th frame in a row: that second look over
-the whole frame costs 2 to 3 times the first, and a marker hidden near its last position
-is seldom found at another threshold far from it.
-
 The tracker holds the last corners of both markers (its only state, per sequence:
 :meth:`MarkerTracker.reset` forgets them); the :class:`MarkerDetector` it wraps keeps none.
 """
