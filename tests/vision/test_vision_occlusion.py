@@ -15,7 +15,7 @@ import pytest
 from vfopt.errors import ConfigError
 from vfopt.model import KinematicModel, Mode
 from vfopt.model.state import Configuration, FingerState, ObjectPose
-from vfopt.vision import Camera, MarkerDetector, MarkerLayout, RenderOptions, render, track
+from vfopt.vision import Camera, MarkerDetector, MarkerLayout, RenderOptions, render
 from vfopt.vision.markers import layout_dictionary
 from vfopt.vision.render import Occluder, OccluderKind, _area_beyond
 from vfopt.vision.track import MarkerTracker
@@ -273,34 +273,3 @@ def test_the_tracker_follows_a_marker_a_finger_edge_hides_from_detection(
     image = frame(camera, layout, model, c, RenderOptions(noise_std=2.0, blur_px=0.7, occluders=(edge,)), rng)
     if detector.detect(image) is None:
         assert no_follow.detect(image) is None and no_follow.stats.followed == 0
-
-
-def test_the_tracker_looks_at_a_hidden_marker_in_its_region_at_both_thresholds_and_the_whole_frame_less_often(
-    camera: Camera, layout: MarkerLayout, model: KinematicModel, detector: MarkerDetector,
-    sweep: list[Configuration], monkeypatch: pytest.MonkeyPatch,
-) -> None:
-    rng = np.random.default_rng(14)
-    start = next(c for c in sweep if c.mode.value == "slide_right" and c.state.d_right_m < 0.1)
-    tracker = MarkerTracker(detector, follow_frames=0)
-    assert tracker.detect(frame(camera, layout, model, start, CAMERA_DEFAULTS, rng)) is not None
-    looks: list[tuple[bool, bool | None]] = []
-    find = MarkerDetector.find
-
-    def spy(self: MarkerDetector, grey: np.ndarray, regions: object = None, *, thorough: bool | None = None) -> object:
-        looks.append((regions is not None, thorough))
-        return find(self, grey, regions, thorough=thorough)  # type: ignore[arg-type]
-
-    monkeypatch.setattr(MarkerDetector, "find", spy)
-    hidden = RenderOptions(noise_std=2.0, blur_px=0.7, occluders=(Occluder(OccluderKind.FINGER_EDGE, 1.0),))
-    frames = 2 * track.FULL_LOOK_EVERY
-    for _ in range(frames):
-        assert tracker.detect(frame(camera, layout, model, start, hidden, rng)) is None
-    per_frame = [looks[i : i + 3] for i in range(0, len(looks), 3)]
-    assert len(per_frame) == frames and tracker.stats.missed == frames
-    for i, seen in enumerate(per_frame):  # the region at the first threshold, at OpenCV's, then the whole frame
-        whole = None if (i + 1) % track.FULL_LOOK_EVERY == 0 else False
-        assert seen == [(True, None), (True, True), (False, whole)], i
-    monkeypatch.undo()
-    # Visible again: found in its region at once.
-    assert tracker.detect(frame(camera, layout, model, start, CAMERA_DEFAULTS, rng)) is not None
-    assert tracker.stats.regional == 1

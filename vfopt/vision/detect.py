@@ -199,11 +199,6 @@ class MarkerDetector:
                                 polygon_rate=THOROUGH_POLYGON_RATE),
         )
         self._regional = cv2.aruco.ArucoDetector(dictionary, detector_parameters(image_side_px=REGION_SIDE_PX))
-        self._regional_thorough = cv2.aruco.ArucoDetector(
-            dictionary,
-            detector_parameters(image_side_px=REGION_SIDE_PX, windows=THOROUGH_WINDOWS, constant=THOROUGH_CONSTANT,
-                                polygon_rate=THOROUGH_POLYGON_RATE),
-        )
         self._ids = (layout.reference_id, layout.object_id)  # the dictionary's indices 0 and 1
         bits = layout.cells - 2
         self._codes = {
@@ -229,23 +224,19 @@ class MarkerDetector:
         found = self.find(grey)
         return None if found is None else self.measure(grey, found)[0]
 
-    def find(
-        self, grey: np.ndarray, regions: dict[int, Region] | None = None, *, thorough: bool | None = None
-    ) -> dict[int, FloatArray] | None:
+    def find(self, grey: np.ndarray, regions: dict[int, Region] | None = None) -> dict[int, FloatArray] | None:
         """The detector's corners of the layout's markers in ``grey``: {marker id: (4, 2)}.
 
         Without ``regions``, the whole frame, looked at once with one threshold window and,
-        if a marker is missing and ``thorough`` is not False, again with OpenCV's default
-        thresholds (:data:`THOROUGH_WINDOWS`). With ``regions`` ({marker id: (x0, y0, x1, y1)}),
-        only that marker, only in its region, with one window (with ``thorough``: OpenCV's
-        default thresholds instead). None when a marker appears twice (the pose would be
-        ambiguous); a marker not found is left out.
+        if a marker is missing, again with OpenCV's default thresholds (:data:`THOROUGH_WINDOWS`).
+        With ``regions`` ({marker id: (x0, y0, x1, y1)}), only that marker, only in its
+        region, with one window. None when a marker appears twice (the pose would be ambiguous);
+        a marker not found is left out.
         """
         if regions is not None:
             found: dict[int, FloatArray] = {}
-            regional = self._regional_thorough if thorough else self._regional
             for key, (x0, y0, x1, y1) in regions.items():
-                corners, idx, _ = regional.detectMarkers(grey[y0:y1, x0:x1])
+                corners, idx, _ = self._regional.detectMarkers(grey[y0:y1, x0:x1])
                 hits = [] if idx is None else [c for c, i in zip(corners, idx.ravel()) if self._ids[int(i)] == key]
                 if len(hits) > 1:
                     log.debug("marker %d appears twice; the pose is ambiguous", key)
@@ -254,7 +245,7 @@ class MarkerDetector:
                     found[key] = np.asarray(hits[0], dtype=np.float64).reshape(4, 2) + np.array([x0, y0])
             return found
         got = self._found(*self._detector.detectMarkers(grey)[:2])
-        if got is not None and len(got) < 2 and thorough is not False:
+        if got is not None and len(got) < 2:
             again = self._found(*self._thorough.detectMarkers(grey)[:2])
             got = again if again is None or len(again) > len(got) else got
         return got

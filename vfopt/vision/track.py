@@ -28,10 +28,6 @@ from vfopt.vision.detect import MarkerDetector, MarkerObservation
 FOLLOW_FRAMES = 3
 """A marker lost by detection is followed from its corners of the last detection up to this many frames later."""
 
-FULL_LOOK_EVERY = 6
-"""While the object marker stays hidden in its region (an occlusion), the whole frame is searched with OpenCV's
-default thresholds too on every this-many-th frame in a row only; on the others, with the first threshold alone."""
-
 
 @dataclass(slots=True)
 class TrackerStats:
@@ -75,13 +71,8 @@ class MarkerTracker:
         grey = detector.grey(image)
         layout = detector.layout
         ref, obj = layout.reference_id, layout.object_id
-        hidden = False  # the object marker not in its region at either threshold
         if ref in self._last and obj in self._last:
-            region = {obj: detector.region(self._last[obj])}
-            found = detector.find(grey, region)
-            if found is not None and obj not in found:  # a glare spot or an occluder may split its outline
-                found = detector.find(grey, region, thorough=True)
-                hidden = found is not None and obj not in found
+            found = detector.find(grey, {obj: detector.region(self._last[obj])})
             if found is not None:
                 # the reference marker does not move: its last corners are where its edges are refined
                 markers = {ref: self._last[ref], obj: found.get(obj, self._last[obj])}
@@ -95,10 +86,7 @@ class MarkerTracker:
                     if obs is not None and detector.reads_as(grey, corners[obj], obj):
                         self.stats.followed += 1
                         return self._seen(obs, corners)
-        # Where the marker was hidden in its region at both thresholds, the whole frame's second look (OpenCV's
-        # default thresholds, 2 to 3 times the first's cost) is taken only every FULL_LOOK_EVERY-th frame in a row.
-        thorough = not hidden or (self._misses + 1) % FULL_LOOK_EVERY == 0
-        found = detector.find(grey, thorough=None if thorough else False)
+        found = detector.find(grey)
         obs, corners = (None, {}) if found is None else detector.measure(grey, found)
         if obs is not None:
             self.stats.full += 1
