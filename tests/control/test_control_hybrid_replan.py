@@ -39,6 +39,22 @@ def test_a_hybrid_run_that_stalls_plans_again_from_where_the_object_is_and_reach
     assert first > 0 and results[0].samples[:first] == results[3].samples[:first]
 
 
+def test_a_stall_decided_with_the_marker_hidden_plans_again_too() -> None:
+    """Set L's task 3 pair 1 (drawn in session 7: --pair-seed 91952; run seed 83849) under hardware faults
+    with the marker hidden 1 s at 1 Hz, 10 % of it: hybrid stalled on a pose predicted from the encoders,
+    and a replan only from seen poses left the run to end there. Replan plans from a prediction on a
+    stall; so does hybrid now."""
+    from dataclasses import replace
+
+    problem = later_pair("L", 1)
+    plan = vfopt.plan(problem, epsilon=2.0, beta=0.1)
+    faults = replace(fault_preset("hardware"), occlusion_rate_hz=1.0, occlusion_duration_s=1.0, occlusion_share=0.10)
+    result = run(Hybrid.from_plan(plan, problem), SimHand(problem, faults, CameraSettings()), problem, seed=83849)
+    assert result.status is RunStatus.REACHED, result.message
+    predicted = [s for s in result.samples if s.note is not None and s.note.events and s.note.object_predicted]
+    assert predicted, "no replan was made on a predicted pose: the case tests nothing"
+
+
 def test_hybrid_refuses_a_negative_replan_count() -> None:
     with pytest.raises(ConfigError, match="stuck_replans"):
         HybridParams(stuck_replans=-1)

@@ -24,7 +24,8 @@ So the friction switches are the plan's, plus the few the final corrections need
 
 Where following the plan stalls (no progress over the servo's stall window, a roll start
 out of reach, a roll that does not turn the object), vfopt's servo plans again from the
-measured state, on the object size it has taken (:func:`vfopt.control.replans.plan_from`),
+measured state (with the marker hidden, the pose predicted from the encoders, as replan
+does on a stall), on the object size it has taken (:func:`vfopt.control.replans.plan_from`),
 and follows the new plan's segments: at most ``stuck_replans`` times a run, each one a
 sample event. A run that reaches without stalling is the same as without them. Replan
 (:mod:`vfopt.control.replan`) plans again on every segment; hybrid keeps the offline
@@ -179,8 +180,8 @@ class Hybrid:
             segments = models.segments_for(state.replanned.segments, width, state.replanned.width_m)
         decision = self._decide(servo, segments, polled.state, m)
         events: tuple[ControlEvent, ...] = ()
-        if (decision.verdict in (Verdict.STALLED, Verdict.NOT_REACHED) and not m.predicted
-                and state.replans < self.hybrid.stuck_replans):
+        if decision.verdict in (Verdict.STALLED, Verdict.NOT_REACHED) and state.replans < self.hybrid.stuck_replans:
+            # (also on a pose predicted with the marker hidden, as replan does: a stall ends the run otherwise)
             state, decision, event = self._unstick(state, servo, models, width, segments, decision, m)
             events = (event,)
         out = _carrying(servo.act(decision, polled), state)
