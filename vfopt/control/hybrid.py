@@ -184,9 +184,15 @@ class Hybrid:
             # (also on a pose predicted with the marker hidden, as replan does: a stall ends the run otherwise)
             state, decision, event = self._unstick(state, servo, models, width, segments, decision, m)
             events = (event,)
-        out = _carrying(servo.act(decision, polled), state)
+        acted = servo.act(decision, polled)
         if not events:
-            return out
+            return _carrying(acted, state)
+        if acted.verdict is Verdict.CONTINUE and acted.state.progress is None:
+            # the servo holds the new plan's first move back (a re-seat or a roll on a predicted pose):
+            # the plan stays in force, from its first segment, with a fresh stall window
+            acted = replace(acted, state=replace(acted.state, goal_index=0, goal_iterations=0, roll_attempts=0,
+                                                 target_key=()))
+        out = _carrying(acted, state)
         note = out.note or StepNote()
         return replace(out, note=replace(note, events=events + note.events))
 

@@ -157,7 +157,7 @@ class Replan:
         events = early + events
         decision, state, more = self._decide(state, servo, m)
         out = servo.act(decision, replace(polled, state=updated.servo, measurement=m))
-        if out.verdict is None and out.state.progress is None:
+        if out.verdict is Verdict.CONTINUE and out.state.progress is None:
             # the servo began no motion (a re-seat or a roll decided on a predicted pose waits for the marker):
             # the decision is dropped, and with it what it changed; the model and its plan stay as updated
             state = updated
