@@ -19,8 +19,9 @@ def test_a_hybrid_run_that_stalls_plans_again_from_where_the_object_is_and_reach
     hardware faults: the offline plan, made on the 2.0 cm cube, leads the 2.5 cm one to a stall 0.24 cm
     from the goal. Without replans hybrid ends there; with them it plans from
     the measured state on the size it has taken, and reaches. Closed-loop runs change with every change
-    to the servo: if the first half stops stalling, find another stalling run (experiments/table2.py
-    --controllers hybrid with ``stuck_replans=0``) rather than loosen the test."""
+    to the servo: if the first half stops stalling, find another stalling run (hybrid's stalled runs of
+    ``experiments/table2.py --controllers hybrid``'s sets, run as here with ``stuck_replans=0``) rather than
+    loosen the test."""
     problem = later_pair("H", 3)
     plan = vfopt.plan(problem, epsilon=2.0, beta=0.1)
     results = {}

@@ -207,8 +207,7 @@ class Hybrid:
             return state, replace(stuck, message=(f"{stuck.message}; no plan from here either "
                                                   f"({replanned.status}: {replanned.message})")), event
         assert replanned.result is not None
-        metrics = replanned.result.metrics
-        plan = Planned(plan_segments(replanned.result, servo.model), width, metrics.path_length_m, metrics.switches)
+        plan = Planned.of(replanned.result, servo.model, width)
         event = replan_event(Reason.STUCK, replanned, width, len(plan.segments), ("adopted", True))
         afresh = replace(stuck.state, target_key=(), goal_index=0, goal_iterations=0, roll_attempts=0)
         return (replace(state, replanned=plan), follow_segments(servo, self.hybrid, plan.segments, afresh, m),

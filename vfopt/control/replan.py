@@ -43,7 +43,7 @@ from vfopt.control.base import ControlEvent, ControlOutput, Feedback, StepNote, 
 from vfopt.control.hybrid import HYBRID_SERVO, HybridParams, follow_segments
 from vfopt.control.motion import MotionProgress, MotionSettings, Origin
 from vfopt.control.replans import Planned, Reason, ReplanParams, plan_from, replan_event
-from vfopt.control.segments import Segment, plan_segments
+from vfopt.control.segments import Segment
 from vfopt.control.servo import Fresh, Servo
 from vfopt.control.servo_params import IbvsParams
 from vfopt.control.servo_state import Decision, Measurement, ServoState
@@ -134,8 +134,7 @@ class Replan:
         """
         believed = self.problem.model.obj
         servo = self.models.servo_for(believed.width_m)
-        plan = Planned(plan_segments(self.initial, self.problem.model), believed.width_m,
-                       self.initial.metrics.path_length_m, self.initial.metrics.switches)
+        plan = Planned.of(self.initial, self.problem.model, believed.width_m)
         state = ReplanState(servo.start(feedback), plan)
         marker, obs = feedback.marker, feedback.observation
         if marker is None:
@@ -273,12 +272,10 @@ class Replan:
         needs = None
         if replanned.success:
             assert replanned.result is not None
-            segments = plan_segments(replanned.result, servo.model)
-            needs = switches_from(m.seat, segments)
+            plan = Planned.of(replanned.result, servo.model, width)
+            needs = switches_from(m.seat, plan.segments)
             adopted = kept is None or needs <= kept
             if adopted:
-                metrics = replanned.result.metrics
-                plan = Planned(segments, width, metrics.path_length_m, metrics.switches)
                 state = replace(state, plan=plan, servo=replace(state.servo, goal_index=0, goal_iterations=0,
                                                                 roll_attempts=0))
             failures = 0

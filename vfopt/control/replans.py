@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from vfopt.control.base import ControlEvent, EventKind
+from vfopt.control.segments import plan_segments
 from vfopt.control.slides import clamp_to_travel
 from vfopt.errors import ConfigError
 from vfopt.frozen import replace
@@ -27,6 +28,7 @@ if TYPE_CHECKING:
     from vfopt.control.segments import Segment
     from vfopt.control.servo import Servo
     from vfopt.control.servo_state import Measurement
+    from vfopt.model import KinematicModel
     from vfopt.problem import Problem
 
 
@@ -92,6 +94,11 @@ class Planned:
     width_m: float
     path_length_m: float = math.nan
     switches: int = 0
+
+    @classmethod
+    def of(cls, plan: PlanResult, model: KinematicModel, width_m: float) -> Planned:
+        """``plan`` (made on ``model``, the object ``width_m`` wide) as the plan in force."""
+        return cls(plan_segments(plan, model), width_m, plan.metrics.path_length_m, plan.metrics.switches)
 
 
 @dataclass(frozen=True, slots=True)
