@@ -140,6 +140,17 @@ every outline OpenCV's default detector would try is tried."""
 THOROUGH_POLYGON_RATE = 0.08
 """How far an outline may stray from its quadrilateral in the second look (OpenCV: 0.03); at 0.05 to 0.12
 it takes glare over 1 % of the marker from 47 to 49 frames of 50, the pose error unchanged."""
+OPENCV_THREADS = 1
+"""OpenCV's thread count a :class:`MarkerDetector` sets (process-wide). OpenCV runs ``parallel_for_`` bodies
+(the adaptive threshold of ``detectMarkers``, ``remap``) on a pool of one worker per core; on a 640x480
+frame with two markers that work is too small to share. On the 2-core VM a tracked frame takes the same
+wall time with one thread as with two (0.83 ms), a whole-frame search too (1.18 ms), and the renderer's
+frame too (1.68 ms), but with two the process burns twice the CPU time in detection (1.67 and 2.26 ms):
+the pool's workers wait for work actively after each call, taking a core from the simulator, the
+controller and every other process. Setting and restoring the count around each call is no way out: a
+smaller count stops (joins) the workers, a larger one starts them again, and under load a join waits for
+their time slices. The results do not depend on the count (``benchmarks/identity.py`` compares whole
+closed-loop runs sample by sample; ``tests/vision/test_detect.py`` compares detections)."""
 REGION_SIDE_PX = 160
 """Side of the square region a search around a marker's last position crops (:meth:`MarkerDetector.find`)."""
 
@@ -165,6 +176,9 @@ class MarkerDetector:
         which are biased (benchmarks/vision.py compares the two).
     max_tilt_rad
         Largest angle between the two markers' planes of a plausible measurement.
+    opencv_threads
+        OpenCV's thread count, set here process-wide with ``cv2.setNumThreads`` (default
+        :data:`OPENCV_THREADS`, 1); None leaves OpenCV's setting as it is.
 
     The cv2 detectors are built once here; :meth:`detect` keeps no state between frames
     (:class:`vfopt.vision.track.MarkerTracker` searches around the last detection first).
@@ -180,6 +194,7 @@ class MarkerDetector:
         *,
         refine_edges: bool = True,
         max_tilt_rad: float = MAX_TILT_RAD,
+        opencv_threads: int | None = OPENCV_THREADS,
     ) -> None:
         import cv2
 
@@ -189,6 +204,12 @@ class MarkerDetector:
         if not (is_finite_real(max_tilt_rad) and 0.0 < max_tilt_rad <= math.pi):
             raise ConfigError(f"expected an angle in (0, pi] rad, found {max_tilt_rad!r}", key="max_tilt_rad")
         self.max_tilt_rad = float(max_tilt_rad)
+        if opencv_threads is not None:
+            if isinstance(opencv_threads, bool) or not isinstance(opencv_threads, int) or opencv_threads < 1:
+                raise ConfigError(
+                    f"expected a thread count >= 1 or None, found {opencv_threads!r}", key="opencv_threads"
+                )
+            cv2.setNumThreads(opencv_threads)
         self._cv2 = cv2
         dictionary = layout_dictionary(layout)
         side = max(camera.width_px, camera.height_px)
