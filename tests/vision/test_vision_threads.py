@@ -17,7 +17,7 @@ from vfopt.errors import ConfigError
 from vfopt.model import KinematicModel
 from vfopt.model.state import Configuration
 from vfopt.vision import Camera, MarkerDetector, MarkerLayout, MarkerTracker, RenderOptions, render
-from vfopt.vision.detect import OPENCV_THREADS
+from vfopt.vision.detect import OPENCV_THREADS, THOROUGH_THREADS
 from vfopt.vision.render import Occluder, OccluderKind
 
 cv2 = pytest.importorskip("cv2", reason="detection needs OpenCV: pip install 'vfopt[vision]'")
@@ -80,9 +80,38 @@ def test_one_thread_detects_exactly_what_two_do(
 ) -> None:
     frames = _frames(camera, layout, model, sweep)
     cv2.setNumThreads(2)
-    two = _detections(MarkerDetector(camera, layout, opencv_threads=None), frames)
-    assert cv2.getNumThreads() == 2
-    one = _detections(MarkerDetector(camera, layout), frames)
-    assert cv2.getNumThreads() == 1
+    as_it_is = MarkerDetector(camera, layout, opencv_threads=None)  # OpenCV's count throughout
+    two = _detections(as_it_is, frames)
+    cv2.setNumThreads(1)
+    one = _detections(as_it_is, frames)
+    default = _detections(MarkerDetector(camera, layout), frames)  # one thread, two for the second look
+    assert cv2.getNumThreads() == OPENCV_THREADS
     assert sum(x is not None for x in one) > len(one) // 2  # the frames are mostly detected: a real comparison
     assert one == two
+    assert default == two
+
+
+class _Counting:
+    """A cv2 ArucoDetector stand-in that records OpenCV's thread count at each call."""
+
+    def __init__(self, inner: object) -> None:
+        self.inner = inner
+        self.threads: list[int] = []
+
+    def detectMarkers(self, grey: np.ndarray) -> object:  # cv2's name
+        self.threads.append(cv2.getNumThreads())
+        return self.inner.detectMarkers(grey)  # type: ignore[attr-defined]
+
+
+def test_the_second_look_runs_on_thorough_threads(
+    camera: Camera, layout: MarkerLayout, model: KinematicModel, sweep: list[Configuration], restore_threads: None
+) -> None:
+    detector = MarkerDetector(camera, layout)
+    first, second = _Counting(detector._detector), _Counting(detector._thorough)
+    detector._detector, detector._thorough = first, second  # type: ignore[assignment]
+    c = sweep[0]
+    hidden = RenderOptions(noise_std=2.0, occluders=(Occluder(OccluderKind.BLOB, 0.6),))
+    image = render(camera, layout, model.hand, model.obj, c.theta_left_rad, c.theta_right_rad, c.object, hidden, 0)
+    assert detector.detect(image) is None  # the object marker hidden: the whole frame is looked at twice
+    assert first.threads == [OPENCV_THREADS] and second.threads == [THOROUGH_THREADS] == [2]
+    assert cv2.getNumThreads() == OPENCV_THREADS

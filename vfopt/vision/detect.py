@@ -141,16 +141,22 @@ THOROUGH_POLYGON_RATE = 0.08
 """How far an outline may stray from its quadrilateral in the second look (OpenCV: 0.03); at 0.05 to 0.12
 it takes glare over 1 % of the marker from 47 to 49 frames of 50, the pose error unchanged."""
 OPENCV_THREADS = 1
-"""OpenCV's thread count a :class:`MarkerDetector` sets (process-wide). OpenCV runs ``parallel_for_`` bodies
-(the adaptive threshold of ``detectMarkers``, ``remap``) on a pool of one worker per core; on a 640x480
-frame with two markers that work is too small to share. On the 2-core VM a tracked frame takes the same
-wall time with one thread as with two (0.83 ms), a whole-frame search too (1.18 ms), and the renderer's
-frame too (1.68 ms), but with two the process burns twice the CPU time in detection (1.67 and 2.26 ms):
-the pool's workers wait for work actively after each call, taking a core from the simulator, the
-controller and every other process. Setting and restoring the count around each call is no way out: a
-smaller count stops (joins) the workers, a larger one starts them again, and under load a join waits for
-their time slices. The results do not depend on the count (``benchmarks/identity.py`` compares whole
-closed-loop runs sample by sample; ``tests/vision/test_detect.py`` compares detections)."""
+"""OpenCV's thread count a :class:`MarkerDetector` sets (process-wide), but for the whole frame's second look
+(:data:`THOROUGH_THREADS`). OpenCV runs ``parallel_for_`` bodies (the adaptive threshold of
+``detectMarkers``, ``remap``) on a pool of one worker per core, and the workers wait for work actively
+after each call. On the 2-core VM, idle, a tracked frame takes the same wall time with one thread as
+with two (0.83 ms), the whole frame's first look too (0.49 ms), and the renderer's frame too (1.68 ms),
+but with two the process burns twice the CPU time (1.67 ms a tracked frame), taking a core from the
+simulator, the controller and every other process. The results do not depend on the count
+(``benchmarks/identity.py`` compares whole closed-loop runs sample by sample;
+``tests/vision/test_vision_threads.py`` compares detections)."""
+THOROUGH_THREADS = 2
+"""OpenCV's thread count during the whole frame's second look, restored to :data:`OPENCV_THREADS` after. Its
+three threshold windows (:data:`THOROUGH_WINDOWS`) are thresholded in parallel: on the idle 2-core VM
+1.0 ms wall with two threads, 1.5 ms with one (the CPU time 2.1 against 1.5 ms). A frame whose object
+marker is hidden takes this look, and those frames (about 10 % under ``--faults hardware``) set the
+runs' p95: against one thread everywhere, this took the runs' wall-time p95 to 0.90 of it (CPU 1.01 to
+1.11). Changing the count stops or starts the pool's workers: about 0.06 ms a frame that looks again."""
 REGION_SIDE_PX = 160
 """Side of the square region a search around a marker's last position crops (:meth:`MarkerDetector.find`)."""
 
@@ -178,7 +184,8 @@ class MarkerDetector:
         Largest angle between the two markers' planes of a plausible measurement.
     opencv_threads
         OpenCV's thread count, set here process-wide with ``cv2.setNumThreads`` (default
-        :data:`OPENCV_THREADS`, 1); None leaves OpenCV's setting as it is.
+        :data:`OPENCV_THREADS`, 1), and :data:`THOROUGH_THREADS` during the whole frame's second
+        look; None leaves OpenCV's setting as it is throughout.
 
     The cv2 detectors are built once here; :meth:`detect` keeps no state between frames
     (:class:`vfopt.vision.track.MarkerTracker` searches around the last detection first).
@@ -210,6 +217,7 @@ class MarkerDetector:
                     f"expected a thread count >= 1 or None, found {opencv_threads!r}", key="opencv_threads"
                 )
             cv2.setNumThreads(opencv_threads)
+        self.opencv_threads = opencv_threads
         self._cv2 = cv2
         dictionary = layout_dictionary(layout)
         side = max(camera.width_px, camera.height_px)
@@ -267,9 +275,21 @@ class MarkerDetector:
             return found
         got = self._found(*self._detector.detectMarkers(grey)[:2])
         if got is not None and len(got) < 2:
-            again = self._found(*self._thorough.detectMarkers(grey)[:2])
+            again = self._found(*self._thorough_look(grey))
             got = again if again is None or len(again) > len(got) else got
         return got
+
+    def _thorough_look(self, grey: np.ndarray) -> tuple[Any, Any]:
+        """The whole frame's second look (``detectMarkers`` at OpenCV's default thresholds): (corners, ids)."""
+        threads = self.opencv_threads
+        if threads is None or threads == THOROUGH_THREADS:
+            return self._thorough.detectMarkers(grey)[:2]
+        cv2 = self._cv2
+        cv2.setNumThreads(THOROUGH_THREADS)
+        try:
+            return self._thorough.detectMarkers(grey)[:2]
+        finally:
+            cv2.setNumThreads(threads)
 
     def measure(
         self, grey: np.ndarray, found: dict[int, FloatArray]
