@@ -37,6 +37,12 @@ Sections:
    frame, followed, missed) and whether the step planned: each kind's share, its share of the periods
    at or above their run's p95 of detection + step, and its detection and step times. This says which
    frames set the p95.
+8. With ``--threads`` only: OpenCV's thread count (:data:`vfopt.vision.detect.OPENCV_THREADS`,
+   :data:`~vfopt.vision.detect.THOROUGH_THREADS`): a moving sequence through the tracker (region first), the
+   same frames searched whole, and frames whose object marker a blob hides (the whole frame looked at
+   twice), each with one thread throughout, two throughout, and the detector's default (one, two for the
+   second look), interleaved for ``--rounds`` rounds: medians of wall time and of the process's CPU time
+   (``time.process_time``: OpenCV's waiting workers count), and the ratios to two threads throughout.
 
 Every time is ``time.perf_counter`` wall time in this process: the median of ``--repeats``
 calls after one warm-up call, with the 90th (or 95th) percentile beside it (other processes
@@ -552,6 +558,58 @@ def section_baseline(baseline: Path, pairs: int, rounds: int) -> None:
           f"{os.getloadavg()[0]:.2f}")
 
 
+def section_threads(rounds: int, frames: int = 60) -> None:
+    """OpenCV's thread count: the tracker's frames, whole frames and hidden-marker frames, wall and CPU time."""
+    import cv2
+
+    camera, layout, model = Camera(), MarkerLayout(), KinematicModel()
+    c = model.configuration(FingerState(0.09, 0.11, 1), Mode.SLIDE_RIGHT)
+    rng = np.random.default_rng(3)
+    hidden = RenderOptions(noise_std=2.0, blur_px=0.7, occluders=(Occluder(OccluderKind.BLOB, 0.6),))
+    moving, covered = [], []
+    for i in range(frames):
+        state = FingerState(c.state.d_left_m, c.state.d_right_m - 0.0005 * (i % 40), c.state.quarter_turns)
+        ci = model.configuration(state, c.mode)
+        moving.append(frame(camera, layout, model, ci, SIM_CAMERA, rng))
+        covered.append(frame(camera, layout, model, ci, hidden, rng))
+    before = cv2.getNumThreads()
+    variants = {"two threads throughout": 2, "one thread throughout": 1, "default (one; two for the 2nd look)": 0}
+    kinds = ("tracked frame", "whole frame", "hidden object marker")
+    wall: dict[tuple[str, str], list[float]] = {}
+    cpu: dict[tuple[str, str], list[float]] = {}
+    try:
+        for _ in range(rounds):
+            for name, threads in variants.items():
+                if threads:
+                    cv2.setNumThreads(threads)
+                detector = MarkerDetector(camera, layout, opencv_threads=None if threads else 1)
+                tracker = MarkerTracker(detector)
+                calls: dict[str, Callable[[np.ndarray], object]] = {
+                    "tracked frame": tracker.detect, "whole frame": detector.detect,
+                    "hidden object marker": detector.detect}
+                for kind in kinds:
+                    images = covered if kind == "hidden object marker" else moving
+                    w, p = [], []
+                    for image in images:
+                        c0, t0 = time.process_time(), time.perf_counter()
+                        calls[kind](image)
+                        w.append(time.perf_counter() - t0)
+                        p.append(time.process_time() - c0)
+                    wall.setdefault((name, kind), []).append(statistics.median(w))
+                    cpu.setdefault((name, kind), []).append(statistics.median(p))
+    finally:
+        cv2.setNumThreads(before)
+    print(f"\n## 8. OpenCV's thread count ({frames} frames a kind, noise 2 + blur 0.7, {rounds} interleaved rounds;"
+          f" load average {os.getloadavg()[0]:.2f}, {os.cpu_count()} CPUs)\n")
+    print(f"{'ms, medians over rounds':<38}{'kind':<22}{'wall':>7}{'x two':>7}{'cpu':>7}{'x two':>7}")
+    base = "two threads throughout"
+    for kind in kinds:
+        for name in variants:
+            mw, mc = statistics.median(wall[(name, kind)]), statistics.median(cpu[(name, kind)])
+            bw, bc = statistics.median(wall[(base, kind)]), statistics.median(cpu[(base, kind)])
+            print(f"{name:<38}{kind:<22}{mw * 1e3:>7.3f}{mw / bw:>7.2f}{mc * 1e3:>7.3f}{mc / bc:>7.2f}")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=200, help="timed calls behind every median (default 200)")
@@ -562,6 +620,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--pairs", type=int, default=2, help="section 6: Table II task 3 pairs (default 2)")
     parser.add_argument("--rounds", type=int, default=3, help="section 6: alternating rounds (default 3)")
     parser.add_argument("--kinds", action="store_true", help="only section 7: inside runs, by frame kind")
+    parser.add_argument("--threads", action="store_true", help="only section 8: OpenCV's thread count")
     parser.add_argument("--runs-child", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--tree", type=Path, help=argparse.SUPPRESS)  # read before the imports: TREE
     args = parser.parse_args(argv)
@@ -574,6 +633,9 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.kinds:
         section_kinds(args.pairs)
+        return 0
+    if args.threads:
+        section_threads(args.rounds)
         return 0
     if args.baseline is not None:
         section_baseline(args.baseline, args.pairs, args.rounds)
