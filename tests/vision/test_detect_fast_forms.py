@@ -52,3 +52,46 @@ def test_the_median_and_the_line_fit_are_the_old_forms_doubles(markers: int) -> 
         for a, b in zip(detect._line_fit(t, x, w), _line_fit_reference(t, x, w)):
             assert _same(a, b), trial
     assert empty_rows > 10  # the no-point rows (median 0, a nan fit) were compared too
+
+
+def _robust_reference(t: np.ndarray, x: np.ndarray, w: np.ndarray) -> tuple[tuple[np.ndarray, ...], str]:
+    """The robust fit as it was (every pass fitted), and which of its fits changed the weights ('1' or '0':
+    the two passes and the final one): the fast form skips the fits whose weights are those of the last."""
+    a, b = _line_fit_reference(t, x, w)
+    fitted, changed = w, ""
+    for _ in range(detect.ROBUST_PASSES):
+        resid = np.abs(x - a[..., None] - b[..., None] * t)
+        keep = w * (resid <= np.maximum(detect.MIN_INLIER_PX, 3.0 * 1.4826 * _median_reference(resid, w))[..., None])
+        changed += "1" if (keep != fitted).any() else "0"
+        a, b = _line_fit_reference(t, x, keep)
+        fitted = keep
+    resid = np.abs(x - a[..., None] - b[..., None] * t)
+    w = w * (resid < np.maximum(0.2, 2.5 * detect._rms(resid, w))[..., None])
+    changed += "1" if (w != fitted).any() else "0"
+    a, b = _line_fit_reference(t, x, w)
+    rms = detect._rms(np.abs(x - a[..., None] - b[..., None] * t), w)
+    return (a, b, w, rms), changed
+
+
+@pytest.mark.parametrize("markers", (1, 2))
+def test_the_robust_fit_that_skips_repeated_fits_gives_the_doubles_of_every_pass(markers: int) -> None:
+    rng = np.random.default_rng(8)
+    t = np.linspace(0.15, 0.85, detect.EDGE_SAMPLES)
+    paths = set()
+    for trial in range(600):
+        shape = (markers, 4, detect.EDGE_SAMPLES)
+        x = (rng.uniform(-3, 3, shape[:-1])[..., None] + rng.uniform(-0.5, 0.5, shape[:-1])[..., None] * t
+             + rng.normal(0.0, rng.choice([0.02, 0.05, 0.2]), shape))
+        outliers = rng.random(shape) < rng.choice([0.0, 0.0, 0.05, 0.2])  # a wire, a finger at a corner
+        x = np.where(outliers, x + rng.normal(0.0, 2.0, shape), x)
+        if trial % 4 == 0:
+            x = np.round(x, 2)  # ties
+        w = (rng.random(shape) > rng.choice([0.0, 0.1, 0.5])).astype(np.float64)
+        if trial % 7 == 0:
+            w[0, int(rng.integers(0, 4))] = 0.0  # a side with no clean profile (a nan fit)
+        expected, changed = _robust_reference(t, x, w)
+        paths.add(changed)
+        for got, want in zip(detect._robust_line_fit(t, x, w), expected):
+            assert _same(got, want), (trial, changed)
+    # every way through: nothing rejected; the first pass only; both passes; the final rejection alone or after
+    assert {"000", "100", "110", "001", "101", "111"} <= paths, paths

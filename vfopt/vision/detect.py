@@ -593,15 +593,7 @@ def _refine_once(grey: np.ndarray, c: FloatArray, cells: int) -> tuple[FloatArra
     half_rows = np.repeat(half, 4 * EDGE_SAMPLES)
     x = ((unit[idx - 1] + frac * (2.0 / (PROFILE_SAMPLES - 1))) * half_rows).reshape(k, 4, EDGE_SAMPLES)
     w = valid.reshape(k, 4, EDGE_SAMPLES).astype(np.float64)
-    a, b = _line_fit(t, x, w)
-    for _ in range(ROBUST_PASSES):  # refit on the points near the line, judged by the median residual
-        resid = np.abs(x - a[..., None] - b[..., None] * t)
-        keep = w * (resid <= np.maximum(MIN_INLIER_PX, 3.0 * 1.4826 * _median(resid, w))[..., None])
-        a, b = _line_fit(t, x, keep)
-    resid = np.abs(x - a[..., None] - b[..., None] * t)
-    w = w * (resid < np.maximum(0.2, 2.5 * _rms(resid, w))[..., None])
-    a, b = _line_fit(t, x, w)
-    rms = _rms(np.abs(x - a[..., None] - b[..., None] * t), w)
+    a, b, w, rms = _robust_line_fit(t, x, w)
     # Side j: p(s) = c_j + a_j n_j + s (vec_j + b_j n_j); corner j joins sides j - 1 and j.
     point = c + a[..., None] * n
     direction = vec + b[..., None] * n
@@ -629,6 +621,41 @@ def _median(values: FloatArray, w: FloatArray) -> FloatArray:
     rows = ordered.reshape(-1, ordered.shape[-1])
     middle = rows[np.arange(len(rows)), (np.maximum(count - 1, 0) // 2).ravel()].reshape(count.shape)
     return np.where(count > 0, middle, 0.0)
+
+
+def _robust_line_fit(
+    t: FloatArray, x: FloatArray, w: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Each side's line x = a + b t through its edge points (weights ``w``, 0 or 1), robustly: (a, b, the
+    final weights, the RMS distance of the points they keep).
+
+    A fit on ``w``, then :data:`ROBUST_PASSES` refits on the points within 3 robust standard deviations of
+    the last line (at least :data:`MIN_INLIER_PX`), then one on the points within 2.5 RMS of it (at least
+    0.2 px). Each fit's weights are kept: a pass whose inliers are the weights of the line it judged would
+    fit that line again, and every pass after it too, so it is not done (the same doubles as doing it:
+    tests/vision/test_detect_fast_forms.py; usually every clean profile is an inlier and one fit is all
+    the passes do).
+    """
+    a, b = _line_fit(t, x, w)
+    fitted = w
+    resid = _residuals(t, x, a, b)
+    for _ in range(ROBUST_PASSES):  # refit on the points near the line, judged by the median residual
+        keep = w * (resid <= np.maximum(MIN_INLIER_PX, 3.0 * 1.4826 * _median(resid, w))[..., None])
+        if not (keep != fitted).any():
+            break
+        a, b = _line_fit(t, x, keep)
+        fitted = keep
+        resid = _residuals(t, x, a, b)
+    w = w * (resid < np.maximum(0.2, 2.5 * _rms(resid, w))[..., None])
+    if (w != fitted).any():
+        a, b = _line_fit(t, x, w)
+        resid = _residuals(t, x, a, b)
+    return a, b, w, _rms(resid, w)
+
+
+def _residuals(t: FloatArray, x: FloatArray, a: FloatArray, b: FloatArray) -> FloatArray:
+    """|x - (a + b t)| along the last axis: the edge points' distances from their sides' lines."""
+    return np.abs(x - a[..., None] - b[..., None] * t)
 
 
 def _rms(resid: FloatArray, w: FloatArray) -> FloatArray:
