@@ -8,10 +8,15 @@ must be the same doubles as the old forms', kept here as the reference.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
-from vfopt.vision import detect
+from vfopt.errors import ConfigError
+from vfopt.vision import Camera, MarkerDetector, MarkerLayout, detect
+from vfopt.vision.detect import REGION_SIDE_PX
+from vfopt.vision.features import features_from_corners
 
 
 def _median_reference(values: np.ndarray, w: np.ndarray) -> np.ndarray:
@@ -95,3 +100,47 @@ def test_the_robust_fit_that_skips_repeated_fits_gives_the_doubles_of_every_pass
             assert _same(got, want), (trial, changed)
     # every way through: nothing rejected; the first pass only; both passes; the final rejection alone or after
     assert {"000", "100", "110", "001", "101", "111"} <= paths, paths
+
+
+def _features_reference(corners: np.ndarray) -> np.ndarray:
+    """features_from_corners as it was, on numpy rows."""
+    p0, p1, p2, p3 = np.asarray(corners, dtype=float)
+    d1, d2 = p2 - p0, p3 - p1
+    denom = d1[0] * d2[1] - d1[1] * d2[0]
+    r = p1 - p0
+    t = (r[0] * d2[1] - r[1] * d2[0]) / denom
+    centre = p0 + t * d1
+    axis = (p1 + p2) - (p0 + p3)
+    return np.array([centre[0], centre[1], math.atan2(axis[1], axis[0])])
+
+
+def test_the_features_in_floats_are_the_numpy_rows_doubles() -> None:
+    rng = np.random.default_rng(4)
+    square = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
+    for trial in range(3000):
+        angle = rng.uniform(-math.pi, math.pi)
+        rot = np.array([[math.cos(angle), -math.sin(angle)], [math.sin(angle), math.cos(angle)]])
+        corners = rng.uniform(0, 640, 2) + rng.uniform(5, 60) * square @ rot.T + rng.normal(0, 1.5, (4, 2))
+        if trial % 3 == 0:
+            corners = np.round(corners, 2)  # detector-like sub-pixel values
+        assert _same(features_from_corners(corners), _features_reference(corners)), trial
+    with pytest.raises(ConfigError, match="parallel diagonals"):
+        features_from_corners(np.zeros((4, 2)))
+
+
+def test_the_region_centre_in_floats_is_the_numpy_mean() -> None:
+    pytest.importorskip("cv2", reason="the detector needs OpenCV: pip install 'vfopt[vision]'")
+    detector = MarkerDetector(Camera(), MarkerLayout(), opencv_threads=None)
+    rng = np.random.default_rng(6)
+    half = REGION_SIDE_PX // 2
+    ties = 0
+    for trial in range(3000):
+        corners = rng.uniform(-20, 660, 2) + rng.normal(0, 20, (4, 2))
+        if trial % 2 == 0:
+            corners = np.round(corners * 2) / 2  # half pixels: the centre on a rounding tie
+        cu, cv = corners.mean(axis=0)
+        ties += int(cu % 1 == 0.5 or cv % 1 == 0.5)
+        x0 = min(max(0, round(cu) - half), max(0, 640 - REGION_SIDE_PX))
+        y0 = min(max(0, round(cv) - half), max(0, 480 - REGION_SIDE_PX))
+        assert detector.region(corners) == (x0, y0, x0 + REGION_SIDE_PX, y0 + REGION_SIDE_PX), trial
+    assert ties > 100

@@ -366,7 +366,8 @@ class MarkerDetector:
         """The square search region of :data:`REGION_SIDE_PX` centred on a marker's corners, inside the image."""
         cam = self.camera
         half = REGION_SIDE_PX // 2
-        cu, cv = np.asarray(corners_px, dtype=float).mean(axis=0)
+        (u0, v0), (u1, v1), (u2, v2), (u3, v3) = np.asarray(corners_px, dtype=float).tolist()
+        cu, cv = (u0 + u1 + u2 + u3) / 4.0, (v0 + v1 + v2 + v3) / 4.0  # mean(axis=0): four terms added in order
         x0 = min(max(0, round(cu) - half), max(0, cam.width_px - REGION_SIDE_PX))
         y0 = min(max(0, round(cv) - half), max(0, cam.height_px - REGION_SIDE_PX))
         return x0, y0, min(cam.width_px, x0 + REGION_SIDE_PX), min(cam.height_px, y0 + REGION_SIDE_PX)
@@ -413,9 +414,10 @@ class MarkerDetector:
         )
         found = []
         errors = np.asarray(errors).ravel()
-        for i in range(int(count)):  # (ndarray methods, not numpy's function wrappers: a frame's hot path)
+        for i in range(int(count)):  # (the checks on Python floats: ndarray.all() is 3 us a call, a frame's hot path)
             rvec, tvec, err = np.asarray(rvecs[i]).ravel(), np.asarray(tvecs[i]).ravel(), float(errors[i])
-            if np.isfinite(rvec).all() and np.isfinite(tvec).all() and tvec[2] > 0 and math.isfinite(err):
+            values = rvec.tolist() + tvec.tolist()
+            if all(map(math.isfinite, values)) and values[5] > 0 and math.isfinite(err):
                 found.append((err, rvec, tvec))
         if not found:
             log.debug("solvePnP found no pose of marker %d", marker_id)

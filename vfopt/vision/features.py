@@ -47,16 +47,14 @@ def features_from_corners(corners_px: ArrayLike) -> FloatArray:
     pts = np.asarray(corners_px, dtype=float)
     if pts.shape != (4, 2):
         raise ConfigError(f"expected (4, 2) marker corners, found shape {pts.shape}", key="corners")
-    p0, p1, p2, p3 = pts
-    d1, d2 = p2 - p0, p3 - p1
-    denom = d1[0] * d2[1] - d1[1] * d2[0]
+    # in Python floats: the same IEEE operations, element by element, as on the numpy rows (a frame's hot path)
+    (x0, y0), (x1, y1), (x2, y2), (x3, y3) = pts.tolist()
+    d1x, d1y, d2x, d2y = x2 - x0, y2 - y0, x3 - x1, y3 - y1
+    denom = d1x * d2y - d1y * d2x
     if abs(denom) < 1e-12:
         raise ConfigError(f"expected a marker quadrilateral, found corners with parallel diagonals: {pts.tolist()}")
-    r = p1 - p0
-    t = (r[0] * d2[1] - r[1] * d2[0]) / denom
-    centre = p0 + t * d1
-    axis = (p1 + p2) - (p0 + p3)
-    return np.array([centre[0], centre[1], math.atan2(axis[1], axis[0])])
+    t = ((x1 - x0) * d2y - (y1 - y0) * d2x) / denom
+    return np.array([x0 + t * d1x, y0 + t * d1y, math.atan2((y1 + y2) - (y0 + y3), (x1 + x2) - (x0 + x3))])
 
 
 def interaction_matrix(camera: Camera) -> FloatArray:
