@@ -139,6 +139,11 @@ def slide_right_chain(
     tl_top, tr_top, cos_top, c_top, s_top = _on_right_pad(
         d_left + top_sigma, -(f_w + top_tau), d_right + top_sigma, hand
     )
+    top_touches = (np.abs(cos_top) <= 1.0) & (tr_top >= tl_top)
+    if top_touches.all():  # the top corner everywhere: what follows would pick it in every state
+        x, y = _centre(hand, obj, d_left, c_top, s_top, quarter_turns)
+        yaw = tl_top - HALF_PI + quarter_turns * HALF_PI
+        return ChainArrays(tl_top, tr_top, x, y, yaw, cos_top, ~top_touches)
     tl_bot, tr_bot, cos_bot, c_bot, s_bot = _on_right_pad(
         d_left + bottom_sigma, -(f_w + bottom_tau), d_right + bottom_sigma, hand
     )
