@@ -183,11 +183,11 @@ def creep_clear(model: KinematicModel, estimate: FingerState, mode: Mode, d: np.
     start = here[0] if driver is Finger.LEFT else here[1]
     factors = _BUDGET_FACTORS
     n, f = len(d), len(factors)
-    wide = (d0 + np.outer(delta, factors)).ravel()  # (n F): the way there, and beyond
+    wide = (d0 + np.multiply.outer(delta, factors)).ravel()  # (n F): the way there, and beyond (np.outer's products)
     # the nominal ends and both worst cases (further along the slide, or the sticking contact dragged further
     # back) in one chain: each state's doubles are those of a chain of its own
     along = np.concatenate((d, wide, wide))
-    creeps = np.repeat(np.array([creep, creep + budget, creep - budget]), (n, n * f, n * f))
+    creeps = np.array([creep, creep + budget, creep - budget]).repeat((n, n * f, n * f))
     sol, dl, dr = slide_ends(model, estimate, mode, along, creeps)
     theta = sol.theta_left if driver is Finger.LEFT else sol.theta_right
     commanded = np.abs(theta[:n] - start)
@@ -203,9 +203,9 @@ def creep_clear(model: KinematicModel, estimate: FingerState, mode: Mode, d: np.
         ok &= inside_limits(hand, after_l, after_r, joint_margin_rad, joint_margin_rad)
     # the driver's angle grows along the way: the states up to the first beyond the worst end are passed
     # (all of them, if the driver turns too little to get there within the widest factor)
-    beyond = np.sum(turned <= (commanded * (1.0 + STEP_BUDGET))[None, :, None], axis=2)  # (2, n)
+    beyond = np.add.reduce(turned <= (commanded * (1.0 + STEP_BUDGET))[None, :, None], axis=2)  # (2, n), np.sum
     passed = np.arange(f)[None, None, :] <= beyond[..., None]
-    clear: np.ndarray = np.all(ok.reshape(2, n, f) | ~passed, axis=(0, 2))
+    clear: np.ndarray = np.logical_and.reduce(ok.reshape(2, n, f) | ~passed, axis=(0, 2))  # np.all, without its wrapper
     return clear
 
 
