@@ -15,20 +15,21 @@ from vfopt.sim.faults import fault_preset
 
 
 def test_a_hybrid_run_that_stalls_plans_again_from_where_the_object_is_and_reaches() -> None:
-    """Set H's task 3 pair 3 (drawn at the end of session 6: --pair-seed 44563; run seed 36751) under
-    hardware faults: the offline plan, made on the 2.0 cm cube, leads the 2.5 cm one to a stall 0.24 cm
+    """Set H's task 3 pair 1 (drawn at the end of session 6: --pair-seed 44563; run seed 36749) under
+    hardware faults: the offline plan, made on the 2.0 cm cube, leads the 2.5 cm one to a stall 2.1 cm
     from the goal. Without replans hybrid ends there; with them it plans from
     the measured state on the size it has taken, and reaches. Closed-loop runs change with every change
     to the servo: if the first half stops stalling, find another stalling run (hybrid's stalled runs of
     ``experiments/table2.py --controllers hybrid``'s sets, run as here with ``stuck_replans=0``) rather than
-    loosen the test."""
-    problem = later_pair("H", 3)
+    loosen the test. (Pair 3, seed 36751, served until the last approach learnt the slide's creep, in
+    session 8: without replans it then reached too.)"""
+    problem = later_pair("H", 1)
     plan = vfopt.plan(problem, epsilon=2.0, beta=0.1)
     results = {}
     for replans in (0, 3):
         hand = SimHand(problem, fault_preset("hardware"), CameraSettings())
         controller = Hybrid.from_plan(plan, problem, hybrid=HybridParams(stuck_replans=replans))
-        results[replans] = run(controller, hand, problem, seed=36751)
+        results[replans] = run(controller, hand, problem, seed=36749)
     assert results[0].status is RunStatus.STALLED, results[0].message
     assert results[3].status is RunStatus.REACHED, results[3].message
     events = [e for s in run_to_json(results[3], problem.name)["samples"] for e in s.get("events", [])]
@@ -41,16 +42,17 @@ def test_a_hybrid_run_that_stalls_plans_again_from_where_the_object_is_and_reach
 
 
 def test_a_stall_decided_with_the_marker_hidden_plans_again_too() -> None:
-    """Set L's task 3 pair 1 (drawn in session 7: --pair-seed 91952; run seed 83849) under hardware faults
-    with the marker hidden 1 s at 1 Hz, 10 % of it: hybrid stalled on a pose predicted from the encoders,
-    and a replan only from seen poses left the run to end there. Replan plans from a prediction on a
-    stall; so does hybrid now."""
+    """Set L's task 3 pair 2 (drawn in session 7: --pair-seed 91952; run seed 83850) under hardware faults
+    with the marker hidden 1 s at 1 Hz, 10 % of it: hybrid stalls on a pose predicted from the encoders,
+    where a replan only from seen poses would leave the run to end. Replan plans from a prediction on a
+    stall; so does hybrid. (Pair 1, seed 83849, served until session 8's last approach, after which it
+    no longer stalled on a prediction.)"""
     from dataclasses import replace
 
-    problem = later_pair("L", 1)
+    problem = later_pair("L", 2)
     plan = vfopt.plan(problem, epsilon=2.0, beta=0.1)
     faults = replace(fault_preset("hardware"), occlusion_rate_hz=1.0, occlusion_duration_s=1.0, occlusion_share=0.10)
-    result = run(Hybrid.from_plan(plan, problem), SimHand(problem, faults, CameraSettings()), problem, seed=83849)
+    result = run(Hybrid.from_plan(plan, problem), SimHand(problem, faults, CameraSettings()), problem, seed=83850)
     assert result.status is RunStatus.REACHED, result.message
     predicted = [s for s in result.samples if s.note is not None and s.note.events and s.note.object_predicted]
     assert predicted, "no replan was made on a predicted pose: the case tests nothing"

@@ -312,19 +312,15 @@ def test_when_the_extreme_position_is_out_of_reach_the_servo_rolls_where_it_fits
     assert abandoned
 
 
-_ROUTE_STALL = pytest.mark.xfail(strict=True, reason=(
-    "random100-15 seed 2 stalls 0.78 mm short, 1.5 deg from the right finger's joint limit: the route's "
-    "re-seats alternate between the chains and the stall window sees no progress; seeds 0, 1 and 3 reach "
-    "(seed 3 stalled 0.96 cm short before the re-seat landing margins); open"))
-
-
 @pytest.mark.parametrize(("case", "where"), [
     pytest.param(20, "at the end of the left finger's travel"),
-    pytest.param(14, "0.87 deg from the right finger's joint limit", marks=_ROUTE_STALL)])
+    pytest.param(14, "0.87 deg from the right finger's joint limit")])
 def test_a_goal_inside_the_servos_margins_is_still_reached(case: int, where: str,
                                                            monkeypatch: pytest.MonkeyPatch) -> None:
     """random100-21 and -15 put the goal closer to the travel's end or a joint limit than the
-    margins slides keep; the greedy law stalled 1 mm short, a route ends on the goal."""
+    margins slides keep; the greedy law stalled 1 mm short, a route ends on the goal. (-15's seed 2
+    stalled 0.78 mm short, the re-seats alternating between the chains, until session 8's last approach
+    counted the creep of its last slide.)"""
     no_render(monkeypatch)
     problem = load_problems("problems/random100.toml")[case]
     for seed in range(4):

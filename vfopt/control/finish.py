@@ -26,12 +26,14 @@ from __future__ import annotations
 
 from dataclasses import replace
 
+import numpy as np
+
 from vfopt.control.motion import Motion
 from vfopt.control.servo_core import ServoCore
 from vfopt.control.servo_state import Decision, Measurement, ServoState
-from vfopt.control.slides import chains_at, sliding_d, sticking_d, with_sliding_d
+from vfopt.control.slides import chains_at, slide_ends, sliding_d, sticking_d, with_sliding_d
 from vfopt.errors import InfeasibleStateError
-from vfopt.model import FingerState, Mode
+from vfopt.model import FingerState, Mode, kinematics
 from vfopt.model.state import ObjectPose
 
 TRUSTED_SIZE_M = 0.002
@@ -40,6 +42,13 @@ TRUSTED_SIZE_M = 0.002
 the two chains disagree by millimetres, and the law, which learns that correction, does better."""
 FINISH_TRIES = 30
 """Re-seats the last approach may try before it leaves the rest to the law."""
+AFTER_TRY = 2.0
+"""After its first re-seat the last approach keeps deciding this many times ``IbvsParams.finish_m``
+from the goal: a re-seat onto the other chain lands the object where that chain's slide, not this
+one's, reaches the goal, often further than ``finish_m`` (and the law, deciding there, spent the try)."""
+NEAREST_SPAN_M = 0.005
+NEAREST_STEP_M = 0.0001
+_OFFSETS = np.arange(-NEAREST_SPAN_M, NEAREST_SPAN_M + NEAREST_STEP_M / 2, NEAREST_STEP_M)
 
 
 def finish_step(core: ServoCore, state: ServoState, m: Measurement) -> Decision | None:
@@ -53,18 +62,23 @@ def finish_step(core: ServoCore, state: ServoState, m: Measurement) -> Decision 
     trusted = size is not None and abs(size.width_m - core.model.obj.width_m) <= TRUSTED_SIZE_M
     if not trusted or state.finish_tries >= FINISH_TRIES:
         return None  # the model's object is not the one the frames show, or the tries are used up: the law
-    if m.pose.distance_to(goal_pose(core)) > p.finish_m:
+    pose = goal_pose(core)
+    reach = p.finish_m if state.finish_tries == 0 else AFTER_TRY * p.finish_m
+    if m.pose.distance_to(pose) > reach:
         return None
     x = m.seat
     y = Mode.SLIDE_LEFT if x is Mode.SLIDE_RIGHT else Mode.SLIDE_RIGHT
     g_x, g_y = goal_on(core, x), goal_on(core, y)
     if g_x is None:
         return None
-    if abs(sticking_d(e, x) - sticking_d(g_x, x)) <= p.finish_fraction * goal.tolerance_m:
-        step = core.slide_to(m, g_x, x, goal=True)
-        if step is not None and abs(step[1]) >= p.min_step_m:
+    end = nearest_end(core, e, x, m.creep, pose, g_x)
+    if end is not None and end[1] <= p.finish_fraction * goal.tolerance_m:
+        step = core.slide_to(m, end[0], x, goal=True)
+        if step is None:
+            return None  # no part of the slide is possible: the law (and its routes) decide
+        if abs(step[1]) >= p.min_step_m:
             return Decision.move(replace(state, prediction=None), step[0])
-        return None  # slid as far as it goes: the law takes the rest
+        # as near as a slide along x comes, and the goal not confirmed: a fresh try is the way on
     if g_y is None:
         return None
     # y's sticking coordinate is x's sliding one; the slide along y to G_y will creep it by kappa
@@ -80,6 +94,24 @@ def finish_step(core: ServoCore, state: ServoState, m: Measurement) -> Decision 
     # each re-seat is a fresh try: progress for the stall window, which the law gets afresh after a run of tries
     return Decision.move(replace(state, prediction=None, finish_tries=state.finish_tries + 1,
                                  best_iteration=state.iteration), Motion(y, None))
+
+
+def nearest_end(core: ServoCore, e: FingerState, chain: Mode, creep: float, pose: ObjectPose,
+                near: FingerState) -> tuple[FingerState, float] | None:
+    """Where a slide along ``chain`` from ``e`` comes nearest ``pose``, the sticking contact crept by
+    ``creep`` times the slide (:mod:`vfopt.control.slip`), and how near: (the end state, the distance).
+
+    The ends searched are within :data:`NEAREST_SPAN_M` of ``near``'s sliding coordinate (the goal
+    on ``chain``), every :data:`NEAREST_STEP_M`; None where none of them closes.
+    """
+    d = sliding_d(near, chain) + _OFFSETS
+    ends, dl, dr = slide_ends(core.model, e, chain, d, creep)
+    ok = kinematics.feasible(core.model.hand, ends, dl, dr)
+    if not ok.any():
+        return None
+    miss = np.hypot(ends.x - pose.x_m, ends.y - pose.y_m)
+    best = int(np.argmin(np.where(ok, miss, np.inf)))
+    return FingerState(float(dl[best]), float(dr[best]), e.quarter_turns), float(miss[best])
 
 
 def _reseat_ok(core: ServoCore, state: ServoState, m: Measurement, at: FingerState, chain: Mode) -> bool:

@@ -1,0 +1,103 @@
+"""The last approach (vfopt/control/finish.py): where a slide along the seat's chain ends, creep included,
+and how far from the goal it keeps deciding after a re-seat."""
+
+from __future__ import annotations
+
+from vfopt.control.estimate import SizeEstimate
+from vfopt.control.finish import AFTER_TRY, finish_step, goal_on, goal_pose, nearest_end
+from vfopt.control.ibvs import IbvsParams
+from vfopt.control.servo import Servo
+from vfopt.control.servo_state import Measurement, Phase, ServoState
+from vfopt.control.slides import sliding_d, sticking_d, with_sliding_d
+from vfopt.model import FingerState, Mode
+from vfopt.model.state import Friction
+from vfopt.problem import load_problem
+
+FIG5 = load_problem("problems/fig5.toml")
+X = Mode.SLIDE_RIGHT
+
+
+def _servo() -> Servo:
+    return Servo.for_problem(FIG5, IbvsParams())
+
+
+def _measured(servo: Servo, here: FingerState, creep: float = 0.0) -> Measurement:
+    core = servo.core
+    pose = core.model.configuration(here, X).object
+    chain = core.model.chain(here, X)
+    return Measurement(0.0, pose, core.features_of(pose), here.quarter_turns % 4, X, here,
+                       float(chain.theta_left), float(chain.theta_right), creep=creep)
+
+
+def _state(servo: Servo, tries: int = 0) -> ServoState:
+    return ServoState(Phase.MEASURE, (Friction.HIGH, Friction.LOW), X, 0.0, iteration=30, best_iteration=10,
+                      size=SizeEstimate(servo.core.model.obj), finish_tries=tries)
+
+
+def test_the_nearest_end_counts_the_creep_of_the_slide() -> None:
+    """On the goal's sticking coordinate, 2 mm away along the slide (4.4 mm from the goal pose): without
+    creep the slide ends on the goal; with kappa = -0.4 the sticking contact creeps 0.8 mm on the way,
+    so the goal state itself is no longer the nearest end, and the distance says how far off the
+    nearest one stays."""
+    servo = _servo()
+    core = servo.core
+    g_x = goal_on(core, X)
+    assert g_x is not None
+    here = with_sliding_d(g_x, X, sliding_d(g_x, X) - 0.002)
+    pose = goal_pose(core)
+    still = nearest_end(core, here, X, 0.0, pose, g_x)
+    assert still is not None
+    assert still[1] < 1e-4 and abs(sliding_d(still[0], X) - sliding_d(g_x, X)) < 1.5e-4
+    crept = nearest_end(core, here, X, -0.4, pose, g_x)
+    assert crept is not None
+    end, miss = crept
+    assert miss > 3e-4  # the slide cannot take the crept contact back onto the goal
+    assert abs(sticking_d(end, X) - (sticking_d(here, X) - 0.4 * (sliding_d(end, X) - sliding_d(here, X)))) < 1e-12
+    at_goal_state = core.model.configuration(with_sliding_d(here, X, sliding_d(g_x, X), -0.4), X).object
+    assert miss < at_goal_state.distance_to(pose)  # nearer than sliding to the goal's own coordinate
+
+
+def test_a_slide_the_creep_would_carry_off_the_goal_is_not_taken_as_the_last_one() -> None:
+    """The sticking contact on the goal's, the slide to the goal 2 mm long: with no creep the last
+    approach slides along the seat's chain onto the goal; with kappa = -0.4 that slide would leave the
+    pose further off than the 0.5 mm tolerance, so it readies a re-seat instead (a slide along the
+    seat's chain toward the re-seat's aim, or the re-seat itself), not that slide."""
+    servo = _servo()
+    core = servo.core
+    g_x = goal_on(core, X)
+    assert g_x is not None
+    here = with_sliding_d(g_x, X, sliding_d(g_x, X) - 0.002)
+    plain = finish_step(core, _state(servo), _measured(servo, here))
+    assert plain is not None and plain.motion is not None and plain.motion.mode is X
+    assert plain.motion.driver is not None
+    m = _measured(servo, here, creep=-0.4)
+    crept = finish_step(core, _state(servo), m)
+    assert crept is not None and crept.motion is not None
+    onto_goal = core.slide_to(m, g_x, X, goal=True)
+    assert onto_goal is not None and abs(onto_goal[1]) > 0.0019  # the slide was possible ...
+    assert crept.motion != onto_goal[0]  # ... and not taken
+
+
+def test_after_a_re_seat_the_last_approach_decides_further_out() -> None:
+    """A re-seat onto the other chain may land the object further than finish_m from the goal (the other
+    chain's slide reaches it from there): before any try the law decides there; after one the last
+    approach still does."""
+    servo = _servo()
+    core = servo.core
+    g_x = goal_on(core, X)
+    assert g_x is not None
+    reach = core.params.finish_m
+    pose = goal_pose(core)
+    here = None
+    for offset in (0.005, 0.006, 0.007, -0.005, -0.006, -0.007):
+        candidate = with_sliding_d(g_x, X, sliding_d(g_x, X) + offset)
+        if not core.model.is_feasible(candidate, X):
+            continue
+        away = core.model.configuration(candidate, X).object.distance_to(pose)
+        if reach < away < AFTER_TRY * reach:
+            here = candidate
+            break
+    assert here is not None
+    assert finish_step(core, _state(servo), _measured(servo, here)) is None
+    decided = finish_step(core, _state(servo, tries=1), _measured(servo, here))
+    assert decided is not None and decided.motion is not None and decided.motion.mode is X
