@@ -129,3 +129,24 @@ def test_with_the_marker_hidden_a_third_of_the_time_replan_plans_only_from_seen_
     assert sum(1 for s in samples if s["object_predicted"] is not None) > 10  # the prediction is exercised
     replans = [(s["object_predicted"] is not None, e["reason"]) for s in samples for e in s.get("events", [])]
     assert replans and all(not predicted for predicted, reason in replans if reason in ("segment", "tube"))
+
+
+def test_replan_plans_from_the_measured_state_with_the_optimal_lattice_planner() -> None:
+    """Set F's task 3 pair 1 (--pair-seed 99848) under hardware faults, after the first slide crept the
+    sticking contact 7 mm toward the fingertip: from there the paper's weighted A* slid back past the
+    roll the object could make where it was (32.9 cm, 6 switches), and replan followed, and went back
+    again. A* plans the roll from there (13.7 cm, 3 switches), in about the same time."""
+    from vfopt.control.replans import PAPER_REPLAN
+    from vfopt.planning.base import Budget
+
+    model = TASK3[0].true_model  # the 2.5 cm cube, as replan's model has it after the first frames
+    here = replace(TASK3[0], start=FingerState(0.1145, 0.0908, 1), goal=FingerState(0.106, 0.118, 0),
+                   model=model, true_model=model)
+    plans = {}
+    for params in (ReplanParams(), PAPER_REPLAN):
+        budget = Budget(time_s=None, max_expansions=params.max_expansions)
+        plans[params.solver] = vfopt.plan(here, params.solver, budget, **dict(params.solver_params))
+    replanned, paper = plans["astar"], plans["wastar-smooth"]
+    assert replanned.success and paper.success
+    assert replanned.metrics.path_length_m < 0.6 * paper.metrics.path_length_m
+    assert replanned.metrics.switches < paper.metrics.switches

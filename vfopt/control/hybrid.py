@@ -41,7 +41,7 @@ from typing import TYPE_CHECKING
 from vfopt.control.adapt import ModelSwitch
 from vfopt.control.base import ControlEvent, ControlOutput, Feedback, StepNote, Verdict
 from vfopt.control.motion import MotionProgress, MotionSettings
-from vfopt.control.replans import Planned, Reason, ReplanParams, plan_from, replan_event
+from vfopt.control.replans import PAPER_REPLAN, Planned, Reason, ReplanParams, plan_from, replan_event
 from vfopt.control.segments import Segment, plan_segments, trajectory_segments
 from vfopt.control.servo import Servo
 from vfopt.control.servo_params import IbvsParams
@@ -128,7 +128,7 @@ class Hybrid:
     hybrid: HybridParams = field(default_factory=HybridParams)
     models: ModelSwitch | None = None
     name: str = "hybrid"
-    replan: ReplanParams = field(default_factory=ReplanParams)
+    replan: ReplanParams = PAPER_REPLAN
 
     @classmethod
     def from_plan(

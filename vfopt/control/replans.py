@@ -48,9 +48,12 @@ class ReplanParams:
     Parameters
     ----------
     solver, solver_params
-        The planner (a registered name) and its parameters: the paper's weighted A*
-        with the smoothness term, the start snapped to the lattice (so that every replan
-        on one model shares one lattice).
+        The planner (a registered name) and its parameters: A*, optimal on the lattice
+        (as fast as the paper's weighted A* here, about 1 ms, and its plans from the
+        measured state are shorter: a weighted A* plan that slides back past a roll it
+        could make from where the object is sent replan back and forth), the start
+        snapped to the lattice (so that every replan on one model shares one lattice).
+        Hybrid's stall replans keep the paper's planner (:data:`PAPER_REPLAN`).
     max_expansions
         Node expansions a replan may take (a budget in work, so runs are reproducible).
     tube_m
@@ -68,8 +71,8 @@ class ReplanParams:
     Hybrid uses only the planner's settings (``solver``, ``solver_params``, ``max_expansions``).
     """
 
-    solver: str = "wastar-smooth"
-    solver_params: tuple[tuple[str, object], ...] = (("epsilon", 2.0), ("beta", 0.1), ("snap_start", True))
+    solver: str = "astar"
+    solver_params: tuple[tuple[str, object], ...] = (("snap_start", True),)
     max_expansions: int = 20000
     tube_m: float = 0.004
     max_failures: int = 3
@@ -84,6 +87,13 @@ class ReplanParams:
         for name in ("max_expansions", "max_failures"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"expected an integer >= 1, found {getattr(self, name)!r}", key=f"replan.{name}")
+
+
+PAPER_REPLAN = ReplanParams(solver="wastar-smooth",
+                            solver_params=(("epsilon", 2.0), ("beta", 0.1), ("snap_start", True)))
+"""Replans with the paper's planner (weighted A*, epsilon 2, the smoothness term beta 0.1): hybrid's,
+whose offline plan is the paper's too. Its stall replans with A* instead reached 80 of 90 runs
+against 83 (sets F, E1, H, hardware faults, session 8)."""
 
 
 @dataclass(frozen=True, slots=True)
