@@ -226,7 +226,7 @@ def _floor(plan: Any, repeats: int) -> None:
          {"x0": result.solution.x, "lam_x0": result.solution.lam_x, "lam_g0": result.solution.lam_g}),
     ):
         no_iteration = built_nlp._make_solver({**options, "ipopt": {**options["ipopt"], "max_iter": 0}})
-        fixed[name], _ = median_time(lambda s=no_iteration, a={**args, **start}: s(**a), repeats)
+        fixed[name], _ = median_time(lambda s=no_iteration.function, a={**args, **start}: s(**a), repeats)
     cold = _stats_of(built_nlp._solver, refiner, FIG4, plan, repeats)
     n = max(cold["iterations"], 1)
     per_iteration = (cold["solver"] - fixed["cold"]) / n

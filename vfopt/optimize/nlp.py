@@ -49,6 +49,7 @@ from vfopt.errors import ConfigError
 from vfopt.model import FingerState, KinematicModel, Mode
 from vfopt.model.limits import MotionLimits
 from vfopt.optimize import casadi_model as cm
+from vfopt.optimize.buffered import BufferedFunction, zeros
 from vfopt.optimize.interrupt import interrupts_kept
 from vfopt.optimize.objective import Objective
 from vfopt.optimize.segments import SegmentKind
@@ -496,7 +497,9 @@ class SequenceNlp:
         self._const_codes = np.array([_BOUNDS.index(t) for t in self._const_bound], dtype=np.intp)
         self._const_margin = np.array([0.0 if t is _Bound.ZERO else MARGIN for t in self._const_bound])
         g = g_all[keep.tolist()] if keep.size else ca.SX(0, 1)
-        self._const_g = ca.Function("const_g", [p], [g_all[const.tolist()] if const.size else ca.SX(0, 1)])
+        self._const_g = BufferedFunction(
+            ca.Function("const_g", [p], [g_all[const.tolist()] if const.size else ca.SX(0, 1)])
+        )
 
         self._x = x
         self._p = p
@@ -534,21 +537,26 @@ class SequenceNlp:
         self._trace_names = list(trace_out)
         sizes = [int(v.numel()) for v in trace_out.values()]
         self._trace_slices = [slice(a, a + n) for a, n in zip(np.cumsum([0, *sizes[:-1]]).tolist(), sizes)]
-        # One output: a single conversion to numpy per evaluation.
-        self._trace = ca.Function("trace", [x, p], [ca.vertcat(*trace_out.values())])
+        # One output, sliced by name.
+        self._trace = BufferedFunction(ca.Function("trace", [x, p], [ca.vertcat(*trace_out.values())]))
         nlp = {"x": x, "p": p, "f": objective, "g": g}
         self._nlp = nlp
         self._solver = self._make_solver(self._options)
-        self._warm_solver: Any = None
+        self._warm_solver: BufferedFunction | None = None
+        self._no_lam_x = zeros(self.n_x)  # the multipliers of a solve that has none to start from
+        self._no_lam_g = zeros(self.n_g)
         # The last bounds computed, by what they depend on (a warm refine asks again for the same):
         # read-only arrays, so a caller cannot change the next solve's.
         self._bounds_memo: tuple[Any, Any] | None = None
         self._const_bounds_memo: tuple[Any, Any] | None = None
 
-    def _make_solver(self, options: dict[str, Any]) -> Any:
+    def _make_solver(self, options: dict[str, Any]) -> BufferedFunction:
         buffer = io.StringIO()
         with contextlib.redirect_stdout(buffer), contextlib.redirect_stderr(buffer):
-            solver = ca.nlpsol(f"refine_{len(self.shape.kinds)}", self.solver_kind.value, self._nlp, options)
+            # The buffer's memory is made here too: qpOASES prints its banner for each new one.
+            solver = BufferedFunction(
+                ca.nlpsol(f"refine_{len(self.shape.kinds)}", self.solver_kind.value, self._nlp, options)
+            )
         if buffer.getvalue().strip():
             log.debug("%s build output: %s", self.solver_kind.value, buffer.getvalue().strip())
         return solver
@@ -627,7 +635,7 @@ class SequenceNlp:
         """Evaluate the constraints that no decision variable can change."""
         if not self._const_bound:
             return Precheck(True, "")
-        values = self._const_g(p).full().ravel()
+        values = self._const_g(p)[0]
         key = (data.model.hand, data.baseline_motion_s, data.baseline_length_m)  # what the bounds depend on
         if self._const_bounds_memo is None or self._const_bounds_memo[0] != key:
             self._const_bounds_memo = (key, self._g_bounds(self._const_codes, data))
@@ -643,7 +651,7 @@ class SequenceNlp:
         return Precheck(True, "")
 
     def evaluate(self, x: np.ndarray, p: np.ndarray) -> dict[str, np.ndarray]:
-        out = np.asarray(self._trace(x, p), dtype=float).ravel()
+        out = self._trace(x, p)[0]
         return {name: out[part] for name, part in zip(self._trace_names, self._trace_slices)}
 
     def guess(self, data: NlpData, knots: Sequence[np.ndarray]) -> np.ndarray:
@@ -684,11 +692,11 @@ class SequenceNlp:
             p = self.parameters(data)
         lbx, ubx, lbg, ubg = self.bounds(data)
         x0 = np.clip(x0, lbx, ubx)
-        args: dict[str, Any] = {"x0": x0, "p": p, "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg}
+        # Without a warm start the multipliers start at zero (what CasADi reads for unset ones).
+        lam_x0, lam_g0 = self._no_lam_x, self._no_lam_g
         solver = self._solver
         if warm is not None and warm.shape == self.shape and warm.lam_g.size == self.n_g:
-            args["lam_x0"] = warm.lam_x
-            args["lam_g0"] = warm.lam_g
+            lam_x0, lam_g0 = warm.lam_x, warm.lam_g
             if self._warm_options is not None:
                 if self._warm_solver is None:
                     self._warm_solver = self._make_solver(self._warm_options)
@@ -697,7 +705,9 @@ class SequenceNlp:
         started = time.perf_counter()
         try:
             with interrupts_kept(), contextlib.redirect_stdout(buffer), contextlib.redirect_stderr(buffer):
-                result = solver(**args)
+                # nlpsol's inputs (x0, p, lbx, ubx, lbg, ubg, lam_x0, lam_g0) and outputs
+                # (x, f, g, lam_x, lam_g, lam_p), in CasADi's order.
+                x, f, _, lam_x, lam_g, _ = solver(x0, p, lbx, ubx, lbg, ubg, lam_x0, lam_g0)
         except RuntimeError as exc:
             elapsed = time.perf_counter() - started
             first = str(exc).strip().splitlines()[-1] if str(exc).strip() else type(exc).__name__
@@ -707,18 +717,12 @@ class SequenceNlp:
         if buffer.getvalue().strip():
             log.debug("%s output: %s", self.solver_kind.value, buffer.getvalue().strip()[-2000:])
         stats = solver.stats()
-        x = np.asarray(result["x"], dtype=float).ravel()
         status = str(stats.get("return_status", "unknown"))
         success = bool(stats.get("success", False)) or status in ("Solved_To_Acceptable_Level",)
         iterations = int(stats.get("iter_count", 0) or 0)
         function_time = sum(float(v) for k, v in stats.items() if k.startswith("t_wall_nlp_"))
         solver_time = float(stats.get("t_wall_total", math.nan))
-        solution = NlpSolution(
-            self.shape,
-            x,
-            np.asarray(result["lam_x"], dtype=float).ravel(),
-            np.asarray(result["lam_g"], dtype=float).ravel(),
-        )
+        solution = NlpSolution(self.shape, x, lam_x, lam_g)
         finite = bool(np.all(np.isfinite(x)))
         trace = self.evaluate(x, p) if finite else {}
         message = f"{self.solver_kind.value}: {status}, {iterations} iterations"
@@ -727,7 +731,7 @@ class SequenceNlp:
             status,
             message,
             x,
-            float(np.asarray(result["f"]).ravel()[0]) if finite else math.nan,
+            float(f[0]) if finite else math.nan,
             iterations,
             elapsed,
             solver_time,

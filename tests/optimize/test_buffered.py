@@ -1,0 +1,72 @@
+"""A function evaluated through its buffer computes what a call through CasADi's wrapper computes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+ca = pytest.importorskip("casadi")
+
+from vfopt.optimize.buffered import BufferedFunction, zeros  # noqa: E402
+
+
+def _function() -> object:
+    x = ca.SX.sym("x", 3)
+    p = ca.SX.sym("p", 2)
+    return ca.Function("f", [x, p], [ca.sin(x) * p[0] + p[1], ca.sumsqr(x) / p[1]])
+
+
+def test_the_same_doubles_as_a_call_through_the_wrapper() -> None:
+    f = _function()
+    buffered = BufferedFunction(f)
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        x, p = rng.normal(size=3), rng.uniform(0.5, 2.0, size=2)
+        ours = buffered(x, p)
+        theirs = [np.asarray(v, dtype=float).ravel() for v in f(x, p)]
+        assert [a.tobytes() for a in ours] == [b.tobytes() for b in theirs]
+
+
+def test_outputs_are_new_arrays_and_arguments_are_read_not_written() -> None:
+    buffered = BufferedFunction(_function())
+    x, p = np.array([0.1, 0.2, 0.3]), np.array([1.0, 2.0])
+    x.setflags(write=False)  # a read-only argument is fine: it is only read
+    first, second = buffered(x, p), buffered(x * 2, p)
+    assert not np.shares_memory(first[0], second[0])
+    assert first[0].tobytes() != second[0].tobytes()
+    assert x.tolist() == [0.1, 0.2, 0.3]
+
+
+def test_wrong_arguments_are_refused_with_what_was_expected() -> None:
+    buffered = BufferedFunction(_function())
+    with pytest.raises(ValueError, match="expected 2 arguments, found 1"):
+        buffered(np.zeros(3))
+    with pytest.raises(ValueError, match="expected argument 1 of 2 values, found 3"):
+        buffered(np.zeros(3), np.zeros(3))
+
+
+def test_a_solver_through_its_buffer_solves_as_through_the_wrapper() -> None:
+    """sqpmethod with qpOASES (whose QPs hot-start from the last one): two fresh solvers, the
+    same solves in the same order, one through each path, give the same doubles; multipliers
+    left unset in the wrapper's call are zeros in the buffer's."""
+    x = ca.SX.sym("x", 2)
+    p = ca.SX.sym("p")
+    objective = (x[0] - p) ** 2 + ca.sin(x[1]) ** 2 + x[1] ** 2 * 0.1
+    nlp = {"x": x, "p": p, "f": objective, "g": ca.vertcat(x[0] * x[1], x[0] + x[1])}
+    options = {
+        "print_time": False, "print_header": False, "print_iteration": False, "print_status": False,
+        "qpsol": "qpoases", "qpsol_options": {"printLevel": "none"}, "error_on_fail": False,
+    }
+    plain = ca.nlpsol("plain", "sqpmethod", nlp, options)
+    buffered = BufferedFunction(ca.nlpsol("buffered", "sqpmethod", nlp, options))
+    lbx, ubx, lbg, ubg = np.full(2, -3.0), np.full(2, 3.0), np.array([-1.0, -2.0]), np.array([1.0, 2.0])
+    first = plain(x0=[0.5, 0.5], p=1.5, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+    ours = buffered(np.array([0.5, 0.5]), np.array([1.5]), lbx, ubx, lbg, ubg, zeros(2), zeros(2))
+    assert [np.asarray(first[k]).ravel().tobytes() for k in ("x", "f", "lam_x", "lam_g")] == [
+        ours[i].tobytes() for i in (0, 1, 3, 4)
+    ]
+    assert buffered.stats()["iter_count"] == plain.stats()["iter_count"] > 0
+    warm = plain(x0=first["x"], p=1.4, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, lam_x0=first["lam_x"], lam_g0=first["lam_g"])
+    ours = buffered(ours[0], np.array([1.4]), lbx, ubx, lbg, ubg, ours[3], ours[4])
+    assert np.asarray(warm["x"]).ravel().tobytes() == ours[0].tobytes()
+    assert buffered.stats()["return_status"] == plain.stats()["return_status"]
