@@ -300,7 +300,49 @@ def _limit_violations(samples: Sequence[TrajectorySample], model: KinematicModel
 
 
 def _closed_form_mismatches(cols: TrajectoryColumns, model: KinematicModel) -> list[str]:
-    """A slide sample's angles must be the closed form's at its state (one call per chain and k)."""
+    """A slide sample's angles must be the closed form's at its state.
+
+    One state at a time in ``math`` (:func:`vfopt.model.kinematics.chain_angles`: the array
+    path's operations in the same order, the same doubles; 39 states in about a third of the
+    time of three 13-state numpy calls, which cost some 70 us each whatever their size); the
+    messages of :func:`_closed_form_mismatches_numpy`, in its order. A state that ``math``
+    refuses (an infinite coordinate: numpy makes it nan) takes the numpy path.
+    """
+    hand, obj = model.hand, model.obj
+    angles = kin.chain_angles
+    tol = ANGLE_TOL_RAD
+    # (mode, k) in the order of their first sample, as the numpy path groups them.
+    groups: dict[tuple[Mode, int], list[tuple[int, float]]] = {}
+    rows = zip(cols.modes, cols.quarter_turns, cols.d_left.tolist(), cols.d_right.tolist(),
+               cols.theta_left.tolist(), cols.theta_right.tolist())
+    try:
+        for i, (mode, k, d_left, d_right, theta_left, theta_right) in enumerate(rows):
+            if mode is not Mode.SLIDE_LEFT and mode is not Mode.SLIDE_RIGHT:
+                continue
+            bad = groups.setdefault((mode, k), [])
+            _, left, right = angles(hand, obj, mode, d_left, d_right, k)
+            a, b = abs(left - theta_left), abs(right - theta_right)
+            if not (a <= tol and b <= tol):
+                bad.append((i, _nan_max(a, b)))
+    except (ValueError, ZeroDivisionError, OverflowError):
+        return _closed_form_mismatches_numpy(cols, model)
+    return [
+        f"sample {i} ({mode.value}): angles differ from the closed form at its state by {off:.2e} rad"
+        for (mode, _), bad in groups.items()
+        for i, off in bad[:3]
+    ]
+
+
+def _nan_max(a: float, b: float) -> float:
+    """``np.maximum`` of two floats: the larger, or nan where either is nan."""
+    if a != a:
+        return a
+    return b if b != b or b > a else a
+
+
+def _closed_form_mismatches_numpy(cols: TrajectoryColumns, model: KinematicModel) -> list[str]:
+    """:func:`_closed_form_mismatches` on arrays: one :func:`vfopt.model.kinematics.chain` call per
+    chain and k (the reference the ``math`` path is tested against)."""
     found: list[str] = []
     groups: dict[tuple[Mode, int], list[int]] = {}
     for i, (mode, k) in enumerate(zip(cols.modes, cols.quarter_turns)):

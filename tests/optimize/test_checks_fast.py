@@ -1,0 +1,100 @@
+"""The trajectory checks' ``math`` paths against their numpy references: the same doubles, the same messages."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vfopt.model import FingerState, KinematicModel, Mode, Rectangle
+from vfopt.model import kinematics as kin
+from vfopt.optimize import checks
+from vfopt.optimize.checks import TrajectoryColumns
+from vfopt.optimize.timing import time_parametrize
+from vfopt.planning.registry import REGISTRY
+from vfopt.problem import Problem, load_problems
+from vfopt.trajectory import Trajectory
+
+MODELS = [KinematicModel(), KinematicModel(obj=Rectangle(0.02, 0.03))]
+PROBLEMS = [
+    Problem(FingerState(0.070, 0.075, 3), FingerState(0.12, 0.12, 0), name="fig4"),
+    Problem(FingerState(0.07, 0.07, 0), FingerState(0.12, 0.12, 0), name="fig5"),
+    *load_problems(Path(__file__).resolve().parents[2] / "problems" / "one_roll50.toml")[:3],
+]
+
+
+@pytest.mark.parametrize("model", MODELS, ids=["cube", "rectangle"])
+@pytest.mark.parametrize("n", [13, 40])
+def test_the_math_closed_form_gives_the_array_paths_doubles(model: KinematicModel, n: int) -> None:
+    """What the check compares against (``chain_angles``, one state in ``math``) is, to the last bit,
+    what the numpy check computed (``chain`` on arrays of a segment's states)."""
+    hand, obj = model.hand, model.obj
+    rng = np.random.default_rng(11 + n)
+    compared = 0
+    for mode in (Mode.SLIDE_LEFT, Mode.SLIDE_RIGHT):
+        for k in range(4):
+            d_left = rng.uniform(hand.travel_min_m, hand.travel_max_m, n)
+            d_right = rng.uniform(hand.travel_min_m, hand.travel_max_m, n)
+            sol = kin.chain(hand, obj, mode, d_left, d_right, k)
+            for i in range(n):
+                _, left, right = kin.chain_angles(hand, obj, mode, float(d_left[i]), float(d_right[i]), k)
+                assert left.hex() == float(sol.theta_left[i]).hex(), (mode, k, d_left[i], d_right[i])
+                assert right.hex() == float(sol.theta_right[i]).hex(), (mode, k, d_left[i], d_right[i])
+                compared += 1
+    assert compared == 8 * n
+
+
+def _trajectories() -> list[tuple[Problem, Trajectory]]:
+    planner = REGISTRY.create("wastar-smooth")
+    out = []
+    for problem in PROBLEMS:
+        plan = planner.solve(problem)
+        assert plan.success, problem.name
+        out.append((problem, time_parametrize(problem, plan)))
+    return out
+
+
+def _moved(trajectory: Trajectory, rng: np.random.Generator, offsets: list[float]) -> Trajectory:
+    """``trajectory`` with a few slide samples' angles moved by ``offsets`` (one sample each)."""
+    samples = list(trajectory.samples)
+    slides = [i for i, s in enumerate(samples) if s.mode in (Mode.SLIDE_LEFT, Mode.SLIDE_RIGHT)]
+    for i, offset in zip(rng.choice(slides, size=len(offsets), replace=False).tolist(), offsets):
+        s = samples[i]
+        if rng.random() < 0.5:
+            samples[i] = replace(s, theta_left_rad=s.theta_left_rad + offset)
+        else:
+            samples[i] = replace(s, theta_right_rad=s.theta_right_rad + offset)
+    return Trajectory(tuple(samples))
+
+
+def test_the_math_check_reports_what_the_numpy_check_reports() -> None:
+    rng = np.random.default_rng(4)
+    reported = 0
+    for problem, trajectory in _trajectories():
+        model = problem.model
+        cases = [trajectory] + [
+            _moved(trajectory, rng, offsets)
+            for offsets in ([0.5e-7], [1.5e-7], [-2e-6, 3e-7], [float("nan")], [1e-3, 2e-3, 3e-3, 4e-3, -5e-3, 1e-4])
+            for _ in range(3)
+        ]
+        for case in cases:
+            cols = TrajectoryColumns.of(case)
+            fast = checks._closed_form_mismatches(cols, model)
+            assert fast == checks._closed_form_mismatches_numpy(cols, model)
+            reported += bool(fast)
+        assert checks._closed_form_mismatches(TrajectoryColumns.of(trajectory), model) == []
+    assert reported >= 3 * 4 * len(PROBLEMS)  # every case moved beyond the tolerance was reported
+
+
+def test_a_state_math_refuses_takes_the_numpy_path() -> None:
+    problem, trajectory = _trajectories()[0]
+    samples = list(trajectory.samples)
+    i = next(i for i, s in enumerate(samples) if s.mode is Mode.SLIDE_RIGHT)
+    samples[i] = replace(samples[i], state=replace(samples[i].state, d_right_m=float("inf")))
+    cols = TrajectoryColumns.of(Trajectory(tuple(samples)))
+    with np.errstate(invalid="ignore"):
+        expected = checks._closed_form_mismatches_numpy(cols, problem.model)
+        assert checks._closed_form_mismatches(cols, problem.model) == expected
+    assert any(f.startswith(f"sample {i} (slide_right)") for f in expected)
