@@ -30,7 +30,7 @@ from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 import numpy as np
 
 from vfopt.errors import ConfigError
-from vfopt.model import FingerState, ObjectPose
+from vfopt.model import FingerState, Mode, ObjectPose
 from vfopt.model.direct import direct_constructor
 from vfopt.model.roll import roll_feasible
 from vfopt.optimize.checks import (
@@ -651,8 +651,8 @@ class CasadiRefiner:
             return SequenceOutcome(
                 False, f"the NLP did not converge: {outcome.message}{detail}", None, math.nan, stats, None, ()
             )
-        trajectory = _trajectory(built, outcome, kinds, turns, problem)
-        columns = TrajectoryColumns.of(trajectory)  # read once, for every check and metric below
+        # The samples, and their columns (for every check and metric below) from the same arrays.
+        trajectory, columns = _trajectory(built, outcome, kinds, turns, problem)
         residuals = chain_residuals(trajectory, model, columns=columns)
         problems = _check(trajectory, problem, kinds, built, residuals, columns)
         if problems:
@@ -722,25 +722,32 @@ def _add(stats: RefineStats, outcome: NlpOutcome) -> RefineStats:
 
 def _trajectory(
     built: SequenceNlp, outcome: NlpOutcome, kinds: Sequence[SegmentKind], turns: Sequence[int], problem: Problem
-) -> Trajectory:
+) -> tuple[Trajectory, TrajectoryColumns]:
+    """The solution's samples, and their :class:`TrajectoryColumns` made from the same arrays (the
+    samples' own doubles: what ``TrajectoryColumns.of`` would read back from them)."""
     trace = outcome.trace
     last_roll = built.shape.roll_intervals
-    columns = zip(
-        built.samples,
-        *(trace[name].tolist() for name in ("t", "d_left", "d_right", "theta_left", "theta_right", "x", "y", "yaw")),
+    names = ("t", "theta_left", "theta_right", "d_left", "d_right", "x", "y", "yaw")
+    t, theta_left, theta_right, d_left, d_right, x, y, yaw = (np.ascontiguousarray(trace[n], float) for n in names)
+    t_s, theta_l, theta_r, d_l, d_r, x_m, y_m, yaw_r = (
+        a.tolist() for a in (t, theta_left, theta_right, d_left, d_right, x, y, yaw)
     )
     samples: list[TrajectorySample] = []
-    for info, t, d_left, d_right, theta_left, theta_right, x, y, yaw in columns:
+    modes: list[Mode] = []
+    labels: list[int] = []
+    for info, ts, tl, tr, dl, dr, xs, ys, yaws in zip(built.samples, t_s, theta_l, theta_r, d_l, d_r, x_m, y_m, yaw_r):
         if info.segment < 0:
             k = problem.start.quarter_turns
         else:
             k = turns[info.segment]
             if info.roll_index == last_roll:
                 k += kinds[info.segment].turns
-        samples.append(
-            _sample(t, info.mode, theta_left, theta_right, _state(d_left, d_right, k % 4), _pose(x, y, yaw))
-        )
-    return Trajectory(tuple(samples))
+        k %= 4
+        samples.append(_sample(ts, info.mode, tl, tr, _state(dl, dr, k), _pose(xs, ys, yaws)))
+        modes.append(info.mode)
+        labels.append(k)
+    columns = TrajectoryColumns(t, theta_left, theta_right, d_left, d_right, x, y, yaw, tuple(modes), tuple(labels))
+    return Trajectory(tuple(samples)), columns
 
 
 def _check(
