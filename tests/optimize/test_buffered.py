@@ -70,3 +70,29 @@ def test_a_solver_through_its_buffer_solves_as_through_the_wrapper() -> None:
     ours = buffered(ours[0], np.array([1.4]), lbx, ubx, lbg, ubg, ours[3], ours[4])
     assert np.asarray(warm["x"]).ravel().tobytes() == ours[0].tobytes()
     assert buffered.stats()["return_status"] == plain.stats()["return_status"]
+
+
+def test_statistics_are_per_call_as_the_wrappers_are() -> None:
+    """A buffer's counters add up over calls; its statistics are each call's, read once, twice or not at all."""
+    x = ca.SX.sym("x", 2)
+    p = ca.SX.sym("p")
+    nlp = {"x": x, "p": p, "f": (x[0] - p) ** 2 + x[1] ** 4, "g": x[0] + x[1]}
+    options = {"print_time": False, "print_header": False, "print_iteration": False, "print_status": False,
+               "qpsol": "qpoases", "qpsol_options": {"printLevel": "none"}}
+    plain = ca.nlpsol("plain", "sqpmethod", nlp, options)
+    buffered = BufferedFunction(ca.nlpsol("buffered", "sqpmethod", nlp, options))
+    with pytest.raises(RuntimeError, match="has not been called"):
+        buffered.stats()
+    counts = []
+    for read in (True, False, True, True):
+        plain(x0=[3.0, 1.0], p=1.0, lbg=1.0, ubg=2.0)
+        buffered(np.array([3.0, 1.0]), np.array([1.0]), np.full(2, -np.inf), np.full(2, np.inf), np.array([1.0]),
+                 np.array([2.0]), zeros(2), zeros(1))
+        if read:
+            ours, theirs = buffered.stats(), plain.stats()
+            assert buffered.stats() == ours  # a second read: the same
+            counts.append(ours["n_call_nlp_jac_fg"])
+            assert ours["n_call_nlp_jac_fg"] == theirs["n_call_nlp_jac_fg"] > 1
+            assert ours["iter_count"] == theirs["iter_count"]
+            assert 0.0 < ours["t_wall_nlp_jac_fg"] < ours["t_wall_total"]
+    assert len(set(counts)) == 1

@@ -12,11 +12,17 @@ The buffer owns one memory of the function (a checkout), so every call of one
 (qpOASES hot-starts each QP from the last one it solved) goes from one call to the next as it
 does for calls through ``Function.__call__``, which all use memory 0.
 
+A buffer's evaluation skips the wrapper's bookkeeping: the timers and call counters of its
+statistics add up over calls, and there is no ``t_wall_total``. :meth:`BufferedFunction.stats`
+gives them per call, as the wrapper does: the counters' and timers' growth over the last call, and
+the call's own wall and process time as ``t_wall_total`` and ``t_proc_total``.
+
 Imports CasADi: imported only by :mod:`vfopt.optimize.nlp`.
 """
 
 from __future__ import annotations
 
+import time
 from typing import Any
 
 import numpy as np
@@ -31,13 +37,18 @@ class BufferedFunction:
         A ``casadi.Function`` whose inputs and outputs are dense column vectors.
     """
 
-    __slots__ = ("_buffer", "_eval", "_in_sizes", "_out_sizes", "function")
+    __slots__ = ("_after", "_before", "_buffer", "_eval", "_in_sizes", "_last", "_out_sizes", "_unread", "function")
 
     def __init__(self, function: Any) -> None:
         self.function = function
         self._buffer, self._eval = function.buffer()
         self._in_sizes = tuple(int(function.nnz_in(i)) for i in range(function.n_in()))
         self._out_sizes = tuple(int(function.nnz_out(i)) for i in range(function.n_out()))
+        # The buffer's running counters and timers before and after the last call (after: once read).
+        self._before: dict[str, Any] = {}
+        self._after: dict[str, Any] = {}
+        self._unread = False  # whether the last call's statistics are still to be read
+        self._last: tuple[float, float] | None = None  # the last call's (wall, process) time
 
     def __call__(self, *args: np.ndarray) -> list[np.ndarray]:
         """The outputs (new float64 arrays, one per output) at ``args`` (one array per input).
@@ -61,12 +72,39 @@ class BufferedFunction:
         outputs = [np.empty(size) for size in self._out_sizes]
         for i, array in enumerate(outputs):
             buffer.set_res(i, array.data)
-        self._eval()
+        if self._unread:  # the sums after the last call, which nobody read
+            self._after = self._running()
+        self._before, self._unread = self._after, True
+        wall, cpu = time.perf_counter(), time.process_time()
+        try:
+            self._eval()
+        finally:
+            self._last = (time.perf_counter() - wall, time.process_time() - cpu)
         return outputs
 
     def stats(self) -> dict[str, Any]:
-        """The function's statistics of the last evaluation (of the buffer's memory)."""
-        return dict(self._buffer.stats())
+        """The statistics of the last call, per call as ``Function.stats`` gives them (see the module
+        docstring). Raises RuntimeError before the first call."""
+        if self._last is None:
+            raise RuntimeError(f"no statistics of {self.function.name()!r} yet: it has not been called")
+        raw = dict(self._buffer.stats())
+        if self._unread:
+            self._after, self._unread = _running(raw), False
+        before = self._before
+        out = {k: (v - before.get(k, 0) if k in self._after else v) for k, v in raw.items()}
+        out["t_wall_total"], out["t_proc_total"] = self._last
+        return out
+
+    def _running(self) -> dict[str, Any]:
+        try:
+            return _running(dict(self._buffer.stats()))
+        except RuntimeError:  # no statistics yet (the last call failed before it set any up)
+            return {}
+
+
+def _running(stats: dict[str, Any]) -> dict[str, Any]:
+    """The counters and timers of ``stats`` (which a buffer's calls add up)."""
+    return {k: v for k, v in stats.items() if k.startswith(("n_call_", "t_wall_", "t_proc_"))}
 
 
 def zeros(n: int) -> np.ndarray:
