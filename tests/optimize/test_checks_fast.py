@@ -10,6 +10,7 @@ import pytest
 
 from vfopt.model import FingerState, KinematicModel, Mode, Rectangle
 from vfopt.model import kinematics as kin
+from vfopt.model.contact import pad_gaps
 from vfopt.optimize import checks
 from vfopt.optimize.checks import TrajectoryColumns
 from vfopt.optimize.timing import time_parametrize
@@ -98,3 +99,30 @@ def test_a_state_math_refuses_takes_the_numpy_path() -> None:
         expected = checks._closed_form_mismatches_numpy(cols, problem.model)
         assert checks._closed_form_mismatches(cols, problem.model) == expected
     assert any(f.startswith(f"sample {i} (slide_right)") for f in expected)
+
+
+def _residuals_by_pad_gaps(trajectory: Trajectory, model: KinematicModel) -> np.ndarray:
+    """chain_residuals as written on PadGaps.residual (the reference of the shared reductions)."""
+    cols = TrajectoryColumns.of(trajectory)
+    gaps = pad_gaps(model.hand, model.obj, cols.theta_left, cols.theta_right, cols.x, cols.y, cols.yaw)
+    left, right = np.asarray(gaps.residual("left")), np.asarray(gaps.residual("right"))
+    pinned = np.maximum(np.abs(gaps.left.min(axis=-1)), np.abs(gaps.right.min(axis=-1)))
+    penetration = np.maximum(0.0, -np.minimum(gaps.left.min(axis=-1), gaps.right.min(axis=-1)))
+    roll = np.maximum(pinned, penetration)
+    modes = cols.modes
+    return np.where([m is Mode.SLIDE_RIGHT for m in modes], left, np.where(
+        [m is Mode.SLIDE_LEFT for m in modes], right,
+        np.where([m is Mode.ROTATE for m in modes], roll, np.minimum(left, right))))
+
+
+def test_chain_residuals_are_the_pad_gaps_residuals_to_the_last_bit() -> None:
+    rng = np.random.default_rng(8)
+    for problem, trajectory in _trajectories():
+        for case in [trajectory] + [_moved(trajectory, rng, [1e-4, -3e-3, 2e-6]) for _ in range(4)]:
+            samples = list(case.samples)
+            i = int(rng.integers(len(samples)))  # and an object moved off its chain
+            samples[i] = replace(samples[i], object=replace(samples[i].object, x_m=samples[i].object.x_m + 1e-4))
+            for moved in (case, Trajectory(tuple(samples))):
+                ours = checks.chain_residuals(moved, problem.model)
+                assert ours.tobytes() == _residuals_by_pad_gaps(moved, problem.model).tobytes()
+                assert moved is case or ours[i] > checks.CHAIN_TOL_M

@@ -125,12 +125,17 @@ def chain_residuals(
         return np.zeros(0)
     cols = columns if columns is not None else TrajectoryColumns.of(trajectory)
     gaps = pad_gaps(model.hand, model.obj, cols.theta_left, cols.theta_right, cols.x, cols.y, cols.yaw)
-    left = np.asarray(gaps.residual("left"))
-    right = np.asarray(gaps.residual("right"))
+    # PadGaps.residual("left") and ("right") and the roll's residual share their reductions: each is
+    # taken once here (the same operations on the same arrays, so the same doubles).
+    low_left, low_right = gaps.left.min(axis=-1), gaps.right.min(axis=-1)
+    touch_left, touch_right = np.abs(low_left), np.abs(low_right)
+    penetration = np.maximum(0.0, -np.minimum(low_left, low_right))
+    flush_left = np.abs(np.sort(gaps.left, axis=-1)[..., :2]).max(axis=-1)
+    flush_right = np.abs(np.sort(gaps.right, axis=-1)[..., :2]).max(axis=-1)
+    left = np.maximum(np.maximum(flush_left, touch_right), penetration)  # flush on the left pad
+    right = np.maximum(np.maximum(flush_right, touch_left), penetration)
     # A roll: one corner pinned on each pad, no corner in a pad (not flush on either).
-    pinned = np.maximum(np.abs(gaps.left.min(axis=-1)), np.abs(gaps.right.min(axis=-1)))
-    penetration = np.maximum(0.0, -np.minimum(gaps.left.min(axis=-1), gaps.right.min(axis=-1)))
-    roll = np.maximum(pinned, penetration)
+    roll = np.maximum(np.maximum(touch_left, touch_right), penetration)
     modes = cols.modes
     out = np.where(
         [m is Mode.SLIDE_RIGHT for m in modes],
