@@ -134,6 +134,26 @@ def test_a_sequence_that_cannot_reach_the_goal_exactly_falls_back_before_solving
     assert result.stats.iterations == 0
 
 
+def test_the_precheck_answers_again_only_for_the_same_parameters_it_depends_on() -> None:
+    """The constants' answer is kept by the parameters they depend on: here the goal's d_L (whether
+    the start's d_L is it), not its d_R. Alternating goals must give each its own answer (without the
+    not-worse bounds, which differ from plan to plan, so that only the parameters tell them apart)."""
+    refiner = CasadiRefiner(not_worse=False)
+    start = FingerState(0.09, 0.09, 0)
+    planner = REGISTRY.create("astar")
+    cases = [(FingerState(0.0903, 0.11, 0), False), (FingerState(0.09, 0.11, 0), True),
+             (FingerState(0.09, 0.105, 0), True), (FingerState(0.0903, 0.105, 0), False),
+             (FingerState(0.0903, 0.11, 0), False), (FingerState(0.09, 0.11, 0), True)]
+    for goal, reachable in cases:
+        problem = Problem(start, goal)
+        result = refiner.refine(problem, planner.solve(problem))
+        assert result.success is reachable, goal
+        assert ("whatever the switch points" in result.message) is not reachable
+    built, _ = refiner.nlp_for((SegmentKind.SLIDE_RIGHT,))
+    assert built._precheck_memo is not None
+    assert set(built._const_p.tolist()) >= {built._p_index["goal"][0], built._p_index["start"][0]}
+
+
 def test_objectives_trade_time_for_length(refiner, plan, refined) -> None:  # type: ignore[no-untyped-def]
     shortest = refiner.refine(FIG4, plan, Objective.preset(ObjectiveKind.LENGTH))
     assert shortest.success

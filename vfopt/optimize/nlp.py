@@ -497,9 +497,15 @@ class SequenceNlp:
         self._const_codes = np.array([_BOUNDS.index(t) for t in self._const_bound], dtype=np.intp)
         self._const_margin = np.array([0.0 if t is _Bound.ZERO else MARGIN for t in self._const_bound])
         g = g_all[keep.tolist()] if keep.size else ca.SX(0, 1)
-        self._const_g = BufferedFunction(
-            ca.Function("const_g", [p], [g_all[const.tolist()] if const.size else ca.SX(0, 1)])
-        )
+        const_g = g_all[const.tolist()] if const.size else ca.SX(0, 1)
+        self._const_g = BufferedFunction(ca.Function("const_g", [p], [const_g]))
+        # The parameters the constants depend on (the start and the geometry, never the goal):
+        # the precheck's answer is a function of those and of the bounds.
+        # (symvar: every symbol in the expressions, also those only in a condition, where a
+        # Jacobian's sparsity would miss them)
+        used = {v.name() for v in ca.symvar(const_g)}
+        self._const_p = np.array([i for i in range(p.numel()) if p[i].name() in used], dtype=np.intp)
+        self._precheck_memo: tuple[Any, Precheck] | None = None
 
         self._x = x
         self._p = p
@@ -635,8 +641,18 @@ class SequenceNlp:
         """Evaluate the constraints that no decision variable can change."""
         if not self._const_bound:
             return Precheck(True, "")
-        values = self._const_g(p)[0]
         key = (data.model.hand, data.baseline_motion_s, data.baseline_length_m)  # what the bounds depend on
+        # The same parameters the constants depend on and the same bounds: the same answer (a warm
+        # refine toward another goal from the same start asks again).
+        memo_key = (np.asarray(p, dtype=float)[self._const_p].tobytes(), key)
+        if self._precheck_memo is not None and self._precheck_memo[0] == memo_key:
+            return self._precheck_memo[1]
+        answer = self._precheck(data, p, key)
+        self._precheck_memo = (memo_key, answer)
+        return answer
+
+    def _precheck(self, data: NlpData, p: np.ndarray, key: tuple[Any, ...]) -> Precheck:
+        values = self._const_g(p)[0]
         if self._const_bounds_memo is None or self._const_bounds_memo[0] != key:
             self._const_bounds_memo = (key, self._g_bounds(self._const_codes, data))
         low, high = self._const_bounds_memo[1]
