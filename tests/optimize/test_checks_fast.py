@@ -11,6 +11,7 @@ import pytest
 from vfopt.model import FingerState, KinematicModel, Mode, Rectangle
 from vfopt.model import kinematics as kin
 from vfopt.model.contact import pad_gaps
+from vfopt.model.roll import roll_feasible
 from vfopt.optimize import checks
 from vfopt.optimize.checks import TrajectoryColumns
 from vfopt.optimize.timing import time_parametrize
@@ -126,3 +127,28 @@ def test_chain_residuals_are_the_pad_gaps_residuals_to_the_last_bit() -> None:
                 ours = checks.chain_residuals(moved, problem.model)
                 assert ours.tobytes() == _residuals_by_pad_gaps(moved, problem.model).tobytes()
                 assert moved is case or ours[i] > checks.CHAIN_TOL_M
+
+
+@pytest.mark.parametrize("model", MODELS, ids=["cube", "rectangle"])
+def test_roll_fits_answers_what_roll_feasible_answers(model: KinematicModel) -> None:
+    hand, obj = model.hand, model.obj
+    rng = np.random.default_rng(21)
+    answers = []
+    for _ in range(4000):
+        ccw, k = bool(rng.integers(2)), int(rng.integers(4))
+        d_left, d_right = rng.uniform(hand.travel_min_m - 0.005, hand.travel_max_m + 0.005, 2).tolist()
+        expected = bool(roll_feasible(hand, obj, ccw, d_left, d_right, k))
+        assert checks.roll_fits(model, ccw, FingerState(d_left, d_right, k)) is expected, (ccw, d_left, d_right, k)
+        answers.append(expected)
+    assert 0.02 < np.mean(answers) < 0.98
+    # Across the boundary: sweeps of d_R through states that roll and states that do not.
+    crossings = 0
+    for ccw in (True, False):
+        for k in range(4):
+            for d_left in np.linspace(hand.travel_min_m, hand.travel_max_m, 7).tolist():
+                d_right = np.linspace(hand.travel_min_m, hand.travel_max_m, 301)
+                expected = roll_feasible(hand, obj, ccw, d_left, d_right, k)
+                ours = [checks.roll_fits(model, ccw, FingerState(d_left, d, k)) for d in d_right.tolist()]
+                assert ours == expected.tolist()
+                crossings += int(np.count_nonzero(np.diff(expected.astype(int))))
+    assert crossings > 20

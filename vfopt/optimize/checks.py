@@ -26,6 +26,7 @@ import numpy as np
 from vfopt.model import Configuration, FingerState, KinematicModel, Mode, ObjectPose
 from vfopt.model import kinematics as kin
 from vfopt.model.contact import pad_gaps
+from vfopt.model.roll import PENETRATION_TOL_M, ROLL_SAMPLES, roll_chain, roll_shift
 from vfopt.problem import Problem
 from vfopt.trajectory import Trajectory, TrajectorySample
 
@@ -366,6 +367,34 @@ def _closed_form_mismatches_numpy(cols: TrajectoryColumns, model: KinematicModel
                 f"{off[j]:.2e} rad"
             )
     return found
+
+
+_ROLL_PHI = np.linspace(0.0, kin.HALF_PI, ROLL_SAMPLES)
+_ROLL_PHI.setflags(write=False)
+
+
+def roll_fits(model: KinematicModel, ccw: bool, state: FingerState) -> bool:
+    """Whether a roll from ``state`` closes and stays within limits all the way: what
+    :func:`vfopt.model.roll.roll_feasible` answers for one state, by the same operations.
+
+    ``roll_feasible`` broadcasts over arrays of states, and for one state its bookkeeping
+    (broadcasting, the phi grid, indexing the states that pass each stage) costs as much as the
+    four-bar; here the stages run on the one state's 31 samples, in the same order on the same
+    doubles (tests/optimize/test_checks_fast.py: the same answers on 8000 states and across the
+    feasibility boundary).
+    """
+    hand, obj = model.hand, model.obj
+    d_left, d_right, k = state.d_left_m, state.d_right_m, state.quarter_turns
+    dl, dr, _ = roll_shift(obj, ccw, k)
+    if not (kin.within_travel(hand, d_left, d_right) and kin.within_travel(hand, d_left + dl, d_right + dr)):
+        return False
+    sol = roll_chain(hand, obj, ccw, d_left, d_right, k, _ROLL_PHI)
+    if not bool((sol.closes & kin.within_limits(hand, sol.theta_left, sol.theta_right)).all()):
+        return False
+    # No other corner pushed into a pad, from the first sample after phi = 0 (see roll_feasible).
+    gaps = pad_gaps(hand, obj, sol.theta_left[1:], sol.theta_right[1:], sol.x[1:], sol.y[1:], sol.yaw[1:])
+    worst = np.minimum(gaps.left.min(axis=-1), gaps.right.min(axis=-1))
+    return bool((worst >= -PENETRATION_TOL_M).all())
 
 
 def _state_error(a: FingerState, b: FingerState) -> float:

@@ -32,11 +32,11 @@ import numpy as np
 from vfopt.errors import ConfigError
 from vfopt.model import FingerState, Mode, ObjectPose
 from vfopt.model.direct import direct_constructor
-from vfopt.model.roll import roll_feasible
 from vfopt.optimize.checks import (
     TrajectoryColumns,
     TrajectoryMetrics,
     chain_residuals,
+    roll_fits,
     trajectory_metrics,
     trajectory_violations,
 )
@@ -768,7 +768,7 @@ def _check(
     rolls = [k for k in kinds if k.is_roll]
     for kind, state in zip(rolls, starts):
         ccw = kind is SegmentKind.ROLL_CCW
-        if not bool(roll_feasible(model.hand, model.obj, ccw, state.d_left_m, state.d_right_m, state.quarter_turns)):
+        if not roll_fits(model, ccw, state):
             found.append(f"the {kind.value} roll from {state} does not fit (numpy four-bar check)")
     if switch_count(kinds) != trajectory.switches:
         found.append(f"{trajectory.switches} friction switches, the mode sequence has {switch_count(kinds)}")
