@@ -135,6 +135,13 @@ class Catalog(Generic[T]):
     entry_points
         Where the entry points come from (default :func:`installed_entry_points`; tests
         pass their own).
+    deferred
+        Built-ins whose specs are made only when first needed, listed after ``builtins``:
+        ``(names, specs)`` pairs, ``specs()`` returning the specs of exactly ``names`` (a
+        module imported only for them). Looking up one of those names calls its ``specs``
+        alone; a listing, a registration or a plugin's load calls them all first. They are
+        built-ins in everything else: their origin, their place in a listing, the names no
+        plugin can take.
     """
 
     def __init__(
@@ -144,6 +151,7 @@ class Catalog(Generic[T]):
         builtins: Iterable[T] = (),
         group: Group | None = None,
         entry_points: EntryPoints = installed_entry_points,
+        deferred: Iterable[tuple[tuple[str, ...], Callable[[], Iterable[T]]]] = (),
     ) -> None:
         self.kind = kind
         self._type = spec_type
@@ -154,6 +162,12 @@ class Catalog(Generic[T]):
         self._loaded = group is None
         for spec in builtins:
             self._add(Entry(spec, BUILTIN))
+        self._rank = {name: i for i, name in enumerate(self._entries)}  # the built-ins' order
+        self._deferred: dict[str, tuple[tuple[str, ...], Callable[[], Iterable[T]]]] = {}
+        for names, make in deferred:
+            for name in names:
+                self._rank[name] = len(self._rank)
+                self._deferred[name] = (names, make)
 
     def register(self, spec: T, origin: str = REGISTERED_IN_CODE) -> None:
         """Add ``spec``; a name already taken raises ``ValueError``."""
@@ -175,10 +189,11 @@ class Catalog(Generic[T]):
         return tuple(self.entries())
 
     def entries(self) -> dict[str, Entry[T]]:
-        """Every entry by name, built-ins first."""
+        """Every entry by name, built-ins first (in their order), then the plugins'."""
         with self._lock:
             self._ensure_loaded()
-            return dict(self._entries)
+            last = len(self._rank)
+            return dict(sorted(self._entries.items(), key=lambda item: self._rank.get(item[0], last)))
 
     def __iter__(self) -> Iterator[T]:
         return iter([entry.spec for entry in self.entries().values()])
@@ -196,6 +211,8 @@ class Catalog(Generic[T]):
 
     def entry(self, name: str) -> Entry[T]:
         with self._lock:
+            if name in self._deferred:
+                self._make_deferred(name)
             found = self._entries.get(name)
         if found is not None and found.origin == BUILTIN:
             return found  # a plugin cannot take a built-in's name: no need to load them to answer
@@ -210,7 +227,20 @@ class Catalog(Generic[T]):
     def _add(self, entry: Entry[T]) -> None:
         self._entries[entry.spec.name] = entry
 
+    def _make_deferred(self, name: str) -> None:
+        """Make the deferred built-ins that ``name`` is one of (under the lock)."""
+        names, make = self._deferred[name]
+        for other in names:
+            del self._deferred[other]
+        specs = {spec.name: spec for spec in make()}
+        if set(specs) != set(names):
+            raise RuntimeError(f"expected the deferred {self.kind}s {', '.join(names)}, found {', '.join(specs)}")
+        for other in names:
+            self._add(Entry(specs[other], BUILTIN))
+
     def _ensure_loaded(self) -> None:
+        while self._deferred:
+            self._make_deferred(next(iter(self._deferred)))
         if self._loaded:
             return
         self._loaded = True  # first: a plugin that looks names up while it loads sees what is there so far

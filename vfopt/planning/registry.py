@@ -10,11 +10,11 @@ distributions add solvers through the ``vfopt.solvers`` entry points (:mod:`vfop
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping
+import importlib
+from collections.abc import Callable, Iterable, Mapping
 
 from vfopt.errors import ConfigError
-from vfopt.optimize import specs as optimize_specs
-from vfopt.planning import arastar, astar, ompl_planners
+from vfopt.planning import astar
 from vfopt.planning.base import Planner
 from vfopt.planning.specs import ParamSpec, SolverSpec
 from vfopt.plugins import REGISTERED_IN_CODE, Catalog, Group
@@ -68,11 +68,27 @@ class Registry:
         return spec.factory(name=name, **values)
 
 
+def _specs_of(module: str) -> Callable[[], list[SolverSpec]]:
+    """``module.solver_specs``, the module imported when first called."""
+    return lambda: list(importlib.import_module(module).solver_specs())
+
+
+DEFERRED: tuple[tuple[tuple[str, ...], str], ...] = (
+    (("arastar",), "vfopt.planning.arastar"),
+    (("ompl-rrt", "ompl-kpiece1", "ompl-est", "ompl-sst", "ompl-pdst"), "vfopt.planning.ompl_planners"),
+    (("sequence-nlp", "minlp"), "vfopt.optimize.specs"),
+)
+"""The built-in solvers whose modules are imported only when one of them is looked up (or the
+solvers are listed): a plan with an A* solver, what ``vfopt plan`` runs by default, imports none
+of them (about 5 ms of its start-up). Each module's ``solver_specs()`` must give exactly its
+names here (checked when they are made, and by tests/planning/test_registry_lazy.py)."""
+
 REGISTRY = Registry(catalog=Catalog(
     "solver",
     SolverSpec,
-    [*astar.solver_specs(), *arastar.solver_specs(), *ompl_planners.solver_specs(), *optimize_specs.solver_specs()],
+    astar.solver_specs(),
     Group.SOLVERS,
+    deferred=[(names, _specs_of(module)) for names, module in DEFERRED],
 ))
 """The package's solvers and the plugins' (entry points ``vfopt.solvers``, docs/extending.md).
 In one program, ``REGISTRY.register(SolverSpec(...))`` adds one."""
