@@ -32,6 +32,8 @@ def test_outputs_are_new_arrays_and_arguments_are_read_not_written() -> None:
     x, p = np.array([0.1, 0.2, 0.3]), np.array([1.0, 2.0])
     x.setflags(write=False)  # a read-only argument is fine: it is only read
     first, second = buffered(x, p), buffered(x * 2, p)
+    with pytest.raises(RuntimeError, match="keeps no statistics"):
+        buffered.stats()
     assert not np.shares_memory(first[0], second[0])
     assert first[0].tobytes() != second[0].tobytes()
     assert x.tolist() == [0.1, 0.2, 0.3]
@@ -58,7 +60,7 @@ def test_a_solver_through_its_buffer_solves_as_through_the_wrapper() -> None:
         "qpsol": "qpoases", "qpsol_options": {"printLevel": "none"}, "error_on_fail": False,
     }
     plain = ca.nlpsol("plain", "sqpmethod", nlp, options)
-    buffered = BufferedFunction(ca.nlpsol("buffered", "sqpmethod", nlp, options))
+    buffered = BufferedFunction(ca.nlpsol("buffered", "sqpmethod", nlp, options), statistics=True)
     lbx, ubx, lbg, ubg = np.full(2, -3.0), np.full(2, 3.0), np.array([-1.0, -2.0]), np.array([1.0, 2.0])
     first = plain(x0=[0.5, 0.5], p=1.5, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
     ours = buffered(np.array([0.5, 0.5]), np.array([1.5]), lbx, ubx, lbg, ubg, zeros(2), zeros(2))
@@ -80,7 +82,7 @@ def test_statistics_are_per_call_as_the_wrappers_are() -> None:
     options = {"print_time": False, "print_header": False, "print_iteration": False, "print_status": False,
                "qpsol": "qpoases", "qpsol_options": {"printLevel": "none"}}
     plain = ca.nlpsol("plain", "sqpmethod", nlp, options)
-    buffered = BufferedFunction(ca.nlpsol("buffered", "sqpmethod", nlp, options))
+    buffered = BufferedFunction(ca.nlpsol("buffered", "sqpmethod", nlp, options), statistics=True)
     with pytest.raises(RuntimeError, match="has not been called"):
         buffered.stats()
     counts = []

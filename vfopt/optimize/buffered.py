@@ -17,11 +17,15 @@ statistics add up over calls, and there is no ``t_wall_total``. :meth:`BufferedF
 gives them per call, as the wrapper does: the counters' and timers' growth over the last call, and
 the call's own wall and process time as ``t_wall_total`` and ``t_proc_total``.
 
+One buffer holds one set of argument addresses, so calls from several threads take turns (a
+lock); through the wrapper each concurrent call would have had a memory of its own.
+
 Imports CasADi: imported only by :mod:`vfopt.optimize.nlp`.
 """
 
 from __future__ import annotations
 
+import threading
 import time
 from typing import Any
 
@@ -35,12 +39,19 @@ class BufferedFunction:
     ----------
     function
         A ``casadi.Function`` whose inputs and outputs are dense column vectors.
+    statistics
+        Keep what :meth:`stats` needs (a read of the buffer's statistics per call, about 10 us,
+        where the last call's were not read): for a solver. Without, :meth:`stats` refuses.
     """
 
-    __slots__ = ("_after", "_before", "_buffer", "_eval", "_in_sizes", "_last", "_out_sizes", "_unread", "function")
+    __slots__ = (
+        "_after", "_before", "_buffer", "_eval", "_in_sizes", "_last", "_lock", "_out_sizes", "_statistics", "_unread",
+        "function",
+    )
 
-    def __init__(self, function: Any) -> None:
+    def __init__(self, function: Any, *, statistics: bool = False) -> None:
         self.function = function
+        self._statistics = statistics
         self._buffer, self._eval = function.buffer()
         self._in_sizes = tuple(int(function.nnz_in(i)) for i in range(function.n_in()))
         self._out_sizes = tuple(int(function.nnz_out(i)) for i in range(function.n_out()))
@@ -49,6 +60,7 @@ class BufferedFunction:
         self._after: dict[str, Any] = {}
         self._unread = False  # whether the last call's statistics are still to be read
         self._last: tuple[float, float] | None = None  # the last call's (wall, process) time
+        self._lock = threading.Lock()
 
     def __call__(self, *args: np.ndarray) -> list[np.ndarray]:
         """The outputs (new float64 arrays, one per output) at ``args`` (one array per input).
@@ -62,6 +74,10 @@ class BufferedFunction:
         """
         if len(args) != len(self._in_sizes):
             raise ValueError(f"expected {len(self._in_sizes)} arguments, found {len(args)}")
+        with self._lock:
+            return self._call(args)
+
+    def _call(self, args: tuple[np.ndarray, ...]) -> list[np.ndarray]:
         buffer = self._buffer
         # Kept referenced until the evaluation is over: the buffer holds their addresses.
         kept = [np.ascontiguousarray(a, dtype=float) for a in args]
@@ -72,6 +88,9 @@ class BufferedFunction:
         outputs = [np.empty(size) for size in self._out_sizes]
         for i, array in enumerate(outputs):
             buffer.set_res(i, array.data)
+        if not self._statistics:
+            self._eval()
+            return outputs
         if self._unread:  # the sums after the last call, which nobody read
             self._after = self._running()
         self._before, self._unread = self._after, True
@@ -85,6 +104,12 @@ class BufferedFunction:
     def stats(self) -> dict[str, Any]:
         """The statistics of the last call, per call as ``Function.stats`` gives them (see the module
         docstring). Raises RuntimeError before the first call."""
+        with self._lock:
+            return self._stats()
+
+    def _stats(self) -> dict[str, Any]:
+        if not self._statistics:
+            raise RuntimeError(f"{self.function.name()!r} keeps no statistics: made without statistics=True")
         if self._last is None:
             raise RuntimeError(f"no statistics of {self.function.name()!r} yet: it has not been called")
         raw = dict(self._buffer.stats())

@@ -561,7 +561,8 @@ class SequenceNlp:
         with contextlib.redirect_stdout(buffer), contextlib.redirect_stderr(buffer):
             # The buffer's memory is made here too: qpOASES prints its banner for each new one.
             solver = BufferedFunction(
-                ca.nlpsol(f"refine_{len(self.shape.kinds)}", self.solver_kind.value, self._nlp, options)
+                ca.nlpsol(f"refine_{len(self.shape.kinds)}", self.solver_kind.value, self._nlp, options),
+                statistics=True,
             )
         if buffer.getvalue().strip():
             log.debug("%s build output: %s", self.solver_kind.value, buffer.getvalue().strip())
