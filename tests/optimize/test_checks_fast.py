@@ -152,3 +152,12 @@ def test_roll_fits_answers_what_roll_feasible_answers(model: KinematicModel) -> 
                 assert ours == expected.tolist()
                 crossings += int(np.count_nonzero(np.diff(expected.astype(int))))
     assert crossings > 20
+
+
+def test_the_metrics_path_length_is_the_trajectorys_to_the_last_bit() -> None:
+    rng = np.random.default_rng(9)
+    for problem, trajectory in _trajectories():
+        for case in [trajectory, _moved(trajectory, rng, [1e-3]), Trajectory(trajectory.samples[:1])]:
+            metrics = checks.trajectory_metrics(case, problem)
+            assert float(metrics.path_length_m).hex() == float(case.path_length_m).hex()
+        assert checks.trajectory_metrics(trajectory, problem).path_length_m > 0.01

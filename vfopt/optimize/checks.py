@@ -18,6 +18,7 @@ Pure numpy.
 from __future__ import annotations
 
 import math
+import operator
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -187,9 +188,12 @@ def trajectory_metrics(
     reached = _state_error(last.state, problem.goal) <= GOAL_STATE_TOL_M
     target = goal_pose(model, problem.goal, _final_chain(trajectory))
     error = math.inf if target is None else last.object.distance_to(target)
+    # Trajectory.path_length_m's sum on the columns' floats (the samples' own), without the pose objects.
+    xs, ys = cols.x.tolist(), cols.y.tolist()
+    path_length = sum(map(math.hypot, map(operator.sub, xs, xs[1:]), map(operator.sub, ys, ys[1:])))
     return TrajectoryMetrics(
         duration_s=trajectory.duration_s,
-        path_length_m=trajectory.path_length_m,
+        path_length_m=path_length,
         switches=trajectory.switches,
         goal_error_m=error,
         goal_reached=reached,
@@ -321,11 +325,15 @@ def _closed_form_mismatches(cols: TrajectoryColumns, model: KinematicModel) -> l
     groups: dict[tuple[Mode, int], list[tuple[int, float]]] = {}
     rows = zip(cols.modes, cols.quarter_turns, cols.d_left.tolist(), cols.d_right.tolist(),
                cols.theta_left.tolist(), cols.theta_right.tolist())
+    group: tuple[Mode | None, int] = (None, 0)
+    bad: list[tuple[int, float]] = []
     try:
         for i, (mode, k, d_left, d_right, theta_left, theta_right) in enumerate(rows):
             if mode is not Mode.SLIDE_LEFT and mode is not Mode.SLIDE_RIGHT:
                 continue
-            bad = groups.setdefault((mode, k), [])
+            if mode is not group[0] or k != group[1]:  # a segment's samples share theirs: one look-up a segment
+                group = (mode, k)
+                bad = groups.setdefault((mode, k), [])
             _, left, right = angles(hand, obj, mode, d_left, d_right, k)
             a, b = abs(left - theta_left), abs(right - theta_right)
             if not (a <= tol and b <= tol):
