@@ -314,6 +314,34 @@ def test_a_chattering_plan_is_refined_without_the_slides_it_does_not_need(refine
     assert kept.sequence == plan_sequence and "cheapest realisation" not in kept.message
 
 
+def test_a_copy_of_a_chattering_plan_is_simplified_alike_without_tracing_it_again(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from vfopt.optimize import sequences
+
+    problem = ONE_ROLL[11]
+    plan = REGISTRY.create("wastar-smooth").solve(problem)
+    calls = []
+    real = sequences.simplest_realisation
+
+    def counted(*args, **kwargs):  # type: ignore[no-untyped-def]
+        calls.append(args[3])
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(sequences, "simplest_realisation", counted)
+    refiner = CasadiRefiner()
+    first = refiner.refine(problem, plan)
+    copy = refiner.refine(problem, replace(plan))
+    assert first.success and copy.success and len(calls) == 1
+    # (qpOASES hot-starts the copy's QPs from the first solve's: the same optimum to round-off)
+    assert first.sequence == copy.sequence and len(first.sequence) == 4
+    assert copy.objective == pytest.approx(first.objective, rel=1e-12)
+    note = "; refined the plan's sequence without the 2 segments"
+    assert note in first.message and note in copy.message
+    other = CasadiRefiner(max_iterations=1).refine(problem, replace(plan))  # another refiner traces it itself
+    assert len(calls) == 2 and note in other.message
+
+
 @pytest.mark.slow
 def test_one_roll_plans_refine_on_at_least_95_percent() -> None:
     """Issue 11's target on problems/one_roll50.toml; a generous wall-time limit, so that

@@ -520,8 +520,13 @@ class CasadiRefiner:
         if found is None:
             return None
         lattice, start, end = found
-        walked = self._walk((problem.model, lattice.grid, start, kinds), lambda: walk(lattice, start, kinds))
-        simple = simplest_realisation(lattice, start, end, kinds, walked) if walked is not None else None
+        key = (problem.model, lattice.grid, start, kinds)
+        walked = self._walk(key, lambda: walk(lattice, start, kinds))
+        # A pure function of the walk and the end node, kept as the fastest realisation's ends are:
+        # a new plan object toward the same lattice node (a replan, a copy) does not trace it back again.
+        simple = None if walked is None else self._walk(
+            (*key, end, "simplest"), lambda: simplest_realisation(lattice, start, end, kinds, walked)
+        )
         if simple is None or simple.kinds == kinds:
             return None
         return SequenceGuess(simple.kinds, simple.slide_ends)
