@@ -154,6 +154,22 @@ def test_the_precheck_answers_again_only_for_the_same_parameters_it_depends_on()
     assert set(built._const_p.tolist()) >= {built._p_index["goal"][0], built._p_index["start"][0]}
 
 
+@pytest.mark.parametrize(("solver", "option"), [("sqpmethod", "calc_lam_p"), ("ipopt", "casadi.calc_lam_p")])
+def test_the_parameters_multipliers_left_out_change_no_double(plan, solver: str, option: str) -> None:  # type: ignore[no-untyped-def]
+    """calc_lam_p is off by default (nlp.default_options): with it on, the same solves."""
+    near = replace(FIG4, goal=FingerState(0.12075, 0.11925, 0))
+    near_plan = REGISTRY.create("wastar-smooth").solve(near)
+    runs = []
+    for options in (None, {option: True}):
+        refiner = CasadiRefiner(solver, solver_options=options)
+        cold = refiner.refine(FIG4, plan)
+        warm = refiner.refine(near, near_plan, warm_start=cold)
+        assert cold.success and warm.success and warm.stats.warm_started
+        runs.append([(r.objective, r.solution.x.tobytes(), r.solution.lam_x.tobytes(), r.solution.lam_g.tobytes())
+                     for r in (cold, warm) if r.solution is not None])
+    assert len(runs[0]) == 2 and runs[0] == runs[1]
+
+
 def test_objectives_trade_time_for_length(refiner, plan, refined) -> None:  # type: ignore[no-untyped-def]
     shortest = refiner.refine(FIG4, plan, Objective.preset(ObjectiveKind.LENGTH))
     assert shortest.success

@@ -210,11 +210,17 @@ class Precheck:
 
 
 def default_options(solver: NlpSolver, time_limit_s: float, max_iterations: int) -> dict[str, Any]:
-    """Quiet solver options with tight tolerances, as nlpsol expects them."""
+    """Quiet solver options with tight tolerances, as nlpsol expects them.
+
+    ``calc_lam_p`` is off: the parameters' multipliers are an extra evaluation after the solve
+    (0.15-0.2 ms of a 4.6 ms warm refine of Fig. 4 with sqpmethod, as much with IPOPT) that
+    nothing reads; the solution, its multipliers and the objective are the same doubles without.
+    """
     if solver is NlpSolver.IPOPT:
         return {
             "print_time": False,
             "record_time": True,
+            "calc_lam_p": False,
             "ipopt": {
                 "print_level": 0,
                 "sb": "yes",
@@ -242,6 +248,7 @@ def default_options(solver: NlpSolver, time_limit_s: float, max_iterations: int)
             "print_header": False,
             "print_iteration": False,
             "print_status": False,
+            "calc_lam_p": False,
             # sqpmethod has no wall-time limit: fewer iterations bound its time instead
             # (it converges in about 10 on these NLPs, when it converges).
             "max_iter": min(max_iterations, SQP_MAX_ITER),
