@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
@@ -98,3 +101,40 @@ def test_statistics_are_per_call_as_the_wrappers_are() -> None:
             assert ours["iter_count"] == theirs["iter_count"]
             assert 0.0 < ours["t_wall_nlp_jac_fg"] < ours["t_wall_total"]
     assert len(set(counts)) == 1
+
+
+_CTRL_C = """
+import os, signal, threading, time
+import casadi as ca
+import subprocess
+import sys
+
+import numpy as np
+from vfopt.optimize.buffered import BufferedFunction, zeros
+from vfopt.optimize.interrupt import interrupts_kept
+
+n = 400  # a chained Rosenbrock that IPOPT, asked for tol 1e-300, iterates on until its wall-time limit
+x = ca.SX.sym("x", n)
+f = ca.sum1((x[1:] - x[:-1] ** 2) ** 2 * 100 + (1 - x[:-1]) ** 2)
+options = {"print_time": False, "ipopt": {"print_level": 0, "sb": "yes", "max_iter": 10**6, "tol": 1e-300,
+           "acceptable_iter": 0, "max_wall_time": 10.0, "hessian_approximation": "limited-memory"}}
+solver = BufferedFunction(ca.nlpsol("s", "ipopt", {"x": x, "f": f}, options), statistics=True)
+threading.Timer(0.3, lambda: os.kill(os.getpid(), signal.SIGINT)).start()
+started = time.perf_counter()
+try:
+    with interrupts_kept():
+        solver(np.full(n, -1.0), np.zeros(0), np.full(n, -np.inf), np.full(n, np.inf), np.zeros(0), np.zeros(0),
+               zeros(n), np.zeros(0))
+    print("finished", solver.stats()["return_status"])
+except KeyboardInterrupt:
+    print(f"KeyboardInterrupt after {time.perf_counter() - started:.1f} s")
+"""
+
+
+def test_ctrl_c_during_a_buffered_solve_is_a_keyboard_interrupt() -> None:
+    """CasADi's check for Ctrl-C runs Python's handler inside the buffer's evaluation: the caller
+    gets the KeyboardInterrupt (not the SystemError CPython wraps it in), as through the wrapper."""
+    done = subprocess.run([sys.executable, "-c", _CTRL_C], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.startswith("KeyboardInterrupt after "), (done.stdout, done.stderr[-2000:])
+    assert float(done.stdout.split()[2]) < 5.0  # stopped by the signal, not by the 10 s limit

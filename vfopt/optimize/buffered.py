@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -89,14 +90,14 @@ class BufferedFunction:
         for i, array in enumerate(outputs):
             buffer.set_res(i, array.data)
         if not self._statistics:
-            self._eval()
+            _evaluate(self._eval)
             return outputs
         if self._unread:  # the sums after the last call, which nobody read
             self._after = self._running()
         self._before, self._unread = self._after, True
         wall, cpu = time.perf_counter(), time.process_time()
         try:
-            self._eval()
+            _evaluate(self._eval)
         finally:
             self._last = (time.perf_counter() - wall, time.process_time() - cpu)
         return outputs
@@ -125,6 +126,22 @@ class BufferedFunction:
             return _running(dict(self._buffer.stats()))
         except RuntimeError:  # no statistics yet (the last call failed before it set any up)
             return {}
+
+
+def _evaluate(evaluate: Callable[[], object]) -> None:
+    """Run ``evaluate``; a Python exception raised while it ran is raised as itself.
+
+    CasADi's solvers check for Ctrl-C while they iterate, and that check runs Python's signal
+    handlers: one that raises (``KeyboardInterrupt``, :func:`vfopt.optimize.interrupt.interrupts_kept`'s)
+    leaves its exception set while CasADi stops the solver and returns. Through the wrapper SWIG
+    clears it; the buffer's evaluation returns with it set, which CPython reports as a SystemError
+    caused by it. The solve itself has ended as it does through the wrapper."""
+    try:
+        evaluate()
+    except SystemError as exc:
+        if isinstance(exc.__cause__, BaseException) and not isinstance(exc.__cause__, SystemError):
+            raise exc.__cause__ from None
+        raise
 
 
 def _running(stats: dict[str, Any]) -> dict[str, Any]:

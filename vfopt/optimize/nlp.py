@@ -506,7 +506,8 @@ class SequenceNlp:
         g = g_all[keep.tolist()] if keep.size else ca.SX(0, 1)
         const_g = g_all[const.tolist()] if const.size else ca.SX(0, 1)
         self._const_g = BufferedFunction(ca.Function("const_g", [p], [const_g]))
-        # The parameters the constants depend on (the start and the geometry, never the goal):
+        # The parameters the constants depend on (the start, the geometry; the goal where a coordinate
+        # that no segment slides must equal it):
         # the precheck's answer is a function of those and of the bounds.
         # (symvar: every symbol in the expressions, also those only in a condition, where a
         # Jacobian's sparsity would miss them)
