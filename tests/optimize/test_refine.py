@@ -134,6 +134,42 @@ def test_a_sequence_that_cannot_reach_the_goal_exactly_falls_back_before_solving
     assert result.stats.iterations == 0
 
 
+def test_the_precheck_answers_again_only_for_the_same_parameters_it_depends_on() -> None:
+    """The constants' answer is kept by the parameters they depend on: here the goal's d_L (whether
+    the start's d_L is it), not its d_R. Alternating goals must give each its own answer (without the
+    not-worse bounds, which differ from plan to plan, so that only the parameters tell them apart)."""
+    refiner = CasadiRefiner(not_worse=False)
+    start = FingerState(0.09, 0.09, 0)
+    planner = REGISTRY.create("astar")
+    cases = [(FingerState(0.0903, 0.11, 0), False), (FingerState(0.09, 0.11, 0), True),
+             (FingerState(0.09, 0.105, 0), True), (FingerState(0.0903, 0.105, 0), False),
+             (FingerState(0.0903, 0.11, 0), False), (FingerState(0.09, 0.11, 0), True)]
+    for goal, reachable in cases:
+        problem = Problem(start, goal)
+        result = refiner.refine(problem, planner.solve(problem))
+        assert result.success is reachable, goal
+        assert ("whatever the switch points" in result.message) is not reachable
+    built, _ = refiner.nlp_for((SegmentKind.SLIDE_RIGHT,))
+    assert built._precheck_memo is not None
+    assert set(built._const_p.tolist()) >= {built._p_index["goal"][0], built._p_index["start"][0]}
+
+
+@pytest.mark.parametrize(("solver", "option"), [("sqpmethod", "calc_lam_p"), ("ipopt", "casadi.calc_lam_p")])
+def test_the_parameters_multipliers_left_out_change_no_double(plan, solver: str, option: str) -> None:  # type: ignore[no-untyped-def]
+    """calc_lam_p is off by default (nlp.default_options): with it on, the same solves."""
+    near = replace(FIG4, goal=FingerState(0.12075, 0.11925, 0))
+    near_plan = REGISTRY.create("wastar-smooth").solve(near)
+    runs = []
+    for options in (None, {option: True}):
+        refiner = CasadiRefiner(solver, solver_options=options)
+        cold = refiner.refine(FIG4, plan)
+        warm = refiner.refine(near, near_plan, warm_start=cold)
+        assert cold.success and warm.success and warm.stats.warm_started
+        runs.append([(r.objective, r.solution.x.tobytes(), r.solution.lam_x.tobytes(), r.solution.lam_g.tobytes())
+                     for r in (cold, warm) if r.solution is not None])
+    assert len(runs[0]) == 2 and runs[0] == runs[1]
+
+
 def test_objectives_trade_time_for_length(refiner, plan, refined) -> None:  # type: ignore[no-untyped-def]
     shortest = refiner.refine(FIG4, plan, Objective.preset(ObjectiveKind.LENGTH))
     assert shortest.success
@@ -292,6 +328,34 @@ def test_a_chattering_plan_is_refined_without_the_slides_it_does_not_need(refine
     assert trajectory_violations(result.trajectory, problem) == []
     kept = CasadiRefiner(simplify=False, max_iterations=1).refine(problem, plan)
     assert kept.sequence == plan_sequence and "cheapest realisation" not in kept.message
+
+
+def test_a_copy_of_a_chattering_plan_is_simplified_alike_without_tracing_it_again(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from vfopt.optimize import sequences
+
+    problem = ONE_ROLL[11]
+    plan = REGISTRY.create("wastar-smooth").solve(problem)
+    calls = []
+    real = sequences.simplest_realisation
+
+    def counted(*args, **kwargs):  # type: ignore[no-untyped-def]
+        calls.append(args[3])
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(sequences, "simplest_realisation", counted)
+    refiner = CasadiRefiner()
+    first = refiner.refine(problem, plan)
+    copy = refiner.refine(problem, replace(plan))
+    assert first.success and copy.success and len(calls) == 1
+    # (qpOASES hot-starts the copy's QPs from the first solve's: the same optimum to round-off)
+    assert first.sequence == copy.sequence and len(first.sequence) == 4
+    assert copy.objective == pytest.approx(first.objective, rel=1e-12)
+    note = "; refined the plan's sequence without the 2 segments"
+    assert note in first.message and note in copy.message
+    other = CasadiRefiner(max_iterations=1).refine(problem, replace(plan))  # another refiner traces it itself
+    assert len(calls) == 2 and note in other.message
 
 
 @pytest.mark.slow

@@ -18,6 +18,7 @@ Pure numpy.
 from __future__ import annotations
 
 import math
+import operator
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -26,6 +27,7 @@ import numpy as np
 from vfopt.model import Configuration, FingerState, KinematicModel, Mode, ObjectPose
 from vfopt.model import kinematics as kin
 from vfopt.model.contact import pad_gaps
+from vfopt.model.roll import PENETRATION_TOL_M, ROLL_SAMPLES, roll_chain, roll_shift
 from vfopt.problem import Problem
 from vfopt.trajectory import Trajectory, TrajectorySample
 
@@ -125,12 +127,17 @@ def chain_residuals(
         return np.zeros(0)
     cols = columns if columns is not None else TrajectoryColumns.of(trajectory)
     gaps = pad_gaps(model.hand, model.obj, cols.theta_left, cols.theta_right, cols.x, cols.y, cols.yaw)
-    left = np.asarray(gaps.residual("left"))
-    right = np.asarray(gaps.residual("right"))
+    # PadGaps.residual("left") and ("right") and the roll's residual share their reductions: each is
+    # taken once here (the same operations on the same arrays, so the same doubles).
+    low_left, low_right = gaps.left.min(axis=-1), gaps.right.min(axis=-1)
+    touch_left, touch_right = np.abs(low_left), np.abs(low_right)
+    penetration = np.maximum(0.0, -np.minimum(low_left, low_right))
+    flush_left = np.abs(np.sort(gaps.left, axis=-1)[..., :2]).max(axis=-1)
+    flush_right = np.abs(np.sort(gaps.right, axis=-1)[..., :2]).max(axis=-1)
+    left = np.maximum(np.maximum(flush_left, touch_right), penetration)  # flush on the left pad
+    right = np.maximum(np.maximum(flush_right, touch_left), penetration)
     # A roll: one corner pinned on each pad, no corner in a pad (not flush on either).
-    pinned = np.maximum(np.abs(gaps.left.min(axis=-1)), np.abs(gaps.right.min(axis=-1)))
-    penetration = np.maximum(0.0, -np.minimum(gaps.left.min(axis=-1), gaps.right.min(axis=-1)))
-    roll = np.maximum(pinned, penetration)
+    roll = np.maximum(np.maximum(touch_left, touch_right), penetration)
     modes = cols.modes
     out = np.where(
         [m is Mode.SLIDE_RIGHT for m in modes],
@@ -181,9 +188,12 @@ def trajectory_metrics(
     reached = _state_error(last.state, problem.goal) <= GOAL_STATE_TOL_M
     target = goal_pose(model, problem.goal, _final_chain(trajectory))
     error = math.inf if target is None else last.object.distance_to(target)
+    # Trajectory.path_length_m's sum on the columns' floats (the samples' own), without the pose objects.
+    xs, ys = cols.x.tolist(), cols.y.tolist()
+    path_length = sum(map(math.hypot, map(operator.sub, xs, xs[1:]), map(operator.sub, ys, ys[1:])))
     return TrajectoryMetrics(
         duration_s=trajectory.duration_s,
-        path_length_m=trajectory.path_length_m,
+        path_length_m=path_length,
         switches=trajectory.switches,
         goal_error_m=error,
         goal_reached=reached,
@@ -300,7 +310,53 @@ def _limit_violations(samples: Sequence[TrajectorySample], model: KinematicModel
 
 
 def _closed_form_mismatches(cols: TrajectoryColumns, model: KinematicModel) -> list[str]:
-    """A slide sample's angles must be the closed form's at its state (one call per chain and k)."""
+    """A slide sample's angles must be the closed form's at its state.
+
+    One state at a time in ``math`` (:func:`vfopt.model.kinematics.chain_angles`: the array
+    path's operations in the same order, the same doubles; 39 states in about a third of the
+    time of three 13-state numpy calls, which cost some 70 us each whatever their size); the
+    messages of :func:`_closed_form_mismatches_numpy`, in its order. A state that ``math``
+    refuses (an infinite coordinate: numpy makes it nan) takes the numpy path.
+    """
+    hand, obj = model.hand, model.obj
+    angles = kin.chain_angles
+    tol = ANGLE_TOL_RAD
+    # (mode, k) in the order of their first sample, as the numpy path groups them.
+    groups: dict[tuple[Mode, int], list[tuple[int, float]]] = {}
+    rows = zip(cols.modes, cols.quarter_turns, cols.d_left.tolist(), cols.d_right.tolist(),
+               cols.theta_left.tolist(), cols.theta_right.tolist())
+    group: tuple[Mode | None, int] = (None, 0)
+    bad: list[tuple[int, float]] = []
+    try:
+        for i, (mode, k, d_left, d_right, theta_left, theta_right) in enumerate(rows):
+            if mode is not Mode.SLIDE_LEFT and mode is not Mode.SLIDE_RIGHT:
+                continue
+            if mode is not group[0] or k != group[1]:  # a segment's samples share theirs: one look-up a segment
+                group = (mode, k)
+                bad = groups.setdefault((mode, k), [])
+            _, left, right = angles(hand, obj, mode, d_left, d_right, k)
+            a, b = abs(left - theta_left), abs(right - theta_right)
+            if not (a <= tol and b <= tol):
+                bad.append((i, _nan_max(a, b)))
+    except (ValueError, ZeroDivisionError, OverflowError):
+        return _closed_form_mismatches_numpy(cols, model)
+    return [
+        f"sample {i} ({mode.value}): angles differ from the closed form at its state by {off:.2e} rad"
+        for (mode, _), bad in groups.items()
+        for i, off in bad[:3]
+    ]
+
+
+def _nan_max(a: float, b: float) -> float:
+    """``np.maximum`` of two floats: the larger, or nan where either is nan."""
+    if a != a:
+        return a
+    return b if b != b or b > a else a
+
+
+def _closed_form_mismatches_numpy(cols: TrajectoryColumns, model: KinematicModel) -> list[str]:
+    """:func:`_closed_form_mismatches` on arrays: one :func:`vfopt.model.kinematics.chain` call per
+    chain and k (the reference the ``math`` path is tested against)."""
     found: list[str] = []
     groups: dict[tuple[Mode, int], list[int]] = {}
     for i, (mode, k) in enumerate(zip(cols.modes, cols.quarter_turns)):
@@ -319,6 +375,34 @@ def _closed_form_mismatches(cols: TrajectoryColumns, model: KinematicModel) -> l
                 f"{off[j]:.2e} rad"
             )
     return found
+
+
+_ROLL_PHI = np.linspace(0.0, kin.HALF_PI, ROLL_SAMPLES)
+_ROLL_PHI.setflags(write=False)
+
+
+def roll_fits(model: KinematicModel, ccw: bool, state: FingerState) -> bool:
+    """Whether a roll from ``state`` closes and stays within limits all the way: what
+    :func:`vfopt.model.roll.roll_feasible` answers for one state, by the same operations.
+
+    ``roll_feasible`` broadcasts over arrays of states, and for one state its bookkeeping
+    (broadcasting, the phi grid, indexing the states that pass each stage) costs as much as the
+    four-bar; here the stages run on the one state's 31 samples, in the same order on the same
+    doubles (tests/optimize/test_checks_fast.py: the same answers on 8000 states and across the
+    feasibility boundary).
+    """
+    hand, obj = model.hand, model.obj
+    d_left, d_right, k = state.d_left_m, state.d_right_m, state.quarter_turns
+    dl, dr, _ = roll_shift(obj, ccw, k)
+    if not (kin.within_travel(hand, d_left, d_right) and kin.within_travel(hand, d_left + dl, d_right + dr)):
+        return False
+    sol = roll_chain(hand, obj, ccw, d_left, d_right, k, _ROLL_PHI)
+    if not bool((sol.closes & kin.within_limits(hand, sol.theta_left, sol.theta_right)).all()):
+        return False
+    # No other corner pushed into a pad, from the first sample after phi = 0 (see roll_feasible).
+    gaps = pad_gaps(hand, obj, sol.theta_left[1:], sol.theta_right[1:], sol.x[1:], sol.y[1:], sol.yaw[1:])
+    worst = np.minimum(gaps.left.min(axis=-1), gaps.right.min(axis=-1))
+    return bool((worst >= -PENETRATION_TOL_M).all())
 
 
 def _state_error(a: FingerState, b: FingerState) -> float:
