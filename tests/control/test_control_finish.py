@@ -3,6 +3,10 @@ and how far from the goal it keeps deciding after a re-seat."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
+import pytest
+
 from vfopt.control.estimate import SizeEstimate
 from vfopt.control.finish import AFTER_TRY, finish_step, goal_on, goal_pose, nearest_end
 from vfopt.control.ibvs import IbvsParams
@@ -101,3 +105,30 @@ def test_after_a_re_seat_the_last_approach_decides_further_out() -> None:
     assert finish_step(core, _state(servo), _measured(servo, here)) is None
     decided = finish_step(core, _state(servo, tries=1), _measured(servo, here))
     assert decided is not None and decided.motion is not None and decided.motion.mode is X
+
+
+def test_a_goal_on_one_chain_only_is_tried_with_two_re_seats(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A goal near a limit may have a state on one chain only. On that chain, with the sticking contact
+    3 mm off, the last approach re-seats onto the other chain where the object is (the law had wandered
+    for minutes there: set H's replan pair 28 hit the iteration cap); on the other chain it aims the
+    re-seat back onto the goal's chain."""
+    import vfopt.control.finish as finish
+
+    servo = _servo()
+    core = servo.core
+    g_x = goal_on(core, X)
+    assert g_x is not None
+    only_x = finish.goal_on
+    monkeypatch.setattr(finish, "goal_on", lambda c, chain: only_x(c, chain) if chain is X else None)
+    here = FingerState(g_x.d_left_m + 0.003, g_x.d_right_m, g_x.quarter_turns)  # 3 mm off in the sticking one
+    decided = finish_step(core, _state(servo), _measured(servo, here))
+    assert decided is not None and decided.motion is not None
+    assert decided.motion.mode is Mode.SLIDE_LEFT and decided.motion.driver is None  # the re-seat itself
+    assert decided.state.finish_tries == 1
+    y = Mode.SLIDE_LEFT
+    pose = core.model.configuration(here, y).object
+    chain = core.model.chain(here, y)
+    on_y = Measurement(0.0, pose, core.features_of(pose), here.quarter_turns % 4, y, here,
+                       float(chain.theta_left), float(chain.theta_right))
+    back = finish_step(core, replace(_state(servo, tries=1), seat=y), on_y)
+    assert back is not None and back.motion is not None and back.motion.mode is y  # readying the way back

@@ -9,16 +9,20 @@ the slide does). So the last approach makes every re-seat a try, on either chain
 - the goal pose has a finger state G_x on each chain x that closes there
   (:func:`goal_on`; where the object sits on x, the measured state is compared with G_x in
   the same model, so the comparison holds even with a wrong object size);
-- if the sticking coordinate is within ``IbvsParams.finish_fraction`` of the servo's
-  tolerance of G_x's, slide along x to G_x;
-- else slide along x so that a re-seat onto the other chain y lands y's sticking coordinate
-  (x's sliding one) on G_y's, less the creep the slide to G_y will add
-  (:mod:`vfopt.control.slip`), and re-seat.
+- if a slide along x, its sticking contact creeping by the learnt kappa on the way
+  (:mod:`vfopt.control.slip`), ends within ``IbvsParams.finish_fraction`` of the servo's
+  tolerance of the goal pose (:func:`nearest_end`), slide there;
+- else (or where that slide is shorter than the smallest step) slide along x so that a
+  re-seat onto the other chain y lands y's sticking coordinate (x's sliding one) on G_y's,
+  less the creep the slide to G_y will add, and re-seat;
+- where the goal has no state on y (only x reaches it), re-seat onto y where the object is,
+  and from y aim the re-seat back onto x as above: a try of two re-seats.
 
-It takes over within ``IbvsParams.finish_m`` of the goal with the goal's label, while the
-model's object is the one the frames show (:data:`TRUSTED_SIZE_M`), for up to :data:`FINISH_TRIES`
-re-seats, each of which restarts the servo's stall window (a try is progress); elsewhere, or
-where a goal state or the re-seat is not available, the law decides. Not the paper's
+It takes over within ``IbvsParams.finish_m`` of the goal with the goal's label
+(:data:`AFTER_TRY` times that after its first re-seat), while the model's object is the one
+the frames show (:data:`TRUSTED_SIZE_M`), for up to :data:`FINISH_TRIES` re-seats, each of
+which restarts the servo's stall window (a try is progress); elsewhere, or where the re-seat
+is not available, the law decides. Not the paper's
 (``IbvsParams.servo = "paper"`` turns it off).
 """
 
@@ -69,9 +73,9 @@ def finish_step(core: ServoCore, state: ServoState, m: Measurement) -> Decision 
     x = m.seat
     y = Mode.SLIDE_LEFT if x is Mode.SLIDE_RIGHT else Mode.SLIDE_RIGHT
     g_x, g_y = goal_on(core, x), goal_on(core, y)
-    if g_x is None:
+    if g_x is None and g_y is None:
         return None
-    end = nearest_end(core, e, x, m.creep, pose, g_x)
+    end = None if g_x is None else nearest_end(core, e, x, m.creep, pose, g_x)
     if end is not None and end[1] <= p.finish_fraction * goal.tolerance_m:
         step = core.slide_to(m, end[0], x, goal=True)
         if step is None:
@@ -80,7 +84,11 @@ def finish_step(core: ServoCore, state: ServoState, m: Measurement) -> Decision 
             return Decision.move(replace(state, prediction=None), step[0])
         # as near as a slide along x comes, and the goal not confirmed: a fresh try is the way on
     if g_y is None:
-        return None
+        # the goal is on this chain only: a try is a re-seat onto the other chain, here, and back
+        # (from there, the branch below aims the re-seat back onto the goal's sticking coordinate)
+        if not _reseat_ok(core, state, m, e, y):
+            return None
+        return _try(state, y)
     # y's sticking coordinate is x's sliding one; the slide along y to G_y will creep it by kappa
     aim = sticking_d(g_y, y) - m.creep * (sliding_d(g_y, y) - sliding_d(e, y))
     there = with_sliding_d(e, x, aim, m.creep)
@@ -91,9 +99,14 @@ def finish_step(core: ServoCore, state: ServoState, m: Measurement) -> Decision 
         if step is None:
             return None
         return Decision.move(replace(state, prediction=None), step[0])
-    # each re-seat is a fresh try: progress for the stall window, which the law gets afresh after a run of tries
+    return _try(state, y)
+
+
+def _try(state: ServoState, chain: Mode) -> Decision:
+    """A re-seat onto ``chain``, a fresh try: progress for the stall window, which the law gets afresh
+    after a run of tries."""
     return Decision.move(replace(state, prediction=None, finish_tries=state.finish_tries + 1,
-                                 best_iteration=state.iteration), Motion(y, None))
+                                 best_iteration=state.iteration), Motion(chain, None))
 
 
 def nearest_end(core: ServoCore, e: FingerState, chain: Mode, creep: float, pose: ObjectPose,
