@@ -2,7 +2,7 @@
 
 Calling a ``casadi.Function`` from Python turns every numpy argument into a ``DM`` and every
 output back into numpy: about 35-60 us per 612-vector here, 0.3 ms of the 3.2 ms that a warm
-refine's solver call took (``benchmarks/README.md``, session 9). A
+refine's solver call took (``benchmarks/README.md``, session 8). A
 :class:`BufferedFunction` evaluates the same function through one ``casadi.FunctionBuffer``:
 the buffer reads the arguments' memory and writes the outputs' directly, so the function
 computes on the same doubles and returns the same doubles.

@@ -156,7 +156,7 @@ three threshold windows (:data:`THOROUGH_WINDOWS`) are thresholded in parallel: 
 1.0 ms wall with two threads, 1.5 ms with one (the CPU time 2.1 against 1.5 ms). A frame whose object
 marker is hidden takes this look, and those frames (about 10 % under ``--faults hardware``) set the
 runs' p95: against one thread everywhere, this took the runs' wall-time p95 to 0.90 of it at load 1.6 to 2
-(CPU 1.01 to 1.11), 0.96 to 0.99 at load 4 to 5 (benchmarks/README.md, session 9). Changing the count stops
+(CPU 1.01 to 1.11), 0.96 to 0.99 at load 4 to 5 (benchmarks/README.md, session 8). Changing the count stops
 or starts the pool's workers: about 0.06 ms a frame that looks again."""
 REGION_SIDE_PX = 160
 """Side of the square region a search around a marker's last position crops (:meth:`MarkerDetector.find`)."""
