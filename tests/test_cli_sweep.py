@@ -24,6 +24,7 @@ import time
 from pathlib import Path
 
 import pytest
+from sigint import default_sigint
 from surface import EXPERIMENTS, FIG4, ROOT, Entry, base_argv, entries, entry_ids, invoke, is_one_line_bad_input
 
 from vfopt.commands.options import Integer, Number, OutputPath
@@ -267,7 +268,8 @@ def _interrupt(argv: list[str], cwd: Path, after_s: float) -> tuple[subprocess.C
     (None when it had ended by itself before the signal)."""
     command = [sys.executable, "-m", "vfopt", *argv[1:]] if argv[0] == "vfopt" else [sys.executable, *argv]
     proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=cwd,
-                            start_new_session=True)  # its own process group, as a terminal's Ctrl-C reaches
+                            start_new_session=True,  # its own process group, as a terminal's Ctrl-C reaches
+                            preexec_fn=default_sigint)
     time.sleep(after_s)
     if proc.poll() is not None:
         out, err = proc.communicate()

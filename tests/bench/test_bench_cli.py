@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 import pytest
+from sigint import default_sigint
 
 from vfopt.bench.records import RunStatus
 from vfopt.bench.store import ResultStore
@@ -27,11 +28,6 @@ TASKS = [str(ROOT / "problems" / "table2_task1.toml"), str(ROOT / "problems" / "
 def bench(*args: str, **kwargs: object) -> subprocess.CompletedProcess[str]:
     return subprocess.run([*VFOPT, "bench", *args], capture_output=True, text=True, cwd=ROOT, timeout=120,
                           **kwargs)  # type: ignore[call-overload]
-
-
-def _default_sigint() -> None:
-    """In the child: Ctrl-C as in a terminal, also when the tests run in a background job (SIGINT ignored)."""
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def outcomes(directory: Path) -> dict[tuple[object, ...], tuple[object, ...]]:
@@ -89,7 +85,7 @@ def test_ctrl_c_half_way_then_rerun_completes_the_rest_and_equals_a_clean_run(tm
     out = tmp_path / "interrupted"
     process = subprocess.Popen([*VFOPT, "bench", *args, "--out", str(out)], cwd=ROOT, start_new_session=True,
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                               preexec_fn=_default_sigint)
+                               preexec_fn=default_sigint)
     results = out / "results.jsonl"
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline and process.poll() is None:

@@ -10,6 +10,8 @@ import pytest
 
 ca = pytest.importorskip("casadi")
 
+from sigint import default_sigint  # noqa: E402
+
 from vfopt.optimize.buffered import BufferedFunction, zeros  # noqa: E402
 
 
@@ -134,7 +136,8 @@ except KeyboardInterrupt:
 def test_ctrl_c_during_a_buffered_solve_is_a_keyboard_interrupt() -> None:
     """CasADi's check for Ctrl-C runs Python's handler inside the buffer's evaluation: the caller
     gets the KeyboardInterrupt (not the SystemError CPython wraps it in), as through the wrapper."""
-    done = subprocess.run([sys.executable, "-c", _CTRL_C], capture_output=True, text=True, timeout=120)
+    done = subprocess.run([sys.executable, "-c", _CTRL_C], capture_output=True, text=True, timeout=120,
+                          preexec_fn=default_sigint)
     assert done.returncode == 0, done.stderr
     assert done.stdout.startswith("KeyboardInterrupt after "), (done.stdout, done.stderr[-2000:])
     assert float(done.stdout.split()[2]) < 5.0  # stopped by the signal, not by the 10 s limit
