@@ -98,18 +98,8 @@ class PlantBefore(Plant):
         if solved is None:
             return self._fault(_set(ps, driver, _blocked(ps.motor(driver))), Fault.OBJECT_LOST,
                                "no closed chain: the object no longer touches the sliding finger")
-        faults = self.faults
-        sliding = (lambda s: s.d_right_m) if mode is Mode.SLIDE_RIGHT else (lambda s: s.d_left_m)
-        moved = sliding(solved.state) - sliding(ps.state)
-        if faults.slip_bias != 0.0 or faults.slip_std > 0.0:
-            weakness = SQUEEZE_CURRENT_A / max(self._squeeze(ps, driver), 1e-9)
-            creep = (faults.slip_bias + faults.slip_std * float(rng.standard_normal())) * moved * weakness
-            s = solved.state
-            crept = (replace(s, d_left_m=s.d_left_m + creep) if mode is Mode.SLIDE_RIGHT
-                     else replace(s, d_right_m=s.d_right_m + creep))
-            again = drive_slide(hand, obj, mode, crept, driver, theta)
-            if again is not None:
-                solved = again
+        if self.faults.slip_bias != 0.0 or self.faults.slip_std > 0.0:
+            solved = self._creep(ps, solved, driver, theta, rng)  # the creep's model is not what this file compares
         problem = self._check(solved, driver)
         if problem is not None:
             fault, message = problem

@@ -125,6 +125,21 @@ def test_slip_creeps_the_sticking_contact_by_the_configured_fraction() -> None:
     assert plant.state.d_left_m - 0.09 == pytest.approx(0.05 * slid, rel=0.05)
 
 
+@pytest.mark.parametrize("bias", [-0.6, -0.2, 0.3])
+def test_the_creep_is_the_configured_fraction_of_the_slide_it_really_makes(bias: float) -> None:
+    """The creep also moves the sliding contact (the driver's angle is fixed): the ratio of the two is still
+    slip_bias. Sized on the slide without slip, -0.6 made about -1.4 (kappa / (1 + kappa J), J near 1)."""
+    faults = replace(IDEAL, slip_bias=bias)
+    with SimHand(problem(), faults) as hand:
+        hand.reset(0)
+        obs = switch(hand, HL)
+        drive(hand, HL, FingerCommand.position(obs.theta_left_rad + math.radians(8)), FingerCommand.squeeze())
+        plant = hand.true_state()
+    slid = plant.state.d_right_m - 0.10
+    assert abs(slid) > 0.003  # a slide the ratio means something for (6.5 mm without slip)
+    assert (plant.state.d_left_m - 0.09) / slid == pytest.approx(bias, rel=0.03)
+
+
 def test_a_weaker_squeeze_slips_more_and_too_weak_drops_the_object() -> None:
     faults = replace(IDEAL, slip_bias=0.05, grip_min=0.3)
     creep = {}

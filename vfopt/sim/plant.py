@@ -70,6 +70,9 @@ ARRIVED_RAD = 1e-9
 """A motor this close to its target has arrived."""
 GRIP_FACTOR_MIN, GRIP_FACTOR_MAX = 0.05, 3.0
 """Bounds of a move's grip factor g (``Faults.grip_std``): a normal draw, clipped."""
+CREEP_SOLVE_FLOOR = 0.25
+"""The least 1 - kappa J of a step's creep (:meth:`Plant._creep`): a step slides at most four times
+what it would without slip (kappa J near 1 has no consistent creep)."""
 TRAVEL_SLACK_M = 0.005
 """How far the real pads reach beyond the model's finger travel (6.5 to 13 cm): the object
 reaches the end of a finger, a fault, only this far outside it."""
@@ -351,24 +354,47 @@ class Plant:
         if solved is None:
             return self._fault(_set(ps, driver, _blocked(ps.motor(driver))), Fault.OBJECT_LOST,
                                "no closed chain: the object no longer touches the sliding finger")
-        faults = self.faults
-        sliding = (lambda s: s.d_right_m) if mode is Mode.SLIDE_RIGHT else (lambda s: s.d_left_m)
-        moved = sliding(solved.state) - sliding(ps.state)
-        if faults.slip_bias != 0.0 or faults.slip_std > 0.0:
-            # the sticking contact holds by friction, proportional to the squeeze (the normal force)
-            weakness = SQUEEZE_CURRENT_A / max(self._squeeze(ps, driver), 1e-9)
-            creep = (faults.slip_bias + faults.slip_std * float(rng.standard_normal())) * moved * weakness
-            s = solved.state
-            crept = (FingerState(s.d_left_m + creep, s.d_right_m, s.quarter_turns) if mode is Mode.SLIDE_RIGHT
-                     else FingerState(s.d_left_m, s.d_right_m + creep, s.quarter_turns))
-            again = drive_slide(hand, obj, mode, crept, driver, theta)
-            if again is not None:
-                solved = again
+        if self.faults.slip_bias != 0.0 or self.faults.slip_std > 0.0:
+            solved = self._creep(ps, solved, driver, theta, rng)
         problem = self._check(solved, driver)
         if problem is not None:
             fault, message = problem
             return self._fault(_set(ps, driver, _blocked(ps.motor(driver))), fault, message)
         return self._apply(ps, solved, driver, velocity)
+
+    def _creep(self, ps: PlantState, solved: Driven, driver: Finger, theta: float,
+               rng: np.random.Generator) -> Driven:
+        """``solved`` (the step's slide without slip) with the sticking contact crept by kappa times the slide.
+
+        kappa = (slip_bias + slip_std N(0, 1)) N_0 / N (``Faults.slip_*``, :meth:`_squeeze`)
+        per unit of the slide the sliding contact really makes. With the driver at
+        ``theta``, moving the sticking contact by c moves the sliding one too, by J c
+        (J = d s / d c along the chain, about +1 where the fingers are near parallel), so
+        the creep c = kappa (m + J c) of a slide m without slip is
+
+        .. math:: c = \\frac{\\kappa \\, m}{1 - \\kappa J},
+
+        with J from a first solve at c_0 = kappa m and 1 - kappa J at least
+        :data:`CREEP_SOLVE_FLOOR`. Sized on m alone, the creep per unit of slide was
+        kappa / (1 + kappa J) instead (-1.41 for kappa -0.58, J 1.02).
+        """
+        faults, mode = self.faults, ps.seat
+        hand, obj = self.model.hand, self.model.obj
+        sliding = (lambda s: s.d_right_m) if mode is Mode.SLIDE_RIGHT else (lambda s: s.d_left_m)
+        moved = sliding(solved.state) - sliding(ps.state)
+        # the sticking contact holds by friction, proportional to the squeeze (the normal force)
+        weakness = SQUEEZE_CURRENT_A / max(self._squeeze(ps, driver), 1e-9)
+        kappa = (faults.slip_bias + faults.slip_std * float(rng.standard_normal())) * weakness
+        first = kappa * moved
+        if first == 0.0:
+            return solved
+        once = drive_slide(hand, obj, mode, _crept(solved.state, mode, first), driver, theta)
+        if once is None:
+            return solved
+        gain = (sliding(once.state) - sliding(solved.state)) / first  # J
+        creep = first / max(1.0 - kappa * gain, CREEP_SOLVE_FLOOR)
+        again = drive_slide(hand, obj, mode, _crept(solved.state, mode, creep), driver, theta)
+        return once if again is None else again
 
     def _roll(self, ps: PlantState, driver: Finger, theta: float, velocity: float,
               rng: np.random.Generator) -> PlantState:
@@ -488,6 +514,13 @@ def _evolved(ps: PlantState, *, t_s: float | None = None, state: FingerState | N
         ps.friction, ps.commanded, ps.reported if reported is None else reported, ps.report_at_s, ps.physical_at_s,
         ps.roll, ps.roll_phi, ps.rolled, ps.fault, ps.message, ps.encoder_offset_rad, ps.encoder_drift_rad_s,
     )
+
+
+def _crept(state: FingerState, mode: Mode, creep: float) -> FingerState:
+    """``state`` with the sticking contact of ``mode`` moved ``creep`` along its pad."""
+    if mode is Mode.SLIDE_RIGHT:
+        return FingerState(state.d_left_m + creep, state.d_right_m, state.quarter_turns)
+    return FingerState(state.d_left_m, state.d_right_m + creep, state.quarter_turns)
 
 
 def _same_float(a: float, b: float) -> bool:
