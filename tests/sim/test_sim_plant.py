@@ -140,6 +140,22 @@ def test_the_creep_is_the_configured_fraction_of_the_slide_it_really_makes(bias:
     assert (plant.state.d_left_m - 0.09) / slid == pytest.approx(bias, rel=0.03)
 
 
+def test_the_creep_noise_averages_out_to_the_configured_fraction_over_a_slide() -> None:
+    """Over a slide the creep per unit of slide is slip_bias, give or take the noise (12 seeds: about -0.39 +-
+    0.08 each). Noise on the real slide's share would bias it (-0.26), sized on the slide without slip -0.65."""
+    faults = replace(IDEAL, slip_bias=-0.4, slip_std=0.4)
+    ratios = []
+    for seed in range(12):
+        with SimHand(problem(), faults) as hand:
+            hand.reset(seed)
+            obs = switch(hand, HL)
+            drive(hand, HL, FingerCommand.position(obs.theta_left_rad + math.radians(8)), FingerCommand.squeeze())
+            plant = hand.true_state()
+        ratios.append((plant.state.d_left_m - 0.09) / (plant.state.d_right_m - 0.10))
+    assert float(np.mean(ratios)) == pytest.approx(-0.4, abs=0.07)
+    assert float(np.std(ratios)) > 0.02  # the noise is there
+
+
 def test_a_weaker_squeeze_slips_more_and_too_weak_drops_the_object() -> None:
     faults = replace(IDEAL, slip_bias=0.05, grip_min=0.3)
     creep = {}

@@ -65,10 +65,12 @@ class Faults:
     ----------
     slip_bias, slip_std
         Slip: while the object slides, its sticking contact creeps along the sticking
-        pad, in the direction of the slide, by (slip_bias + slip_std * N(0, 1)) times the
-        slide's length at each step, times the grip's weakness (see ``grip_*``). The
-        slide's length is what the sliding contact really moves, the creep's own share
-        included (:meth:`vfopt.sim.plant.Plant._creep`).
+        pad, in the direction of the slide, at each step by slip_bias times the slide's
+        length (what the sliding contact really moves, the creep's own share included)
+        plus slip_std * N(0, 1) times the length it would slide without slip, times the
+        grip's weakness (see ``grip_*``; :meth:`vfopt.sim.plant.Plant._creep`): a slide's
+        creep per unit of its length is slip_bias times the weakness, give or take the
+        noise.
     roll_slip_std_m
         Each contact coordinate shifts by N(0, std) when a roll completes.
     step_scale_std

@@ -364,19 +364,21 @@ class Plant:
 
     def _creep(self, ps: PlantState, solved: Driven, driver: Finger, theta: float,
                rng: np.random.Generator) -> Driven:
-        """``solved`` (the step's slide without slip) with the sticking contact crept by kappa times the slide.
+        """``solved`` (the step's slide without slip) with the sticking contact crept.
 
-        kappa = (slip_bias + slip_std N(0, 1)) N_0 / N (``Faults.slip_*``, :meth:`_squeeze`)
-        per unit of the slide the sliding contact really makes. With the driver at
-        ``theta``, moving the sticking contact by c moves the sliding one too, by J c
-        (J = d s / d c along the chain, about +1 where the fingers are near parallel), so
-        the creep c = kappa (m + J c) of a slide m without slip is
+        The creep c is kappa = slip_bias N_0 / N (``Faults.slip_*``, :meth:`_squeeze`) times
+        the slide s the sliding contact really makes, plus noise sigma = slip_std N(0, 1)
+        N_0 / N times the slide m it would make without slip. With the driver at ``theta``,
+        moving the sticking contact by c moves the sliding one too, by J c (J = ds / dc
+        along the chain, about +1 where the fingers are near parallel): s = m + J c, so
 
-        .. math:: c = \\frac{\\kappa \\, m}{1 - \\kappa J},
+        .. math:: c = \\kappa s + \\sigma m = \\frac{(\\kappa + \\sigma) \\, m}{1 - \\kappa J},
 
         with J from a first solve at c_0 = kappa m and 1 - kappa J at least
-        :data:`CREEP_SOLVE_FLOOR`. Sized on m alone, the creep per unit of slide was
-        kappa / (1 + kappa J) instead (-1.41 for kappa -0.58, J 1.02).
+        :data:`CREEP_SOLVE_FLOOR`. A move's creep per unit of slide is kappa, its noise
+        averaging out over the steps (noise on s would bias it by Var(sigma) J / (1 -
+        kappa J)). Sized on m alone, it was kappa / (1 + kappa J) instead (-1.41 where
+        kappa m / m was -0.58 and J 1.02).
         """
         faults, mode = self.faults, ps.seat
         hand, obj = self.model.hand, self.model.obj
@@ -384,17 +386,19 @@ class Plant:
         moved = sliding(solved.state) - sliding(ps.state)
         # the sticking contact holds by friction, proportional to the squeeze (the normal force)
         weakness = SQUEEZE_CURRENT_A / max(self._squeeze(ps, driver), 1e-9)
-        kappa = (faults.slip_bias + faults.slip_std * float(rng.standard_normal())) * weakness
-        first = kappa * moved
-        if first == 0.0:
+        noise = faults.slip_std * float(rng.standard_normal()) * weakness
+        kappa = faults.slip_bias * weakness
+        if moved == 0.0 or kappa + noise == 0.0:
             return solved
-        once = drive_slide(hand, obj, mode, _crept(solved.state, mode, first), driver, theta)
-        if once is None:
-            return solved
-        gain = (sliding(once.state) - sliding(solved.state)) / first  # J
-        creep = first / max(1.0 - kappa * gain, CREEP_SOLVE_FLOOR)
+        gain = 0.0  # J
+        if kappa != 0.0:
+            once = drive_slide(hand, obj, mode, _crept(solved.state, mode, kappa * moved), driver, theta)
+            if once is None:
+                return solved
+            gain = (sliding(once.state) - sliding(solved.state)) / (kappa * moved)
+        creep = (kappa + noise) * moved / max(1.0 - kappa * gain, CREEP_SOLVE_FLOOR)
         again = drive_slide(hand, obj, mode, _crept(solved.state, mode, creep), driver, theta)
-        return once if again is None else again
+        return solved if again is None else again
 
     def _roll(self, ps: PlantState, driver: Finger, theta: float, velocity: float,
               rng: np.random.Generator) -> PlantState:
