@@ -114,44 +114,35 @@ def test_a_direct_swap_of_the_held_finger_and_low_low_are_refused(held, other) -
         switch(hand, other)  # the same change through {high, high} is accepted
 
 
-def test_slip_creeps_the_sticking_contact_by_the_configured_fraction() -> None:
-    faults = replace(IDEAL, slip_bias=0.05)
+def crept_and_slid(faults: Faults, seed: int = 0) -> tuple[float, float]:
+    """(d_L - 0.09, d_R - 0.10) after the left finger opens 8 deg on {high, low} from START, the right squeezing."""
     with SimHand(problem(), faults) as hand:
-        hand.reset(0)
+        hand.reset(seed)
         obs = switch(hand, HL)
         drive(hand, HL, FingerCommand.position(obs.theta_left_rad + math.radians(8)), FingerCommand.squeeze())
         plant = hand.true_state()
-    slid = plant.state.d_right_m - 0.10
-    assert plant.state.d_left_m - 0.09 == pytest.approx(0.05 * slid, rel=0.05)
+    return plant.state.d_left_m - 0.09, plant.state.d_right_m - 0.10
+
+
+def test_slip_creeps_the_sticking_contact_by_the_configured_fraction() -> None:
+    crept, slid = crept_and_slid(replace(IDEAL, slip_bias=0.05))
+    assert crept == pytest.approx(0.05 * slid, rel=0.05)
 
 
 @pytest.mark.parametrize("bias", [-0.6, -0.2, 0.3])
 def test_the_creep_is_the_configured_fraction_of_the_slide_it_really_makes(bias: float) -> None:
     """The creep also moves the sliding contact (the driver's angle is fixed): the ratio of the two is still
-    slip_bias. Sized on the slide without slip, -0.6 made about -1.4 (kappa / (1 + kappa J), J near 1)."""
-    faults = replace(IDEAL, slip_bias=bias)
-    with SimHand(problem(), faults) as hand:
-        hand.reset(0)
-        obs = switch(hand, HL)
-        drive(hand, HL, FingerCommand.position(obs.theta_left_rad + math.radians(8)), FingerCommand.squeeze())
-        plant = hand.true_state()
-    slid = plant.state.d_right_m - 0.10
+    slip_bias. Sized on the slide without slip, -0.6 made -1.49 (kappa / (1 + kappa J), J near 1)."""
+    crept, slid = crept_and_slid(replace(IDEAL, slip_bias=bias))
     assert abs(slid) > 0.003  # a slide the ratio means something for (6.5 mm without slip)
-    assert (plant.state.d_left_m - 0.09) / slid == pytest.approx(bias, rel=0.03)
+    assert crept / slid == pytest.approx(bias, rel=0.03)
 
 
 def test_the_creep_noise_averages_out_to_the_configured_fraction_over_a_slide() -> None:
     """Over a slide the creep per unit of slide is slip_bias, give or take the noise (12 seeds: about -0.39 +-
     0.08 each). Noise on the real slide's share would bias it (-0.26), sized on the slide without slip -0.65."""
     faults = replace(IDEAL, slip_bias=-0.4, slip_std=0.4)
-    ratios = []
-    for seed in range(12):
-        with SimHand(problem(), faults) as hand:
-            hand.reset(seed)
-            obs = switch(hand, HL)
-            drive(hand, HL, FingerCommand.position(obs.theta_left_rad + math.radians(8)), FingerCommand.squeeze())
-            plant = hand.true_state()
-        ratios.append((plant.state.d_left_m - 0.09) / (plant.state.d_right_m - 0.10))
+    ratios = [crept / slid for crept, slid in (crept_and_slid(faults, seed) for seed in range(12))]
     assert float(np.mean(ratios)) == pytest.approx(-0.4, abs=0.07)
     assert float(np.std(ratios)) > 0.02  # the noise is there
 
