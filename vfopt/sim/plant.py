@@ -377,8 +377,8 @@ class Plant:
         with J from a first solve at c_0 = kappa m and 1 - kappa J at least
         :data:`CREEP_SOLVE_FLOOR`. A move's creep per unit of slide is kappa, its noise
         averaging out over the steps (noise on s would bias it by Var(sigma) J / (1 -
-        kappa J)). Sized on m alone, it was kappa / (1 + kappa J) instead (-1.41 where
-        kappa m / m was -0.58 and J 1.02).
+        kappa J)). Sized on m alone, it was kappa / (1 + kappa J) instead: -1.41 on a slide
+        whose creep per unit of m was -0.58, J 1.02 (Table II task 3).
         """
         faults, mode = self.faults, ps.seat
         hand, obj = self.model.hand, self.model.obj
