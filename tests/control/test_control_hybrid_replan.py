@@ -42,17 +42,18 @@ def test_a_hybrid_run_that_stalls_plans_again_from_where_the_object_is_and_reach
 
 
 def test_a_stall_decided_with_the_marker_hidden_plans_again_too() -> None:
-    """Set L's task 3 pair 2 (drawn in session 7: --pair-seed 91952; run seed 83850) under hardware faults
+    """Set F's task 3 pair 28 (drawn in session 6: --pair-seed 99848; run seed 36867) under hardware faults
     with the marker hidden 1 s at 1 Hz, 10 % of it: hybrid stalls on a pose predicted from the encoders,
     where a replan only from seen poses would leave the run to end. Replan plans from a prediction on a
-    stall; so does hybrid. (Pair 1, seed 83849, served until session 8's last approach, after which it
-    no longer stalled on a prediction.)"""
+    stall; so does hybrid. (Seeded runs change with the servo and the plant: set L's pairs 1 and 2
+    served before session 8's last approach and its creep fix; find another such run with the
+    occlusion variant rather than loosen the test.)"""
     from dataclasses import replace
 
-    problem = later_pair("L", 2)
+    problem = later_pair("F", 28)
     plan = vfopt.plan(problem, epsilon=2.0, beta=0.1)
     faults = replace(fault_preset("hardware"), occlusion_rate_hz=1.0, occlusion_duration_s=1.0, occlusion_share=0.10)
-    result = run(Hybrid.from_plan(plan, problem), SimHand(problem, faults, CameraSettings()), problem, seed=83850)
+    result = run(Hybrid.from_plan(plan, problem), SimHand(problem, faults, CameraSettings()), problem, seed=36867)
     assert result.status is RunStatus.REACHED, result.message
     predicted = [s for s in result.samples if s.note is not None and s.note.events and s.note.object_predicted]
     assert predicted, "no replan was made on a predicted pose: the case tests nothing"
