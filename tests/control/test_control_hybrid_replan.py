@@ -62,3 +62,17 @@ def test_a_stall_decided_with_the_marker_hidden_plans_again_too() -> None:
 def test_hybrid_refuses_a_negative_replan_count() -> None:
     with pytest.raises(ConfigError, match="stuck_replans"):
         HybridParams(stuck_replans=-1)
+
+
+def test_hybrid_and_replan_states_report_their_servos_iteration() -> None:
+    """As IBVS's state does: what a loop or a benchmark that counts decisions reads (benchmarks/vision.py
+    read 0 from hybrid's state, so its runs' decision steps went uncounted)."""
+    from vfopt.control.hybrid import HybridState
+    from vfopt.control.replan import Planned, ReplanState
+    from vfopt.control.servo_state import Phase, ServoState
+    from vfopt.model import Mode
+    from vfopt.model.state import Friction
+
+    servo = ServoState(Phase.MEASURE, (Friction.HIGH, Friction.LOW), Mode.SLIDE_RIGHT, 0.0, iteration=7)
+    assert HybridState(servo).iteration == 7
+    assert ReplanState(servo, Planned((), 0.025)).iteration == 7

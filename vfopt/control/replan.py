@@ -83,6 +83,11 @@ class ReplanState:
         """The motion under way (the servo's)."""
         return self.servo.progress
 
+    @property
+    def iteration(self) -> int:
+        """The servo's iterations (fresh measurements decided on) so far, as IBVS's state has them."""
+        return self.servo.iteration
+
 
 @dataclass(frozen=True, slots=True)
 class Replan:
