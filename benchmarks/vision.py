@@ -367,11 +367,24 @@ def section_runs(seed: int) -> None:
                 name = f"{faults} {problem.name} {method}"
                 full, tracked, both = (np.array(x) * 1e3 for x in (timer.full, timer.tracked, timer.decisions))
                 print(f"{name:<34}{result.status.value:<12}{len(tracked):>7}"
-                      f"{np.median(full):>8.3f}/{np.percentile(full, 95):<7.3f}"
-                      f"{np.median(tracked):>8.3f}/{np.percentile(tracked, 95):<7.3f}"
-                      f"{np.median(tracked) / np.median(full):>8.2f}"
-                      f"{np.median(both):>9.3f}/{np.percentile(both, 95):<8.3f}")
+                      f"{_median_p95(full, 3)}{_median_p95(tracked, 3)}"
+                      f"{np.median(tracked) / np.median(full) if len(full) else math.nan:>8.2f}"
+                      f" {_median_p95(both, 3, 8)}")
     print("\nms as median/p95. Target (issue 10): detection + one decision step <= 2 ms p95 inside runs.")
+
+
+def _median_p95(values: np.ndarray, digits: int, p95_width: int = 7) -> str:
+    """``median/p95`` of ``values``, the median right-aligned in 8 characters, the p95 left-aligned;
+    ``-`` for none (a run that ended before its first frame or decision)."""
+    if len(values) == 0:
+        return f"{'-':>8}/{'-':<{p95_width}}"
+    return f"{np.median(values):>8.{digits}f}/{np.percentile(values, 95):<{p95_width}.{digits}f}"
+
+
+def _iteration(state: Any) -> int:
+    """The servo's iteration count of a controller state; hybrid's and replan's are their servo's (a
+    baseline tree's states may not say so themselves: they gained ``iteration`` in session 8)."""
+    return int(getattr(state, "iteration", getattr(getattr(state, "servo", None), "iteration", 0)))
 
 
 class _Timed:
@@ -394,7 +407,7 @@ class _Timed:
         t0, c0 = time.perf_counter(), time.process_time()
         out = self.controller.step(state, feedback)
         spent, cpu = time.perf_counter() - t0, time.process_time() - c0
-        if getattr(out.state, "iteration", 0) != getattr(state, "iteration", 0):  # a fresh measurement, a new move
+        if _iteration(out.state) != _iteration(state):  # a fresh measurement, a new move
             self.decisions.append(self.detect_s + spent)
         if self.detect_cpu_s is not None:
             self.frames_cpu.append(self.detect_cpu_s + cpu)
@@ -497,8 +510,7 @@ def section_kinds(pairs: int) -> None:
             det = np.array([d for k, d, _ in periods if k == kind]) * 1e3
             step = np.array([s for k, _, s in periods if k == kind]) * 1e3
             print(f"{method:<12}{kind:<18}{len(det) / len(periods):>7.1%}{top[kind] / sum(top.values()):>8.1%}"
-                  f"{np.median(det):>8.2f}/{np.percentile(det, 95):<7.2f}"
-                  f"{np.median(step):>8.2f}/{np.percentile(step, 95):<7.2f}")
+                  f"{_median_p95(det, 2)}{_median_p95(step, 2)}")
     print("\nms as median/p95 over the periods of that kind.")
 
 
