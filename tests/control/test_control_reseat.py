@@ -8,15 +8,17 @@ from dataclasses import replace
 import numpy as np
 import pytest
 from standin_perception import no_render, truth
-from task3_pairs import set_a_pair
+from task3_pairs import later_pair, set_a_pair
 
 from vfopt.backends import Command, Finger, Friction, Observation
+from vfopt.control import servo_core
 from vfopt.control.base import ControlOutput, Feedback
 from vfopt.control.ibvs import Ibvs
 from vfopt.control.motion import Motion, Origin, begin, roll_seat
 from vfopt.control.orientation import ROLL_LANDING_SIGMAS, RollStaging
 from vfopt.control.recovery import creep_back_motion, escape_motion
 from vfopt.control.servo import _probed_seat, _reseat_first
+from vfopt.control.servo_core import pad_residuals
 from vfopt.control.servo_params import IbvsParams
 from vfopt.control.servo_state import (
     RESEAT_LANDING_PRIOR_M,
@@ -140,11 +142,38 @@ def test_where_only_one_seat_guess_is_harmless_the_servo_takes_it() -> None:
     assert core.seat_guess(marker, obs) == (Mode.SLIDE_LEFT, True)
 
 
+@pytest.mark.parametrize("quarter_turns", [0, 1, 2, 3])
+def test_the_pad_residuals_are_the_yaw_off_each_pad_finger_modulo_a_quarter_turn(quarter_turns: int) -> None:
+    theta_left, theta_right = math.radians(100.0), math.radians(73.0)
+    yaw = theta_right - math.pi / 2.0 + quarter_turns * math.pi / 2.0 + math.radians(0.4)
+    residuals = pad_residuals(yaw, theta_left, theta_right)
+    assert residuals[Mode.SLIDE_LEFT] == pytest.approx(math.radians(0.4), abs=1e-12)
+    assert residuals[Mode.SLIDE_RIGHT] == pytest.approx(math.radians(26.6), abs=1e-12)  # 27 deg less the 0.4
+
+
+def test_where_the_yaw_fits_one_pad_only_the_seat_guess_is_that_pad_whatever_the_object_size() -> None:
+    """Set N pair 28 starts flush on the right pad: the yaw 0.3 deg from the right finger's angle and
+    6.8 deg from the left's. With the believed 2.0 cm object (2.5 cm true) the chains' angles did not tell,
+    no probe was safe, and the usual guess (the left pad) re-seated the object into the right finger's
+    joint limit at the first friction command, ending every servo controller's run at 0.5 s."""
+    problem = later_pair("N", 27)
+    core = Ibvs.for_problem(problem).core
+    with SimHand(problem, Faults(), CameraSettings(drop_rate=0.0)) as hand:
+        hand.reset(0)
+        obs = hand.step(Command(capture=True), 0.2)
+        marker = truth(hand, 0.0)(obs)
+        assert hand.true_state().seat is Mode.SLIDE_LEFT
+    assert marker is not None
+    assert core.seat_guess(marker, obs) == (Mode.SLIDE_LEFT, True)
+
+
 def test_where_neither_guess_is_harmless_a_probe_finds_the_pad_before_any_friction_switch(
         monkeypatch: pytest.MonkeyPatch) -> None:
     """Set A pair 3 starts flush on the right pad, where re-seating either way risks a joint limit: the
-    usual guess (the left pad) ended the run at the first friction command."""
+    usual guess (the left pad) ended the run at the first friction command. Its yaw tells the pad (the
+    first test below); where it would not (here: the yaw test switched off), a probe tells."""
     no_render(monkeypatch)
+    monkeypatch.setattr(servo_core, "YAW_SEAT_MARGIN_RAD", math.inf)
     problem = set_a_pair(2)
     first: list[Motion] = []
     seats: list[Mode] = []

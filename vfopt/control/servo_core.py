@@ -19,6 +19,7 @@ import numpy as np
 
 from vfopt.backends import Finger, Observation
 from vfopt.control.base import goal_configuration
+from vfopt.control.estimate import FLUSH_TOLERANCE_RAD
 from vfopt.control.motion import Motion, MotionSettings, driver_of, opening_sign, slide_action
 from vfopt.control.servo_params import IbvsParams
 from vfopt.control.servo_state import RESEAT_LANDING_PRIOR_M, Measurement, Target, bias_between
@@ -52,6 +53,12 @@ PROBE_RAD = math.radians(2.0)
 SEAT_EVIDENCE_RAD = math.radians(0.5)
 """At the start the object is judged flush on the right pad (the slide-on-left chain) only if that
 chain fits the encoders this much better than the other (:meth:`ServoCore.infer_seat`)."""
+YAW_SEAT_MARGIN_RAD = math.radians(2.0)
+"""The yaw says the pad (:func:`pad_residuals`) where one pad's residual is within the flush
+tolerance and the other's is this much larger: about three standard deviations of the difference
+of two encoder offsets of 0.5 deg each (``--faults hardware``). On the first frames of 180 runs
+(Table II task 3 sets F, E1, H, J, K, L) the yaw told 81 times, never the wrong pad; the guesses
+wrong were 17 of 180 with the model's angles alone, 5 with the yaw first (where it did not tell)."""
 
 _FRACTIONS = np.linspace(1.0, 0.05, 20)
 """:meth:`ServoCore.slide_to`'s tries: the whole way, then shorter (built once, read-only)."""
@@ -159,7 +166,15 @@ class ServoCore:
     def seat_guess(self, marker: MarkerObservation, obs: Observation) -> tuple[Mode, bool]:
         """The chain the object sits on, judged from one frame, and whether a wrong guess is harmless.
 
-        The slide-on-left chain (flush on the right pad) if its finger angles, at the state
+        First the yaw, which needs no model: flush on a pad, it is that finger's angle - 90 deg
+        + k 90 deg (:func:`pad_residuals`). Where it fits one pad's finger and not the other's
+        (by :data:`YAW_SEAT_MARGIN_RAD`), that is the seat, sure: set N pair 28 (session 8)
+        (case 27, 0-based) started flush on the right pad with the yaw 0.3 deg from the right finger's and 6.8 deg
+        from the left's, yet with the believed 2.0 cm object (2.5 cm true) the chains' angles
+        did not tell, no probe was safe, and the usual guess re-seated the object into the
+        right finger's joint limit at the first friction command, for every servo controller.
+
+        Else the slide-on-left chain (flush on the right pad) if its finger angles, at the state
         the measured pose gives on it (believed model), fit the encoders :data:`SEAT_EVIDENCE_RAD` better than the
         slide-on-right chain's; else the slide-on-right chain.
 
@@ -174,6 +189,11 @@ class ServoCore:
         tell and a wrong guess would be harmless, where only one guess is harmless, or where
         both are; elsewhere the servo probes (:meth:`seat_probe`).
         """
+        residuals = pad_residuals(marker.pose.yaw_rad, obs.theta_left_rad, obs.theta_right_rad)
+        best = min(residuals, key=residuals.__getitem__)
+        other = Mode.SLIDE_LEFT if best is Mode.SLIDE_RIGHT else Mode.SLIDE_RIGHT
+        if residuals[best] <= FLUSH_TOLERANCE_RAD and residuals[other] - residuals[best] >= YAW_SEAT_MARGIN_RAD:
+            return best, True  # the yaw tells, whatever the object's size
         gaps, harmless = {}, {}
         encoder = (obs.theta_left_rad, obs.theta_right_rad)
         for chain in SLIDING_MODES:
@@ -356,3 +376,17 @@ def make_core(
         problem.model, goal_configuration(problem), camera or Camera(), layout or MarkerLayout(), params,
         settings or MotionSettings(), tolerance,
     )
+
+
+def pad_residuals(yaw_rad: float, theta_left_rad: float, theta_right_rad: float) -> dict[Mode, float]:
+    r"""How far the yaw is from flush on each pad, by chain: :math:`|\psi - (\theta - 90^\circ + k\,90^\circ)|`.
+
+    The left pad's finger angle gives the slide-on-right chain's residual, the right pad's the
+    slide-on-left chain's, each with the k that fits best (so each is at most 45 deg).
+    """
+    out = {}
+    for chain, theta in ((Mode.SLIDE_RIGHT, theta_left_rad), (Mode.SLIDE_LEFT, theta_right_rad)):
+        quarter = math.pi / 2.0
+        offset = yaw_rad - theta + quarter
+        out[chain] = abs(offset - round(offset / quarter) * quarter)
+    return out
