@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import replace
 from typing import Any
 
+import numpy as np
 import pytest
 from standin_perception import no_render, truth
 
@@ -13,6 +14,7 @@ from vfopt.backends import SAFE_FRICTION, Observation
 from vfopt.control import make_controller
 from vfopt.control.replan import Replan, ReplanParams, switches_from
 from vfopt.control.segments import plan_segments
+from vfopt.control.servo_state import Measurement
 from vfopt.errors import ConfigError
 from vfopt.execution import RunStatus, run
 from vfopt.model import FingerState, Mode
@@ -96,7 +98,7 @@ def test_replans_that_keep_failing_end_the_run_stalled_with_the_planner_status(
                  perceive=truth(hand))
     assert result.status is RunStatus.STALLED
     assert "2 replans in a row found no plan" in result.message and "invalid_goal" in result.message
-    assert len(calls) == 2
+    assert len(calls) == 4  # two replans, each inside the travel margin first, then on the whole travel
     assert (result.samples[-1].friction_left, result.samples[-1].friction_right) == SAFE_FRICTION
     assert len(result.samples) > 2
 
@@ -150,3 +152,41 @@ def test_replan_plans_from_the_measured_state_with_the_optimal_lattice_planner()
     assert replanned.success and paper.success
     assert replanned.metrics.path_length_m < 0.6 * paper.metrics.path_length_m
     assert replanned.metrics.switches < paper.metrics.switches
+
+
+def test_replans_keep_the_contacts_a_margin_inside_the_travel_unless_the_goal_is_nearer_its_end() -> None:
+    """At the end of the travel a re-seat's spread or a slide's creep takes the sticking contact past it
+    (set N pair 18: a plan to d_L = 6.5 cm, a re-seat to 6.3 cm, a slide's creep to the pad's end)."""
+    from vfopt.control.replans import inside_travel
+
+    problem = replace(TASK3[0], goal=FingerState(0.100, 0.128, 1))
+    hand = problem.model.hand
+    narrowed = inside_travel(problem, 0.005).model.hand
+    assert narrowed.travel_min_m == pytest.approx(hand.travel_min_m + 0.005)
+    assert narrowed.travel_max_m == pytest.approx(0.128)  # the goal's contact is 2 mm from the end: 2 mm in
+    assert inside_travel(problem, 0.0) is problem
+    with pytest.raises(ConfigError, match=r"replan\.travel_margin_m"):
+        ReplanParams(travel_margin_m=-0.001)
+
+
+@pytest.mark.parametrize("margin_m", [0.0, 0.005])
+def test_a_replan_from_near_the_end_of_the_travel_plans_inside_the_margin(margin_m: float) -> None:
+    from vfopt.control.replans import plan_from
+
+    problem = TASK3[0]
+    controller = make_controller("replan", problem, plan=vfopt.plan(problem, epsilon=2.0, beta=0.1))
+    assert isinstance(controller, Replan)
+    servo = controller.models.servo_for(problem.model.obj.width_m)
+    hand = problem.model.hand
+    start = FingerState(hand.travel_min_m + 0.001, 0.1, problem.start.quarter_turns)
+    chain = Mode.SLIDE_RIGHT if problem.model.is_feasible(start, Mode.SLIDE_RIGHT) else Mode.SLIDE_LEFT
+    config = problem.model.configuration(start, chain)
+    m = Measurement(0.0, config.object, np.zeros(3), start.quarter_turns, chain, start, config.theta_left_rad,
+                    config.theta_right_rad)
+    replanned = plan_from(problem, servo, m, ReplanParams(travel_margin_m=margin_m))
+    assert replanned.success and replanned.result is not None
+    lowest = min(min(w.configuration.state.d_left_m, w.configuration.state.d_right_m)
+                 for w in replanned.result.waypoints)
+    assert lowest >= hand.travel_min_m + margin_m - 1e-9
+    if margin_m == 0.0:
+        assert lowest < hand.travel_min_m + 0.005  # without the margin the plan goes near the end

@@ -61,6 +61,12 @@ class ReplanParams:
         under way (|dd_L| + |dd_R| to the segment's line in finger space).
     max_failures
         Failed replans in a row that end the run (stalled).
+    travel_margin_m
+        The plans keep the contacts this far inside the finger travel, except where the goal
+        lies closer to its end (:func:`inside_travel`): at the end of the travel a re-seat's
+        spread (about 2 mm under ``--faults hardware``) or a slide's creep takes the sticking
+        contact beyond it, and a roll planned there may not fit the true object. 0: the whole
+        travel.
     adapt_std_m
         The model takes the estimated object size once its standard deviation is below this,
         and moves again when the estimate is two standard deviations (and at least one
@@ -76,6 +82,7 @@ class ReplanParams:
     max_expansions: int = 20000
     tube_m: float = 0.004
     max_failures: int = 3
+    travel_margin_m: float = 0.005
     adapt_std_m: float = 0.0008
     width_step_m: float = 0.0002
 
@@ -84,13 +91,16 @@ class ReplanParams:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ConfigError(f"expected a number > 0, found {value!r}", key=f"replan.{name}")
+        if not (math.isfinite(self.travel_margin_m) and self.travel_margin_m >= 0):
+            raise ConfigError(f"expected a number >= 0, found {self.travel_margin_m!r}", key="replan.travel_margin_m")
         for name in ("max_expansions", "max_failures"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"expected an integer >= 1, found {getattr(self, name)!r}", key=f"replan.{name}")
 
 
 PAPER_REPLAN = ReplanParams(solver="wastar-smooth",
-                            solver_params=(("epsilon", 2.0), ("beta", 0.1), ("snap_start", True)))
+                            solver_params=(("epsilon", 2.0), ("beta", 0.1), ("snap_start", True)),
+                            travel_margin_m=0.0)
 """Replans with the paper's planner (weighted A*, epsilon 2, the smoothness term beta 0.1): hybrid's,
 whose offline plan is the paper's too. Its stall replans with A* instead reached 80 of 90 runs
 against 83 (sets F, E1, H, hardware faults, session 8)."""
@@ -137,11 +147,34 @@ def plan_from(problem: Problem, servo: Servo, m: Measurement, params: ReplanPara
     if m.estimate is None:
         return Replanned(None, "invalid_start", "the marker gives no finger state on the object's chain",
                          time.perf_counter() - started)
-    start = replace(clamp_to_travel(servo.model.hand, m.estimate)[0], quarter_turns=m.quarter_turns)
-    here = replace(problem, start=start, true_model=problem.model)
-    result = vfopt.plan(here, params.solver, Budget(time_s=None, max_expansions=params.max_expansions),
-                        **dict(params.solver_params))
+    budget = Budget(time_s=None, max_expansions=params.max_expansions)
+    result = None
+    for margin in dict.fromkeys((params.travel_margin_m, 0.0)):  # inside the margin if it can, else anywhere
+        planning = inside_travel(problem, margin)
+        start = replace(clamp_to_travel(planning.model.hand, m.estimate)[0], quarter_turns=m.quarter_turns)
+        result = vfopt.plan(replace(planning, start=start, true_model=planning.model), params.solver, budget,
+                            **dict(params.solver_params))
+        if result.success:
+            break
+    assert result is not None
     return Replanned(result, result.status.value, result.message, time.perf_counter() - started)
+
+
+def inside_travel(problem: Problem, margin_m: float) -> Problem:
+    """``problem`` on a hand whose travel is ``margin_m`` shorter at each end, or less where the goal is nearer it.
+
+    The goal keeps both contacts inside: an end moves in by ``min(margin_m, gap)``, with gap
+    the goal's nearer contact's distance from that end.
+    """
+    if margin_m == 0.0:
+        return problem
+    hand, goal = problem.model.hand, problem.goal
+    low = hand.travel_min_m + max(0.0, min(margin_m, min(goal.d_left_m, goal.d_right_m) - hand.travel_min_m))
+    high = hand.travel_max_m - max(0.0, min(margin_m, hand.travel_max_m - max(goal.d_left_m, goal.d_right_m)))
+    if high - low < 2.0 * margin_m:  # (a goal outside the travel: leave the hand as it is)
+        return problem
+    model = replace(problem.model, hand=replace(hand, travel_min_m=low, travel_max_m=high))
+    return replace(problem, model=model)
 
 
 def replan_event(reason: Reason, replanned: Replanned, width_m: float, segments: int,
