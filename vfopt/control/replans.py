@@ -171,7 +171,7 @@ def inside_travel(problem: Problem, margin_m: float) -> Problem:
     hand, goal = problem.model.hand, problem.goal
     low = hand.travel_min_m + max(0.0, min(margin_m, min(goal.d_left_m, goal.d_right_m) - hand.travel_min_m))
     high = hand.travel_max_m - max(0.0, min(margin_m, hand.travel_max_m - max(goal.d_left_m, goal.d_right_m)))
-    if high - low < 2.0 * margin_m:  # (a goal outside the travel: leave the hand as it is)
+    if high - low < 2.0 * margin_m:  # (a travel hardly longer than the margins: leave it as it is)
         return problem
     model = replace(problem.model, hand=replace(hand, travel_min_m=low, travel_max_m=high))
     return replace(problem, model=model)

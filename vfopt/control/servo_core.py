@@ -168,11 +168,12 @@ class ServoCore:
 
         First the yaw, which needs no model: flush on a pad, it is that finger's angle - 90 deg
         + k 90 deg (:func:`pad_residuals`). Where it fits one pad's finger and not the other's
-        (by :data:`YAW_SEAT_MARGIN_RAD`), that is the seat, sure: set N pair 28 (session 8)
-        (case 27, 0-based) started flush on the right pad with the yaw 0.3 deg from the right finger's and 6.8 deg
-        from the left's, yet with the believed 2.0 cm object (2.5 cm true) the chains' angles
-        did not tell, no probe was safe, and the usual guess re-seated the object into the
-        right finger's joint limit at the first friction command, for every servo controller.
+        (by :data:`YAW_SEAT_MARGIN_RAD`), that is the seat, sure. Set N's pair 28 (case 27,
+        0-based; session 8) started flush on the right pad, the yaw 0.3 deg from the right
+        finger's angle and 6.8 deg from the left's; with the believed 2.0 cm object (2.5 cm
+        true) the chains' angles did not tell, no probe was safe, and the usual guess re-seated
+        the object into the right finger's joint limit at the first friction command, for every
+        servo controller (the paper's servo too: it guesses the seat the same way).
 
         Else the slide-on-left chain (flush on the right pad) if its finger angles, at the state
         the measured pose gives on it (believed model), fit the encoders :data:`SEAT_EVIDENCE_RAD` better than the
@@ -384,9 +385,9 @@ def pad_residuals(yaw_rad: float, theta_left_rad: float, theta_right_rad: float)
     The left pad's finger angle gives the slide-on-right chain's residual, the right pad's the
     slide-on-left chain's, each with the k that fits best (so each is at most 45 deg).
     """
+    quarter = math.pi / 2.0
     out = {}
     for chain, theta in ((Mode.SLIDE_RIGHT, theta_left_rad), (Mode.SLIDE_LEFT, theta_right_rad)):
-        quarter = math.pi / 2.0
         offset = yaw_rad - theta + quarter
         out[chain] = abs(offset - round(offset / quarter) * quarter)
     return out
