@@ -19,7 +19,6 @@ The script measures and prints; it asserts nothing.
 
 from __future__ import annotations
 
-import json
 import math
 import statistics
 import sys
@@ -127,7 +126,7 @@ def summary(rows: list[Split], within_m: float) -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from vfopt.commands.options import ArgumentParser, Integer, OutputPath
+    from vfopt.commands.options import ArgumentParser, Integer, Number, OutputPath
 
     parser = ArgumentParser(prog="last_approach.py", description=__doc__.split("\n\n")[0])
     parser.add_argument("--pairs", type=Integer(1), default=30, help="task 3 pairs (default 30)")
@@ -136,7 +135,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--faults", default="hardware", help="the fault set (default hardware)")
     parser.add_argument("--controllers", default="replan",
                         help=f"comma-separated among {', '.join(SERVO_CONTROLLERS)} (default replan)")
-    parser.add_argument("--within-mm", type=float, default=3.0,
+    parser.add_argument("--within-mm", type=Number(0.0, exclusive=True, unit="mm"), default=3.0,
                         help="the cut: the first true pose this close to the goal (default 3 mm)")
     parser.add_argument("--jobs", type=Integer(1), default=1, help="worker processes (default 1)")
     parser.add_argument("--json-out", metavar="FILE", type=OutputPath((".json",)), help="every run's split")
@@ -147,8 +146,6 @@ def main(argv: list[str] | None = None) -> int:
     methods = tuple(c.strip() for c in args.controllers.split(",") if c.strip())
     if not methods or any(m not in SERVO_CONTROLLERS for m in methods):
         return _bad_input(f"expected --controllers among {', '.join(SERVO_CONTROLLERS)}, found {args.controllers!r}")
-    if not (math.isfinite(args.within_mm) and args.within_mm > 0):
-        return _bad_input(f"expected --within-mm > 0, found {args.within_mm!r}")
     from vfopt.errors import ConfigError
     from vfopt.sim.faults import fault_preset
 
@@ -181,14 +178,10 @@ def main(argv: list[str] | None = None) -> int:
     seeds = f"pair seed {pair_seed}, run seeds {args.run_seed} + 300 + pair"
     print(f"Table II task 3, {args.faults} faults, {args.pairs} pairs ({seeds})")
     print("\n".join(summary(rows, within_m)))
-    if args.json_out is not None:
-        data = {"schema": "vfopt.last_approach/1", "within_m": within_m, "faults": args.faults,
-                "runs": [{"case": r.case, "method": r.method, "status": r.status, "switches": r.switches,
-                          "time_s": r.time_s, "path_m": r.path_m, "plan_switches": r.plan_switches,
-                          "plan_path_m": r.plan_path_m,
-                          "near": None if r.at is None else {"switches": r.at[0], "time_s": r.at[1], "path_m": r.at[2]}}
-                         for r in rows]}
-        Path(args.json_out).write_text(json.dumps(data, indent=1, allow_nan=True) + "\n", encoding="utf-8")
+    if args.json_out is not None:  # each run's split; "at": the switches, time (s) and path (m) before the cut
+        from vfopt.schemas import experiment_json, write_json_file
+
+        write_json_file(args.json_out, experiment_json("last_approach", args, rows, within_m=within_m))
     return 0
 
 
@@ -198,4 +191,6 @@ def _bad_input(message: str) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from vfopt.cli import run_script
+
+    raise SystemExit(run_script(main))

@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-import importlib.util
-import sys
 from pathlib import Path
 from types import ModuleType
 
 import pytest
+from surface import load_experiment
 
 from vfopt.backends import Friction
 from vfopt.execution import RunSample
@@ -19,13 +18,7 @@ HIGH, LOW = Friction.HIGH, Friction.LOW
 
 @pytest.fixture(scope="module")
 def last_approach() -> ModuleType:
-    sys.path.insert(0, str(ROOT / "experiments"))
-    spec = importlib.util.spec_from_file_location("last_approach", ROOT / "experiments" / "last_approach.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["last_approach"] = module  # dataclasses look their module up by name
-    spec.loader.exec_module(module)
-    return module
+    return load_experiment(ROOT / "experiments" / "last_approach.py")
 
 
 def _sample(t_s: float, x_m: float, friction: tuple[Friction, Friction], moving: bool) -> RunSample:

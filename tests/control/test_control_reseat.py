@@ -37,7 +37,7 @@ from vfopt.control.slides import (
 )
 from vfopt.execution import RunStatus, run
 from vfopt.model import Action, FingerState, KinematicModel, Mode
-from vfopt.problem import load_problems
+from vfopt.problem import Problem, load_problems
 from vfopt.sim import CameraSettings, Faults, SimHand
 
 MODEL = KinematicModel()
@@ -131,15 +131,19 @@ def test_the_probe_says_the_pad_by_whether_the_opened_finger_moved(driver: Finge
 def test_where_only_one_seat_guess_is_harmless_the_servo_takes_it() -> None:
     """Set A pair 6 starts flush on the right pad and the angles do not tell; re-seating onto the left pad
     would take a finger into its limit, re-seating onto the right one would not."""
-    problem = set_a_pair(5)
+    assert _first_frame_guess(set_a_pair(5)) == ((Mode.SLIDE_LEFT, True), Mode.SLIDE_LEFT)
+
+
+def _first_frame_guess(problem: Problem) -> tuple[tuple[Mode, bool], Mode]:
+    """(the servo's seat guess from the first frame, the seat the object truly has)."""
     core = Ibvs.for_problem(problem).core
     with SimHand(problem, Faults(), CameraSettings(drop_rate=0.0)) as hand:
         hand.reset(0)
         obs = hand.step(Command(capture=True), 0.2)
         marker = truth(hand, 0.0)(obs)
-        assert hand.true_state().seat is Mode.SLIDE_LEFT
+        seat = hand.true_state().seat
     assert marker is not None
-    assert core.seat_guess(marker, obs) == (Mode.SLIDE_LEFT, True)
+    return core.seat_guess(marker, obs), seat
 
 
 @pytest.mark.parametrize("quarter_turns", [0, 1, 2, 3])
@@ -156,15 +160,7 @@ def test_where_the_yaw_fits_one_pad_only_the_seat_guess_is_that_pad_whatever_the
     6.8 deg from the left's. With the believed 2.0 cm object (2.5 cm true) the chains' angles did not tell,
     no probe was safe, and the usual guess (the left pad) re-seated the object into the right finger's
     joint limit at the first friction command, ending every servo controller's run at 0.5 s."""
-    problem = later_pair("N", 27)
-    core = Ibvs.for_problem(problem).core
-    with SimHand(problem, Faults(), CameraSettings(drop_rate=0.0)) as hand:
-        hand.reset(0)
-        obs = hand.step(Command(capture=True), 0.2)
-        marker = truth(hand, 0.0)(obs)
-        assert hand.true_state().seat is Mode.SLIDE_LEFT
-    assert marker is not None
-    assert core.seat_guess(marker, obs) == (Mode.SLIDE_LEFT, True)
+    assert _first_frame_guess(later_pair("N", 27)) == ((Mode.SLIDE_LEFT, True), Mode.SLIDE_LEFT)
 
 
 def test_where_neither_guess_is_harmless_a_probe_finds_the_pad_before_any_friction_switch(
