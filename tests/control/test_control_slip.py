@@ -120,11 +120,13 @@ def test_the_slip_budget_stops_a_slide_short_of_the_end_of_the_travel() -> None:
 
 _OFF_THE_FINGER = pytest.mark.xfail(strict=True, reason=(
     "since the plant sizes the creep on the slide it really makes (session 8), slip +0.30 creeps 0.30 "
-    "per unit of slide, where it had crept about 0.23: seed 0 ends off the left finger (d = 5.97 cm), a gap "
-    "in hybrid's creep budget for creep of that size along the slide; with +0.23 both seeds reach; open"))
+    "per unit of slide, where it had crept about 0.23: seed 0 ended off the left finger (d = 5.97 cm), a gap "
+    "in hybrid's creep budget for creep of that size along the slide; with +0.23 both seeds reached. Since "
+    "the seat guess asks the yaw first (session 9) seed 0 no longer probes its seat, takes another path and "
+    "reaches; seed 3 ends off the left finger (d = 5.99 cm), of seeds 0-7; open"))
 
 
-@pytest.mark.parametrize("seed", [pytest.param(0, marks=_OFF_THE_FINGER), 1])
+@pytest.mark.parametrize("seed", [0, 1, pytest.param(3, marks=_OFF_THE_FINGER)])
 def test_hybrid_slides_under_hardware_like_slip_do_not_run_off_the_fingers(seed: int,
                                                                            monkeypatch: pytest.MonkeyPatch) -> None:
     """The issue's case: slip 0.30 +- 0.20 of the slide; hybrid's whole-way slides ended on travel limits."""
