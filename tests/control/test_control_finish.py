@@ -132,3 +132,36 @@ def test_a_goal_on_one_chain_only_is_tried_with_two_re_seats(monkeypatch: pytest
                        float(chain.theta_left), float(chain.theta_right))
     back = finish_step(core, replace(_state(servo, tries=1), seat=y), on_y)
     assert back is not None and back.motion is not None and back.motion.mode is y  # readying the way back
+
+
+def test_where_the_aimed_re_seat_is_not_safe_the_nearest_safe_aim_is_tried(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The sticking contact 3 mm off the goal's: the last approach slides along the seat's chain to where
+    a re-seat lands the other chain's sticking contact on its goal's. Where the re-seat there would not be
+    safe, it aims 0.5 mm short of it, where it is (the law, which decided there before, re-seats unaimed);
+    where none near it is, the law decides."""
+    import vfopt.control.finish as finish
+
+    servo = _servo()
+    core = servo.core
+    g_x, g_y = goal_on(core, X), goal_on(core, Mode.SLIDE_LEFT)
+    assert g_x is not None and g_y is not None
+    here = FingerState(g_x.d_left_m + 0.003, g_x.d_right_m + 0.002, g_x.quarter_turns)  # 3.3 mm from the goal
+    m = _measured(servo, here)
+    best = sticking_d(g_y, Mode.SLIDE_LEFT)  # (no creep: the aim is the goal's own coordinate)
+    aimed = finish_step(core, _state(servo), m)
+    assert aimed is not None and aimed.motion is not None and aimed.motion.mode is X
+    seen: list[float] = []
+
+    def safe_off_the_aim(core_: object, state: object, m_: object, at: FingerState, chain: Mode) -> bool:
+        seen.append(sliding_d(at, X))
+        return abs(sliding_d(at, X) - best) > 0.0004
+
+    monkeypatch.setattr(finish, "_reseat_ok", safe_off_the_aim)
+    shifted = finish_step(core, _state(servo), m)
+    assert shifted is not None and shifted.motion is not None and shifted.motion.mode is X
+    assert shifted.motion != aimed.motion
+    assert seen[:2] == [pytest.approx(best), pytest.approx(best - 0.0005)]
+    assert core.slide_to(m, with_sliding_d(here, X, best - 0.0005), X, goal=True) is not None
+    assert shifted.motion == core.slide_to(m, with_sliding_d(here, X, best - 0.0005), X, goal=True)[0]
+    monkeypatch.setattr(finish, "_reseat_ok", lambda *args: False)
+    assert finish_step(core, _state(servo), m) is None

@@ -14,7 +14,8 @@ the slide does). So the last approach makes every re-seat a try, on either chain
   tolerance of the goal pose (:func:`nearest_end`), slide there;
 - else (or where that slide is shorter than the smallest step) slide along x so that a
   re-seat onto the other chain y lands y's sticking coordinate (x's sliding one) on G_y's,
-  less the creep the slide to G_y will add, and re-seat;
+  less the creep the slide to G_y will add, and re-seat (where that re-seat would not be
+  safe, at the nearest of :data:`AIM_OFFSETS_M` from there where it would);
 - where the goal has no state on y (only x reaches it), re-seat onto y where the object is,
   and from y aim the re-seat back onto x as above: a try of two re-seats.
 
@@ -50,6 +51,12 @@ AFTER_TRY = 2.0
 """After its first re-seat the last approach keeps deciding this many times ``IbvsParams.finish_m``
 from the goal: a re-seat onto the other chain lands the object where that chain's slide, not this
 one's, reaches the goal, often further than ``finish_m`` (and the law, deciding there, spent the try)."""
+AIM_OFFSETS_M = (0.0, -0.0005, 0.0005, -0.001, 0.001, -0.0015, 0.0015, -0.002, 0.002)
+"""Where the re-seat that should land y's sticking contact on the goal's is not safe, the nearest of
+these offsets from that aim where it is. With the landing's 2 mm spread a try aimed 1 mm off lands
+within 0.5 mm of the goal's 0.88 times as often as one on it, 2 mm off 0.61 times; the law, which
+decided there before, re-seats unaimed (near the goal, 147 of 308 decisions of set F's first 15
+replan runs had found the aimed re-seat unsafe)."""
 NEAREST_SPAN_M = 0.005
 NEAREST_STEP_M = 0.0001
 _OFFSETS = np.arange(-NEAREST_SPAN_M, NEAREST_SPAN_M + NEAREST_STEP_M / 2, NEAREST_STEP_M)
@@ -90,10 +97,12 @@ def finish_step(core: ServoCore, state: ServoState, m: Measurement) -> Decision 
             return None
         return _try(state, y)
     # y's sticking coordinate is x's sliding one; the slide along y to G_y will creep it by kappa
-    aim = sticking_d(g_y, y) - m.creep * (sliding_d(g_y, y) - sliding_d(e, y))
-    there = with_sliding_d(e, x, aim, m.creep)
-    if not _reseat_ok(core, state, m, there, y):
-        return None  # the re-seat would not be safe where it should happen: the law (and its routes) decide
+    best = sticking_d(g_y, y) - m.creep * (sliding_d(g_y, y) - sliding_d(e, y))
+    safe = (d for d in (best + off for off in AIM_OFFSETS_M)
+            if _reseat_ok(core, state, m, with_sliding_d(e, x, d, m.creep), y))
+    aim = next(safe, None)
+    if aim is None:
+        return None  # no re-seat near where it should happen would be safe: the law (and its routes) decide
     if abs(sliding_d(e, x) - aim) >= p.min_step_m:
         step = core.slide_to(m, with_sliding_d(e, x, aim), x, goal=True)
         if step is None:
