@@ -144,3 +144,114 @@ def test_the_region_centre_in_floats_is_the_numpy_mean() -> None:
         y0 = min(max(0, round(cv) - half), max(0, 480 - REGION_SIDE_PX))
         assert detector.region(corners) == (x0, y0, x0 + REGION_SIDE_PX, y0 + REGION_SIDE_PX), trial
     assert ties > 100
+
+
+_NEXT, _PREVIOUS, _TURN = np.array([1, 2, 3, 0]), np.array([3, 0, 1, 2]), np.array([1.0, -1.0])
+
+
+def _norm_reference(v: np.ndarray) -> np.ndarray:
+    return np.asarray(np.sqrt(np.add.reduce(v * v, axis=-1)))
+
+
+def _refine_once_reference(grey: np.ndarray, c: np.ndarray, cells: int) -> tuple[np.ndarray, np.ndarray]:
+    """One refinement pass as it was: every step an array over the markers' sides (the robust fit the module's)."""
+    import cv2
+
+    k, unit, t = c.shape[0], detect._UNIT, detect._ALONG
+    nxt = c[:, _NEXT]
+    vec = nxt - c
+    length = _norm_reference(vec)
+    n = (vec / length[..., None])[..., ::-1] * _TURN
+    centre = (c[:, 0:1] + c[:, 1:2] + c[:, 2:3] + c[:, 3:4]) / 4.0
+    n = n * np.sign(np.add.reduce(((c + nxt) / 2.0 - centre) * n, axis=-1))[..., None]
+    half = np.minimum(np.maximum(0.7 * length.min(axis=1) / cells, 1.5), 6.0)
+    rows, samples = k * 4 * detect.EDGE_SAMPLES, detect.PROFILE_SAMPLES
+    step = (half[:, None] * unit)[:, None, None, :]
+    map_x, map_y = (
+        ((c[:, :, None, i] + t[None, None, :] * vec[:, :, None, i])[..., None] + step * n[:, :, None, None, i])
+        .reshape(rows, samples).astype(np.float32)
+        for i in (0, 1)
+    )
+    prof = cv2.remap(grey, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).astype(np.float64)
+    dark, bright = (prof[:, 0] + prof[:, 1]) / 2.0, (prof[:, -2] + prof[:, -1]) / 2.0
+    level = 0.5 * (dark + bright)
+    idx = (prof >= level[:, None]).argmax(axis=1)
+    valid = ((bright - dark) > detect.MIN_CONTRAST) & (idx >= 1)
+    idx = np.maximum(idx, 1)
+    r = np.arange(rows)
+    p0, p1 = prof[r, idx - 1], prof[r, idx]
+    rise = p1 - p0
+    frac = np.where(rise > 0, (level - p0) / np.where(rise > 0, rise, 1.0), 0.5)
+    x = ((unit[idx - 1] + frac * (2.0 / (samples - 1))) * np.repeat(half, 4 * detect.EDGE_SAMPLES))
+    w = valid.reshape(k, 4, detect.EDGE_SAMPLES).astype(np.float64)
+    a, b, w, rms = _robust_reference(t, x.reshape(k, 4, detect.EDGE_SAMPLES), w)[0]
+    point, direction = c + a[..., None] * n, vec + b[..., None] * n
+    pa, da = point[:, _PREVIOUS], direction[:, _PREVIOUS]
+    cross = da[..., 0] * direction[..., 1] - da[..., 1] * direction[..., 0]
+    diff = point - pa
+    s = (diff[..., 0] * direction[..., 1] - diff[..., 1] * direction[..., 0]) / np.where(cross == 0, np.nan, cross)
+    out = pa + s[..., None] * da
+    ok = ((w.sum(axis=-1) >= detect.EDGE_SAMPLES // 3) & (rms <= detect.MAX_EDGE_RMS_PX)).all(axis=-1)
+    ok &= np.isfinite(out).all(axis=(-1, -2))
+    return np.where(ok[:, None, None], out, c), ok
+
+
+def _refine_reference(grey: np.ndarray, corners: np.ndarray, cells: int) -> tuple[np.ndarray, np.ndarray]:
+    """refine_corners as it was, on arrays throughout."""
+    c = np.asarray(corners, dtype=float)
+    with np.errstate(all="ignore"):  # a side of no length: nan normals, as the fast form refuses it
+        out, ok = _refine_once_reference(grey, c, cells)
+        again = ok & (_norm_reference(out - c).max(axis=1) > detect.SECOND_PASS_PX)
+        if again.any():
+            out[again], ok[again] = _refine_once_reference(grey, out[again], cells)
+        cell = _norm_reference(c[:, _NEXT] - c).min(axis=1) / cells
+        ok &= (_norm_reference(out - c).max(axis=1) <= detect.MAX_CORNER_MOVE_CELLS * cell) & np.isfinite(out).all(
+            axis=(1, 2))
+    return np.where(ok[:, None, None], out, c), ok
+
+
+def test_the_edge_refinement_in_floats_gives_the_array_forms_corners() -> None:
+    """refine_corners (sides' directions, normals and line intersections in floats, the robust fit's early
+    answer) against the array form, on the detector's corners of rendered frames moved by up to 3 px (both
+    passes, refused markers), and on degenerate corners."""
+    cv2 = pytest.importorskip("cv2", reason="the detector needs OpenCV: pip install 'vfopt[vision]'")
+    from vfopt.model import KinematicModel, Mode
+    from vfopt.model.state import FingerState
+    from vfopt.vision import RenderOptions, render
+    from vfopt.vision.render import Occluder, OccluderKind
+
+    camera, layout, model = Camera(), MarkerLayout(), KinematicModel()
+    detector = MarkerDetector(camera, layout, opencv_threads=None)
+    rng = np.random.default_rng(12)
+    passes = refused = compared = 0
+    for trial in range(40):
+        state = FingerState(float(rng.uniform(0.07, 0.12)), float(rng.uniform(0.07, 0.12)), int(rng.integers(4)))
+        mode = (Mode.SLIDE_RIGHT, Mode.SLIDE_LEFT)[trial % 2]
+        if not model.is_feasible(state, mode):
+            continue
+        c = model.configuration(state, mode)
+        occluders = (Occluder.random(OccluderKind.BLOB, 0.05, rng),) if trial % 4 == 3 else ()
+        image = render(camera, layout, model.hand, model.obj, c.theta_left_rad, c.theta_right_rad, c.object,
+                       RenderOptions(noise_std=2.0, blur_px=float(rng.uniform(0.5, 2.5)), occluders=occluders), rng)
+        found = detector.find(image)
+        if not found or len(found) < 2:
+            continue
+        corners = np.stack([found[k] for k in (layout.reference_id, layout.object_id)])
+        for spread in (0.0, 0.4, 1.2, 3.0):
+            start = corners + rng.normal(0.0, spread, corners.shape)
+            got, ok = detect.refine_corners(image, start, layout.cells)
+            want, want_ok = _refine_reference(image, start, layout.cells)
+            assert _same(got, want) and _same(ok, want_ok), (trial, spread)
+            passes += int((np.linalg.norm(want - start, axis=-1).max(axis=1) > detect.SECOND_PASS_PX).sum())
+            refused += int((~want_ok).sum())
+            compared += 1
+    assert compared > 60 and passes > 10 and refused > 10, (compared, passes, refused)
+    grey = np.full((camera.height_px, camera.width_px), 128, dtype=np.uint8)
+    cv2.rectangle(grey, (300, 200), (360, 260), 0, -1)
+    square = np.array([[300.0, 200.0], [360.0, 200.0], [360.0, 260.0], [300.0, 260.0]])
+    for bad in (square[[0, 0, 2, 3]], square * np.array([np.nan, 1.0]), square + np.array([np.inf, 0.0])):
+        start = np.stack([square, bad])  # a side of no length, a corner not a number or infinite: refused alone
+        got, ok = detect.refine_corners(grey, start, layout.cells)
+        want, want_ok = _refine_reference(grey, start, layout.cells)
+        assert _same(got, want) and _same(ok, want_ok)
+        assert not ok[1]

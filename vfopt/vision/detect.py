@@ -504,22 +504,25 @@ absolute residual) of the last fit, before the final outlier rejection: a few pr
 by a wire or cut short by a finger at a corner do not drag the side's line."""
 MIN_INLIER_PX = 0.2
 """Edge points this close to a side's line are always inliers (noise alone scatters them about 0.05 px)."""
+_FINAL_INLIER_PX = 0.2
+"""Edge points this close to a side's line are never rejected by the final 2.5 RMS test either."""
 MAX_CORNER_MOVE_CELLS = 0.75
 """Largest move of a corner by the refinement, in cells of the detected marker."""
 MAX_EDGE_RMS_PX = 0.5
 """Largest RMS distance of a side's edge points from its fitted line for a trusted side."""
 
 
-_NEXT = np.array([1, 2, 3, 0])  # corner j + 1 (np.roll(c, -1, axis=1), by indexing: the same values, faster)
-_PREVIOUS = np.array([3, 0, 1, 2])  # corner j - 1
 _UNIT = np.linspace(-1.0, 1.0, PROFILE_SAMPLES)  # a profile's samples, in half-lengths
 _ALONG = np.linspace(0.15, 0.85, EDGE_SAMPLES)  # the profiles' places along a side
-_TURN = np.array([1.0, -1.0])  # a side's direction (x, y) reversed and times this: its normal (y, -x)
 
 
 def _norm(v: FloatArray) -> FloatArray:
     """np.linalg.norm(v, axis=-1) of 2-vectors: sqrt(x x + y y), the same arithmetic without its checks."""
     return np.asarray(np.sqrt(np.add.reduce(v * v, axis=-1)))
+
+
+Corners = list[list[float]]
+"""A marker's four corners as Python floats: [[x0, y0], [x1, y1], [x2, y2], [x3, y3]]."""
 
 
 def refine_corners(grey: np.ndarray, corners: FloatArray, cells: int) -> tuple[FloatArray, np.ndarray]:
@@ -545,69 +548,106 @@ def refine_corners(grey: np.ndarray, corners: FloatArray, cells: int) -> tuple[F
     and bright outside; a wire or a blob over the outline can leave the detector's corners
     half a cell inside);
     such a marker's corners are returned unchanged.
+
+    The profiles, their edge positions and the line fits are numpy arrays over all the
+    markers' sides; the few values per side around them (each side's direction and normal,
+    the corners where the lines meet, the checks) are Python floats: the same operations on
+    the same doubles as the arrays they replaced (``tests/vision/test_detect_fast_forms.py``
+    holds them to that form), for a fraction of the calls.
     """
     c = np.asarray(corners, dtype=float)
-    out, ok = _refine_once(grey, c, cells)
-    again = ok & (_norm(out - c).max(axis=1) > SECOND_PASS_PX)
-    if again.any():
-        out2, ok2 = _refine_once(grey, out[again], cells)
-        out[again], ok[again] = out2, ok2
-    cell = _norm(c[:, _NEXT] - c).min(axis=1) / cells
-    moved = _norm(out - c).max(axis=1)
-    ok &= (moved <= MAX_CORNER_MOVE_CELLS * cell) & np.isfinite(out).all(axis=(1, 2))
-    return np.where(ok[:, None, None], out, c), ok
+    start: list[Corners] = c.tolist()
+    out, ok, shortest = _refine_once(grey, start, cells)
+    again = [i for i, (a, b) in enumerate(zip(out, start)) if ok[i] and _largest_move(a, b) > SECOND_PASS_PX]
+    if again:
+        out2, ok2, _ = _refine_once(grey, [out[i] for i in again], cells)
+        for j, i in enumerate(again):
+            out[i], ok[i] = out2[j], ok2[j]
+    for i, (a, b) in enumerate(zip(out, start)):
+        # (every corner's move is finite where ok holds: _refine_once checked it)
+        ok[i] = ok[i] and _largest_move(a, b) <= MAX_CORNER_MOVE_CELLS * (shortest[i] / cells)
+    refined = np.array([a if good else b for a, b, good in zip(out, start, ok)]).reshape(c.shape)
+    return refined, np.array(ok, dtype=bool)
 
 
-def _refine_once(grey: np.ndarray, c: FloatArray, cells: int) -> tuple[FloatArray, np.ndarray]:
+def _largest_move(a: Corners, b: Corners) -> float:
+    """The largest distance between corresponding corners (nan if any is nan, as ndarray.max)."""
+    moves = [math.sqrt((p[0] - q[0]) * (p[0] - q[0]) + (p[1] - q[1]) * (p[1] - q[1])) for p, q in zip(a, b)]
+    return math.nan if any(m != m for m in moves) else max(moves)
+
+
+def _refine_once(grey: np.ndarray, markers: list[Corners], cells: int) -> tuple[list[Corners], list[bool], list[float]]:
+    """One pass of :func:`refine_corners`: each marker's corners (its own where not ok), whether ok, and its
+    shortest side (px)."""
     import cv2
 
-    k = c.shape[0]
-    nxt = c[:, _NEXT]
-    vec = nxt - c  # (k, 4, 2): side j from corner j to corner j + 1
-    length = _norm(vec)
-    d = vec / length[..., None]
-    n = d[..., ::-1] * _TURN  # (d_y, -d_x): a multiplication by +-1 is exact
-    centre = (c[:, 0:1] + c[:, 1:2] + c[:, 2:3] + c[:, 3:4]) / 4.0  # c.mean(axis=1, keepdims=True), summed alike
-    outward = np.sign(_add(((c + nxt) / 2.0 - centre) * n, axis=-1))
-    n = n * outward[..., None]
-    half = np.minimum(np.maximum(0.7 * length.min(axis=1) / cells, 1.5), 6.0)  # (k,) profile half-length, px
-    unit = _UNIT
-    offsets = half[:, None] * unit  # (k, S)
-    t = _ALONG
+    out = list(markers)
+    ok = [False] * len(markers)
+    shortest = [math.nan] * len(markers)
+    sides: list[tuple[int, list[tuple[float, float]], list[tuple[float, float]], float]] = []
+    for i, m in enumerate(markers):
+        vecs = [(m[(j + 1) % 4][0] - m[j][0], m[(j + 1) % 4][1] - m[j][1]) for j in range(4)]
+        lengths = [math.sqrt(vx * vx + vy * vy) for vx, vy in vecs]
+        if not all(0.0 < length < math.inf for length in lengths):
+            continue  # a side of no length, or a corner not finite: nan normals, never an ok refinement
+        # the centre as c.mean(axis=1) adds the four terms in order; the normal (d_y, -d_x) points away from it
+        cx = (m[0][0] + m[1][0] + m[2][0] + m[3][0]) / 4.0
+        cy = (m[0][1] + m[1][1] + m[2][1] + m[3][1]) / 4.0
+        normals = []
+        for j, ((vx, vy), length) in enumerate(zip(vecs, lengths)):
+            nx, ny = vy / length, -(vx / length)
+            (ax, ay), (bx, by) = m[j], m[(j + 1) % 4]
+            side = 0.0 + ((ax + bx) / 2.0 - cx) * nx + ((ay + by) / 2.0 - cy) * ny  # np.add.reduce's order
+            sign = 1.0 if side > 0.0 else -1.0 if side < 0.0 else 0.0 if side == 0.0 else math.nan  # np.sign
+            normals.append((nx * sign, ny * sign))
+        shortest[i] = min(lengths)
+        half_px = min(max(0.7 * shortest[i] / cells, 1.5), 6.0)  # the profiles' half-length
+        sides.append((i, vecs, normals, half_px))
+    if not sides:
+        return out, ok, shortest
+    k = len(sides)
+    # (x, y) first: (2, k, 4), each coordinate's profiles contiguous
+    c = np.array([markers[i] for i, _, _, _ in sides]).transpose(2, 0, 1)
+    vec = np.array([v for _, v, _, _ in sides]).transpose(2, 0, 1)
+    n = np.array([v for _, _, v, _ in sides]).transpose(2, 0, 1)
+    half = np.array([h for _, _, _, h in sides])
+    offsets = half[:, None] * _UNIT  # (k, S)
     rows = k * 4 * EDGE_SAMPLES
-    # The profiles' points, base + offset * n with base = c + t vec, one coordinate at a time: (rows, S).
-    step = offsets[:, None, None, :]  # (k, 1, 1, S)
-    map_x, map_y = (
-        ((c[:, :, None, i] + t[None, None, :] * vec[:, :, None, i])[..., None] + step * n[:, :, None, None, i])
-        .reshape(rows, PROFILE_SAMPLES).astype(np.float32)
-        for i in (0, 1)
-    )
+    # The profiles' points, base + offset * n with base = c + t vec, both coordinates in one array: (2, rows, S)
+    points = (c[..., None] + _ALONG * vec[..., None])[..., None] + offsets[:, None, None, :] * n[..., None, None]
+    map_x, map_y = points.reshape(2, rows, PROFILE_SAMPLES).astype(np.float32)
     prof = cv2.remap(grey, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).astype(np.float64)
     dark = (prof[:, 0] + prof[:, 1]) / 2.0  # the mean of the first two samples, as np.mean adds and divides
     bright = (prof[:, -2] + prof[:, -1]) / 2.0
     level = 0.5 * (dark + bright)
     idx = (prof >= level[:, None]).argmax(axis=1)
     valid = ((bright - dark) > MIN_CONTRAST) & (idx >= 1)
-    idx = np.maximum(idx, 1)
-    r = np.arange(rows)
-    p0, p1 = prof[r, idx - 1], prof[r, idx]
+    at = np.arange(0, rows * PROFILE_SAMPLES, PROFILE_SAMPLES) + np.maximum(idx, 1)  # the first sample >= level
+    flat = prof.ravel()
+    p0, p1 = flat[at - 1], flat[at]
     rise = p1 - p0
-    frac = np.where(rise > 0, (level - p0) / np.where(rise > 0, rise, 1.0), 0.5)
-    half_rows = np.repeat(half, 4 * EDGE_SAMPLES)
-    x = ((unit[idx - 1] + frac * (2.0 / (PROFILE_SAMPLES - 1))) * half_rows).reshape(k, 4, EDGE_SAMPLES)
+    rising = rise > 0
+    frac = np.where(rising, (level - p0) / np.where(rising, rise, 1.0), 0.5)
+    x = ((_UNIT[np.maximum(idx, 1) - 1] + frac * (2.0 / (PROFILE_SAMPLES - 1))).reshape(k, 4 * EDGE_SAMPLES)
+         * half[:, None]).reshape(k, 4, EDGE_SAMPLES)
     w = valid.reshape(k, 4, EDGE_SAMPLES).astype(np.float64)
-    a, b, w, rms = _robust_line_fit(t, x, w)
-    # Side j: p(s) = c_j + a_j n_j + s (vec_j + b_j n_j); corner j joins sides j - 1 and j.
-    point = c + a[..., None] * n
-    direction = vec + b[..., None] * n
-    pa, da = point[:, _PREVIOUS], direction[:, _PREVIOUS]
-    cross = da[..., 0] * direction[..., 1] - da[..., 1] * direction[..., 0]
-    diff = point - pa
-    s = (diff[..., 0] * direction[..., 1] - diff[..., 1] * direction[..., 0]) / np.where(cross == 0, np.nan, cross)
-    out = pa + s[..., None] * da
-    ok = ((_add(w, axis=-1) >= EDGE_SAMPLES // 3) & (rms <= MAX_EDGE_RMS_PX)).all(axis=-1)
-    ok &= np.isfinite(out).all(axis=(-1, -2))
-    return np.where(ok[:, None, None], out, c), ok
+    a, b, w, rms = _robust_line_fit(_ALONG, x, w)
+    clean = (_add(w, axis=-1) >= EDGE_SAMPLES // 3) & (rms <= MAX_EDGE_RMS_PX)
+    for (i, vecs, normals, _), a_i, b_i, clean_i in zip(sides, a.tolist(), b.tolist(), clean.tolist()):
+        # side j: p(s) = c_j + a_j n_j + s (vec_j + b_j n_j); corner j joins sides j - 1 and j
+        m = markers[i]
+        point = [(m[j][0] + a_i[j] * normals[j][0], m[j][1] + a_i[j] * normals[j][1]) for j in range(4)]
+        direction = [(vecs[j][0] + b_i[j] * normals[j][0], vecs[j][1] + b_i[j] * normals[j][1]) for j in range(4)]
+        corners = []
+        for j in range(4):
+            (px, py), (dx, dy) = point[j - 1], direction[j - 1]
+            cross = dx * direction[j][1] - dy * direction[j][0]
+            dpx, dpy = point[j][0] - px, point[j][1] - py
+            s = (dpx * direction[j][1] - dpy * direction[j][0]) / cross if cross != 0.0 else math.nan
+            corners.append([px + s * dx, py + s * dy])
+        if all(clean_i) and all(math.isfinite(v) for p in corners for v in p):
+            out[i], ok[i] = corners, True
+    return out, ok, shortest
 
 
 _add = np.add.reduce
@@ -637,11 +677,14 @@ def _robust_line_fit(
     0.2 px). Each fit's weights are kept: a pass whose inliers are the weights of the line it judged would
     fit that line again, and every pass after it too, so it is not done (the same doubles as doing it:
     tests/vision/test_detect_fast_forms.py; usually every clean profile is an inlier and one fit is all
-    the passes do).
+    the passes do). Where every point of every side lies closer to its line than both floors (0.2 px), no
+    test can reject one and that first fit is the answer: returned at once (the usual frame).
     """
     a, b = _line_fit(t, x, w)
     fitted = w
     resid = _residuals(t, x, a, b)
+    if bool(((resid < min(MIN_INLIER_PX, _FINAL_INLIER_PX)) | (w == 0.0)).all()):  # (a nan residual is no inlier)
+        return a, b, w, _rms(resid, w)
     for _ in range(ROBUST_PASSES):  # refit on the points near the line, judged by the median residual
         keep = w * (resid <= np.maximum(MIN_INLIER_PX, 3.0 * 1.4826 * _median(resid, w))[..., None])
         if not (keep != fitted).any():
@@ -649,7 +692,7 @@ def _robust_line_fit(
         a, b = _line_fit(t, x, keep)
         fitted = keep
         resid = _residuals(t, x, a, b)
-    w = w * (resid < np.maximum(0.2, 2.5 * _rms(resid, w))[..., None])
+    w = w * (resid < np.maximum(_FINAL_INLIER_PX, 2.5 * _rms(resid, w))[..., None])
     if (w != fitted).any():
         a, b = _line_fit(t, x, w)
         resid = _residuals(t, x, a, b)
