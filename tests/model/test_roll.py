@@ -378,3 +378,32 @@ def test_roll_feasible_broadcasts_and_respects_travel():
     assert ok.shape == (2, 2)
     np.testing.assert_array_equal(ok, [[True, False], [False, False]])
     assert roll.roll_feasible(HAND, SQUARE, True, 0.084, 0.121, 0).shape == ()
+
+
+@pytest.mark.parametrize("ccw", [True, False])
+def test_the_first_look_at_a_few_samples_gives_every_samples_answer(ccw, monkeypatch):
+    """Above roll.PROBE_STATES states, roll_feasible refuses on a few samples first: the same answer as checking
+    every sample of every state, on the staging grids' workspace and on scattered states (both stages refuse)."""
+    rng = np.random.default_rng(5)
+    cases = [(obj, k, *grid(66)) for obj in (SQUARE, RECT, Rectangle(0.025, 0.025)) for k in range(4)]
+    cases += [(Rectangle(*rng.uniform(0.016, 0.03, 2)), int(rng.integers(4)),
+               rng.uniform(0.05, 0.15, 700), rng.uniform(0.05, 0.15, 700)) for _ in range(6)]
+    refused_by_chain = refused_by_pads = 0
+    for obj, k, dl, dr in cases:
+        fast = roll.roll_feasible(HAND, obj, ccw, dl, dr, k)
+        with monkeypatch.context() as m:
+            m.setattr(roll, "PROBE_STATES", 10**9)
+            full = roll.roll_feasible(HAND, obj, ccw, dl, dr, k)
+        assert fast.shape == full.shape and fast.dtype == full.dtype
+        assert np.array_equal(fast, full), (obj, k)
+        # what the first look refuses: a failing chain at the start, middle or end; a corner in a pad there
+        flat_l, flat_r = np.broadcast_arrays(dl, dr)
+        sol = roll.roll_chain(HAND, obj, ccw, flat_l.ravel()[:, None], flat_r.ravel()[:, None], k,
+                              np.linspace(0.0, HALF_PI, roll.ROLL_SAMPLES))
+        fits = sol.closes & kinematics.within_limits(HAND, sol.theta_left, sol.theta_right)
+        refused_by_chain += int((~fits[:, [0, 15, 30]].all(axis=-1)).sum())
+        ends = fits.all(axis=-1)
+        gaps = pad_gaps(HAND, obj, *(a[ends][:, [1, 30]] for a in (sol.theta_left, sol.theta_right, sol.x, sol.y,
+                                                                     sol.yaw)))
+        refused_by_pads += int((np.minimum(gaps.left, gaps.right).min(axis=(-1, -2)) < -roll.PENETRATION_TOL_M).sum())
+    assert refused_by_chain > 1000 and refused_by_pads > 1000, (refused_by_chain, refused_by_pads)

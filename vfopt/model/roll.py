@@ -55,6 +55,14 @@ PENETRATION_TOL_M = 1e-7
 ROLL_SAMPLES = 31
 """Samples of phi on [0, 90 deg] at which roll limits are checked (3 deg apart)."""
 
+PROBE_STATES = 64
+"""Above this many states (a staging grid: :func:`vfopt.control.orientation.staging_states`), :func:`roll_feasible`
+looks at a few samples of each roll first: the chain at the roll's start, middle and end (about 40 % of a grid's
+states fail there), then the pads at the first sample after the squeeze and the last (about 55 % of the rest
+push a corner in there). A state refused there is refused; the others are checked at every sample, as all
+states are below it: the same answer (the samples are the same doubles, each computed as in the whole
+array: ``tests/model/test_roll.py`` compares the two) for about two thirds of the work."""
+
 
 def roll_ccw_chain(
     hand: HandGeometry,
@@ -140,22 +148,34 @@ def roll_feasible(
     # Evaluate the four-bar only where the travel allows the roll at all.
     idx = np.flatnonzero(ok)
     phi = np.linspace(0.0, HALF_PI, samples)
+    probe = len(idx) > PROBE_STATES and samples > 3
+    if probe:  # a first look at the roll's start, middle and end: a state whose chain fails there fails
+        first = roll_chain(hand, obj, ccw, d_left[idx, None], d_right[idx, None], quarter_turns,
+                           phi[[0, samples // 2, samples - 1]])
+        idx = idx[(first.closes & within_limits(hand, first.theta_left, first.theta_right)).all(axis=-1)]
     sol = roll_chain(hand, obj, ccw, d_left[idx, None], d_right[idx, None], quarter_turns, phi)
     fits = np.asarray((sol.closes & within_limits(hand, sol.theta_left, sol.theta_right)).all(axis=-1))
     # The pinned corners hold only while no other corner is pushed into a pad. At
     # phi = 0 the squeeze re-seats the object from its fingertip corner onto D, so the
     # check starts at the first sample after it. Checked only where all else holds.
     sub = np.flatnonzero(fits)
-    gaps = pad_gaps(
-        hand,
-        obj,
-        sol.theta_left[sub, 1:],
-        sol.theta_right[sub, 1:],
-        sol.x[sub, 1:],
-        sol.y[sub, 1:],
-        sol.yaw[sub, 1:],
-    )
-    worst = np.minimum(gaps.left.min(axis=-1), gaps.right.min(axis=-1))
-    fits[sub] = (worst >= -PENETRATION_TOL_M).all(axis=-1)
+    if probe and len(sub) > PROBE_STATES:  # first at the two samples that push a corner in most often
+        ends = [1, samples - 1]
+        fits[sub] = _clear_of_pads(hand, obj, *(a[sub][:, ends] for a in (sol.theta_left, sol.theta_right, sol.x,
+                                                                           sol.y, sol.yaw)))
+        sub = np.flatnonzero(fits)
+    fits[sub] = _clear_of_pads(hand, obj, sol.theta_left[sub, 1:], sol.theta_right[sub, 1:], sol.x[sub, 1:],
+                               sol.y[sub, 1:], sol.yaw[sub, 1:])
+    if probe:
+        ok[:] = False  # the states the first look refused; the rest are set below
     ok[idx] = fits
     return np.asarray(ok, dtype=bool).reshape(shape)
+
+
+def _clear_of_pads(hand: HandGeometry, obj: Rectangle, theta_left: np.ndarray, theta_right: np.ndarray,
+                   x: np.ndarray, y: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+    """Per row (a state's samples of its roll): whether no corner of the object enters either pad
+    by more than :data:`PENETRATION_TOL_M` at any of them."""
+    gaps = pad_gaps(hand, obj, theta_left, theta_right, x, y, yaw)
+    worst = np.minimum(gaps.left.min(axis=-1), gaps.right.min(axis=-1))
+    return np.asarray((worst >= -PENETRATION_TOL_M).all(axis=-1))
