@@ -396,13 +396,13 @@ def test_the_first_look_at_a_few_samples_gives_every_samples_answer(ccw, monkeyp
             full = roll.roll_feasible(HAND, obj, ccw, dl, dr, k)
         assert fast.shape == full.shape and fast.dtype == full.dtype
         assert np.array_equal(fast, full), (obj, k)
-        # what the first look refuses: a failing chain at the start, middle or end; a corner in a pad there
+        # what the first look refuses: a failing chain at its four samples, a corner in a pad at two of them
         flat_l, flat_r = np.broadcast_arrays(dl, dr)
         sol = roll.roll_chain(HAND, obj, ccw, flat_l.ravel()[:, None], flat_r.ravel()[:, None], k,
                               np.linspace(0.0, HALF_PI, roll.ROLL_SAMPLES))
         fits = sol.closes & kinematics.within_limits(HAND, sol.theta_left, sol.theta_right)
-        refused_by_chain += int((~fits[:, [0, 15, 30]].all(axis=-1)).sum())
-        ends = fits.all(axis=-1)
+        refused_by_chain += int((~fits[:, [0, 1, 15, 30]].all(axis=-1)).sum())
+        ends = fits[:, [0, 1, 15, 30]].all(axis=-1)
         gaps = pad_gaps(HAND, obj, *(a[ends][:, [1, 30]] for a in (sol.theta_left, sol.theta_right, sol.x, sol.y,
                                                                      sol.yaw)))
         refused_by_pads += int((np.minimum(gaps.left, gaps.right).min(axis=(-1, -2)) < -roll.PENETRATION_TOL_M).sum())

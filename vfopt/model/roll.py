@@ -57,11 +57,12 @@ ROLL_SAMPLES = 31
 
 PROBE_STATES = 64
 """Above this many states (a staging grid: :func:`vfopt.control.orientation.staging_states`), :func:`roll_feasible`
-looks at a few samples of each roll first: the chain at the roll's start, middle and end (about 40 % of a grid's
-states fail there), then the pads at the first sample after the squeeze and the last (about 55 % of the rest
-push a corner in there). A state refused there is refused; the others are checked at every sample, as all
-states are below it: the same answer (the samples are the same doubles, each computed as in the whole
-array: ``tests/model/test_roll.py`` compares the two) for about two thirds of the work."""
+looks at four samples of each roll first: the chain at the roll's start, the sample after, its middle and its end
+(about 40 % of a grid's states fail there), and the pads at the sample after the squeeze and at the end (about
+55 % of the rest push a corner in there). A state refused there is refused (every check must hold at every
+sample); the others are checked at every sample, as all states are below it: the same answer (the samples
+are the same doubles, each computed as in the whole array: ``tests/model/test_roll.py`` compares the two)
+for about half the work."""
 
 
 def roll_ccw_chain(
@@ -149,21 +150,20 @@ def roll_feasible(
     idx = np.flatnonzero(ok)
     phi = np.linspace(0.0, HALF_PI, samples)
     probe = len(idx) > PROBE_STATES and samples > 3
-    if probe:  # a first look at the roll's start, middle and end: a state whose chain fails there fails
+    if probe:  # a first look at a few samples: a state refused there is refused (every check must hold)
+        # the chain at the roll's start, middle and end, and the pads just after the squeeze and at the end
         first = roll_chain(hand, obj, ccw, d_left[idx, None], d_right[idx, None], quarter_turns,
-                           phi[[0, samples // 2, samples - 1]])
-        idx = idx[(first.closes & within_limits(hand, first.theta_left, first.theta_right)).all(axis=-1)]
+                           phi[[0, 1, samples // 2, samples - 1]])
+        at = np.flatnonzero((first.closes & within_limits(hand, first.theta_left, first.theta_right)).all(axis=-1))
+        clear = _clear_of_pads(hand, obj, *(a[at][:, 1::2] for a in (first.theta_left, first.theta_right, first.x,
+                                                                      first.y, first.yaw)))  # samples 1 and end
+        idx = idx[at[clear]]
     sol = roll_chain(hand, obj, ccw, d_left[idx, None], d_right[idx, None], quarter_turns, phi)
     fits = np.asarray((sol.closes & within_limits(hand, sol.theta_left, sol.theta_right)).all(axis=-1))
     # The pinned corners hold only while no other corner is pushed into a pad. At
     # phi = 0 the squeeze re-seats the object from its fingertip corner onto D, so the
     # check starts at the first sample after it. Checked only where all else holds.
     sub = np.flatnonzero(fits)
-    if probe and len(sub) > PROBE_STATES:  # first at the two samples that push a corner in most often
-        ends = [1, samples - 1]
-        fits[sub] = _clear_of_pads(hand, obj, *(a[sub][:, ends] for a in (sol.theta_left, sol.theta_right, sol.x,
-                                                                           sol.y, sol.yaw)))
-        sub = np.flatnonzero(fits)
     fits[sub] = _clear_of_pads(hand, obj, sol.theta_left[sub, 1:], sol.theta_right[sub, 1:], sol.x[sub, 1:],
                                sol.y[sub, 1:], sol.yaw[sub, 1:])
     if probe:
