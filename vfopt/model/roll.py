@@ -148,6 +148,8 @@ def roll_feasible(
     ok = within_travel(hand, d_left, d_right) & within_travel(hand, d_left + dl, d_right + dr)
     # Evaluate the four-bar only where the travel allows the roll at all.
     idx = np.flatnonzero(ok)
+    if len(idx) == 0:  # (the roll leaves the travel from every state: a servo's start often does)
+        return np.asarray(ok, dtype=bool).reshape(shape)
     phi = np.linspace(0.0, HALF_PI, samples)
     probe = len(idx) > PROBE_STATES and samples > 3
     if probe:  # a first look at a few samples: a state refused there is refused (every check must hold)
@@ -164,8 +166,9 @@ def roll_feasible(
     # phi = 0 the squeeze re-seats the object from its fingertip corner onto D, so the
     # check starts at the first sample after it. Checked only where all else holds.
     sub = np.flatnonzero(fits)
-    fits[sub] = _clear_of_pads(hand, obj, sol.theta_left[sub, 1:], sol.theta_right[sub, 1:], sol.x[sub, 1:],
-                               sol.y[sub, 1:], sol.yaw[sub, 1:])
+    if len(sub):
+        fits[sub] = _clear_of_pads(hand, obj, sol.theta_left[sub, 1:], sol.theta_right[sub, 1:], sol.x[sub, 1:],
+                                   sol.y[sub, 1:], sol.yaw[sub, 1:])
     if probe:
         ok[:] = False  # the states the first look refused; the rest are set below
     ok[idx] = fits
