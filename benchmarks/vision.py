@@ -29,8 +29,9 @@ Sections:
    ``decision_p95_s`` (detection plus the step, over every period with a frame), and that p95 in
    CPU time (``time.process_time`` of the whole process: OpenCV spreads a full-frame detection over
    its threads, so this bounds from above what the work takes where no other process takes the
-   cores away; on a loaded machine the wall-time p95 is mostly time slices lost to others); medians
-   over the rounds and this tree / TREE ratios. The runs are the same (benchmarks/identity.py checks it),
+   cores away; on a loaded machine the wall-time p95 is mostly time slices lost to others); the per-frame
+   detection and detection + decision step in CPU time too (median and p95: what the load inflates least);
+   medians over the rounds and this tree / TREE ratios. The runs are the same (benchmarks/identity.py checks it),
    so both trees detect the same frames and take the same decisions.
 7. With ``--kinds`` only: replan, hybrid and IBVS on ``--pairs`` Table II task 3 pairs (hardware faults),
    every period with a frame classed by the tracker's frame kind (found in the region, in the whole
@@ -399,6 +400,8 @@ class _Timed:
         self.detect_s = 0.0
         self.detect_cpu_s: float | None = None  # the last frame's detection in CPU time (None: no frame since)
         self.frames_cpu: list[float] = []  # detection + the step after it, CPU time, every period with a frame
+        self.tracked_cpu: list[float] = []  # each frame's detection, CPU time
+        self.decisions_cpu: list[float] = []  # as ``decisions``, in CPU time
 
     def start(self, feedback: Any) -> Any:
         return self.controller.start(feedback)
@@ -409,6 +412,7 @@ class _Timed:
         spent, cpu = time.perf_counter() - t0, time.process_time() - c0
         if _iteration(out.state) != _iteration(state):  # a fresh measurement, a new move
             self.decisions.append(self.detect_s + spent)
+            self.decisions_cpu.append((self.detect_cpu_s or 0.0) + cpu)
         if self.detect_cpu_s is not None:
             self.frames_cpu.append(self.detect_cpu_s + cpu)
             self.detect_cpu_s = None
@@ -432,6 +436,8 @@ def runs_child(pairs: int) -> None:
     planner = REGISTRY.create("wastar-smooth", epsilon=2.0, beta=0.1)
     tracked: list[float] = []
     decisions: list[float] = []
+    tracked_cpu: list[float] = []
+    decisions_cpu: list[float] = []
     run_p95: list[float] = []
     cpu_p95: list[float] = []
     for i, problem in enumerate(load_problems(TREE / "problems" / "table2_task3.toml")[:pairs]):
@@ -449,16 +455,19 @@ def runs_child(pairs: int) -> None:
                 found = tracker.detect(obs.frame)
                 timer.detect_s, timer.detect_cpu_s = time.perf_counter() - t0, time.process_time() - c0
                 timer.tracked.append(timer.detect_s)
+                timer.tracked_cpu.append(timer.detect_cpu_s)
                 return found
 
             result = run(timer, SimHand(problem, fault_preset("hardware"), CameraSettings()), problem,
                          seed=300 + i, perceive=perceive)
             tracked += timer.tracked
             decisions += timer.decisions
+            tracked_cpu += timer.tracked_cpu
+            decisions_cpu += timer.decisions_cpu
             run_p95.append(result.stats.decision_p95_s)
             cpu_p95.append(float(np.percentile(timer.frames_cpu, 95)))
-    print(json.dumps({"tracked": tracked, "decisions": decisions, "run_p95": run_p95, "cpu_p95": cpu_p95}),
-          flush=True)
+    print(json.dumps({"tracked": tracked, "decisions": decisions, "tracked_cpu": tracked_cpu,
+                      "decisions_cpu": decisions_cpu, "run_p95": run_p95, "cpu_p95": cpu_p95}), flush=True)
 
 
 _KINDS = ("regional", "full", "followed", "missed")
@@ -551,7 +560,7 @@ def section_baseline(baseline: Path, pairs: int, rounds: int) -> None:
             cmd = [sys.executable, str(Path(__file__).resolve()), "--runs-child", "--pairs", str(pairs),
                    "--tree", str(tree)]
             row = json.loads(subprocess.run(cmd, check=True, capture_output=True, text=True).stdout.splitlines()[-1])
-            for what in ("tracked", "decisions"):
+            for what in ("tracked", "decisions", "tracked_cpu", "decisions_cpu"):
                 figures.setdefault((name, f"{what} median"), []).append(statistics.median(row[what]))
                 figures.setdefault((name, f"{what} p95"), []).append(float(np.percentile(row[what], 95)))
             figures.setdefault((name, "run p95 median"), []).append(statistics.median(row["run_p95"]))
@@ -562,7 +571,11 @@ def section_baseline(baseline: Path, pairs: int, rounds: int) -> None:
               "decisions median": "detection + decision step, median",
               "decisions p95": "detection + decision step, p95",
               "run p95 median": "runs' decision_p95 (every frame), median",
-              "cpu p95 median": "the same in CPU time (process_time), median"}
+              "cpu p95 median": "the same in CPU time (process_time), median",
+              "tracked_cpu median": "CPU time: detection per frame, median",
+              "tracked_cpu p95": "CPU time: detection per frame, p95",
+              "decisions_cpu median": "CPU time: detection + decision step, median",
+              "decisions_cpu p95": "CPU time: detection + decision step, p95"}
     for key, label in labels.items():
         this, base = (statistics.median(figures[(n, key)]) for n in ("this", "baseline"))
         print(f"{label:<44}{this * 1e3:>8.3f}{base * 1e3:>10.3f}{this / base:>8.2f}")
