@@ -12,7 +12,7 @@ import pytest
 
 from vfopt.control import slides
 from vfopt.control.slides import chains_at, creep_clear, first_creep_clear, sliding_d
-from vfopt.model import FingerState, KinematicModel, Mode
+from vfopt.model import FingerState, KinematicModel, Mode, kinematics
 from vfopt.model.geometry import Rectangle
 
 MODELS = (KinematicModel(), KinematicModel(obj=Rectangle(0.020, 0.020)))
@@ -79,3 +79,51 @@ def test_it_can_be_switched_to_the_whole_budget(monkeypatch: pytest.MonkeyPatch)
     monkeypatch.setattr(slides, "LAZY_BUDGET", False)
     assert first_creep_clear(model, state, Mode.SLIDE_RIGHT, d, np.arange(3), 0.0, 0.3, None, seat) == 1
     assert calls == [3]
+
+
+def _fields(choice: slides.SlideChoice | None) -> tuple[object, ...] | None:
+    if choice is None:
+        return None
+    return (choice.mode, choice.action, choice.estimate, choice.target, choice.theta_dot_rad, choice.delta_driver_rad,
+            choice.predicted_velocity.tolist(), choice.residual, choice.jump.tolist(), choice.wanted_d_m)
+
+
+@pytest.mark.parametrize("model", MODELS, ids=("cube", "small"))
+def test_the_best_residual_first_picks_the_slide_every_chains_sizing_would(model: KinematicModel,
+                                                                          monkeypatch: pytest.MonkeyPatch) -> None:
+    """select_slide sizes the chains best residual first and stops at the first that fits (LAZY_MODES): the
+    same choice, to the last bit, as sizing both and taking the best, where the best fits and where it does
+    not (near the travel's ends and the joint limits, with a slip budget, with contacts beyond the travel)."""
+    rng = np.random.default_rng(9)
+    picked: dict[str, int] = {"best": 0, "second": 0, "none": 0}
+    sizings: list[int] = []
+    real = kinematics.feasible  # called once a sizing (the slip budget does not)
+
+    def counting(*args: object, **kwargs: object) -> object:
+        sizings.append(1)
+        return real(*args, **kwargs)  # type: ignore[arg-type]
+
+    for trial in range(400):
+        seat = (Mode.SLIDE_RIGHT, Mode.SLIDE_LEFT)[trial % 2]
+        state = FingerState(float(rng.uniform(0.06, 0.135)), float(rng.uniform(0.06, 0.135)), int(rng.integers(4)))
+        creep, budget = (0.0, 0.0) if trial % 3 == 0 else (float(rng.uniform(0.0, 0.4)), float(rng.uniform(0.0, 0.3)))
+        encoder = None if trial % 4 == 0 else (float(rng.uniform(0.3, 2.8)), float(rng.uniform(0.3, 2.8)))
+        chains = chains_at(model, state, seat, encoder, creep=creep, landing_m=float(rng.uniform(0.0, 0.002)))
+        if not chains:
+            continue
+        v_ref = {mode: rng.normal(0.0, 0.004, 2) for mode in (Mode.SLIDE_RIGHT, Mode.SLIDE_LEFT)}
+        contacts = None if trial % 5 else FingerState(state.d_left_m + 0.001, state.d_right_m, state.quarter_turns)
+        kwargs = dict(switch_penalty=float(rng.choice([0.0, 0.2, 5.0])), chains=chains, encoder=encoder,
+                      rule=("decompose", "paper")[trial % 7 == 0], creep=creep, creep_budget=budget,
+                      contacts=contacts, max_step_m=float(rng.choice([0.005, 0.02, 0.06])))
+        sizings.clear()
+        with monkeypatch.context() as m:
+            m.setattr(kinematics, "feasible", counting)
+            got = slides.select_slide(model, state, seat, v_ref, **kwargs)  # type: ignore[arg-type]
+        with monkeypatch.context() as m:
+            m.setattr(slides, "LAZY_MODES", False)
+            want = slides.select_slide(model, state, seat, v_ref, **kwargs)  # type: ignore[arg-type]
+        assert _fields(got) == _fields(want), trial
+        picked["none" if want is None else "best" if len(sizings) == 1 else "second"] += 1
+    # the best chain's slide taken, the other's where the best could not be sized, and neither
+    assert min(picked.values()) > 5, picked

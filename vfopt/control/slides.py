@@ -397,7 +397,7 @@ def select_slide(
     if chains is None:
         chains = chains_at(model, estimate, seat, encoder, creep=creep)
     seat_chain = chains.get(seat)
-    choices: list[SlideChoice] = []
+    wanted_steps: list[_WantedStep] = []
     for mode in modes:
         chain = chains.get(mode)
         if chain is None or not chain.reachable:
@@ -432,7 +432,12 @@ def select_slide(
         deltas = deltas[np.abs(deltas) >= min_step_m / 4.0]
         if len(deltas) == 0:
             continue
-        d = d0 + deltas
+        wanted_steps.append(_WantedStep(mode, chain, theta_dot, predicted, residual, wanted, d0, deltas))
+
+    def sized(step: _WantedStep) -> SlideChoice | None:
+        """``step``'s slide, halved until the believed model, the encoders and the slip budget allow it."""
+        mode, chain, deltas = step.mode, step.chain, step.deltas
+        d = step.d0 + deltas
         ends, dl, dr = slide_ends(model, estimate, mode, d, creep)
         ok = kinematics.feasible(model.hand, ends, dl, dr)
         if encoder is not None and seat_chain is not None:
@@ -443,7 +448,7 @@ def select_slide(
         first = first_creep_clear(model, contacts or estimate, mode, d, np.flatnonzero(ok), creep, creep_budget,
                                   encoder, seat_chain)  # and the slip budget
         if first is None:
-            continue
+            return None
         i = first
         delta_d = float(deltas[i])
         target = with_sliding_d(estimate, mode, float(d[i]), creep)
@@ -452,12 +457,43 @@ def select_slide(
         driver = driver_of(action)
         begin_rad = chain.theta_left_rad if driver is Finger.LEFT else chain.theta_right_rad
         end_rad = end_left if driver is Finger.LEFT else end_right
-        choices.append(SlideChoice(
-            mode, action, estimate, target, theta_dot, end_rad - begin_rad, predicted, residual, chain.jump, wanted,
-        ))
+        return SlideChoice(mode, action, estimate, target, step.theta_dot, end_rad - begin_rad, step.predicted,
+                           step.residual, chain.jump, step.wanted)
+
+    def rank(step: _WantedStep) -> tuple[float, bool]:
+        return step.residual, step.mode is not seat
+
+    if LAZY_MODES and all(math.isfinite(step.residual) for step in wanted_steps):
+        # the smallest (residual, off the seat) first: the first that can be sized is the one the min over
+        # all of them would pick (sorted is stable: ties in the order of ``modes``, as min keeps)
+        for step in sorted(wanted_steps, key=rank):
+            choice = sized(step)
+            if choice is not None:
+                return choice
+        return None
+    choices = [choice for choice in map(sized, wanted_steps) if choice is not None]
     if not choices:
         return None
     return min(choices, key=lambda c: (c.residual, c.mode is not seat))
+
+
+@dataclass(frozen=True, slots=True)
+class _WantedStep:
+    """What :func:`select_slide` wants of one chain before sizing it: the law's slide and its halvings."""
+
+    mode: Mode
+    chain: ChainAt
+    theta_dot: float
+    predicted: np.ndarray
+    residual: float
+    wanted: float
+    d0: float
+    deltas: np.ndarray
+
+
+LAZY_MODES = True
+""":func:`select_slide` sizes the chains' slides best residual first and stops at the first that fits
+(False: sizes every chain's and takes the best, the same choice)."""
 
 
 def quarter_turns_from(yaw_rad: float, theta_sticking_rad: float) -> int:
