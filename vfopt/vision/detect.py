@@ -516,11 +516,6 @@ _UNIT = np.linspace(-1.0, 1.0, PROFILE_SAMPLES)  # a profile's samples, in half-
 _ALONG = np.linspace(0.15, 0.85, EDGE_SAMPLES)  # the profiles' places along a side
 
 
-def _norm(v: FloatArray) -> FloatArray:
-    """np.linalg.norm(v, axis=-1) of 2-vectors: sqrt(x x + y y), the same arithmetic without its checks."""
-    return np.asarray(np.sqrt(np.add.reduce(v * v, axis=-1)))
-
-
 Corners = list[list[float]]
 """A marker's four corners as Python floats: [[x0, y0], [x1, y1], [x2, y2], [x3, y3]]."""
 
