@@ -203,3 +203,30 @@ def test_the_one_state_helpers_match_their_array_functions() -> None:
             jac = slides._object_jacobian_one(model.hand, model.obj, mode, theta, dl, dr, k)
             ref = kinematics.object_jacobian(model.hand, model.obj, mode, sol, dl, dr, k)[0, :2]
             assert _bits(jac) == _bits(ref)
+
+
+def test_the_one_state_reseat_check_in_floats_is_the_array_forms() -> None:
+    """chains_at's re-seat check of one state (slides._reseat_safe_one) against reseat_safe as chains_at called it
+    (on floats, through numpy), with the fingers drawn onto their limits' margins give or take a few doubles:
+    both answers, decided at the margin's last places."""
+    hand = KinematicModel().hand
+    rng = np.random.default_rng(17)
+    agree = safe = 0
+    for _ in range(6000):
+        spread = float(rng.choice([0.0, 0.01, 0.03]))
+        landing = (float(rng.uniform(0.0, 0.05)), float(rng.uniform(0.0, 0.05)))
+        offset = (float(rng.normal(0.0, 0.02)), float(rng.normal(0.0, 0.02)))
+        frm = [float(rng.uniform(0.3, 2.8)), float(rng.uniform(0.3, 2.8))]
+        to = [f + float(rng.normal(0.0, 0.05)) for f in frm]
+        for j, limits in enumerate((hand.left_range, hand.right_range)):
+            if rng.random() < 0.7:  # onto the margin at either limit, give or take a few doubles
+                margin = (slides.RESEAT_MARGIN_RAD + slides.RESEAT_UNCERTAINTY * abs(to[j] - frm[j])
+                          + slides.RESEAT_SPREAD_SIGMAS * spread + landing[j])
+                edge = (limits.min_rad + margin if rng.random() < 0.5 else limits.max_rad - margin) - offset[j]
+                to[j] = float(edge + int(rng.integers(-3, 4)) * np.spacing(edge))
+        want = bool(slides.reseat_safe(hand, frm[0], frm[1], to[0], to[1], offset, spread, landing))
+        got = slides._reseat_safe_one(hand, frm[0], frm[1], to[0], to[1], offset, spread, landing)
+        assert got == want, (frm, to, offset, spread, landing)
+        agree += 1
+        safe += want
+    assert 100 < safe < agree - 100, (safe, agree)  # both answers

@@ -227,8 +227,8 @@ def first_creep_clear(model: KinematicModel, estimate: FingerState, mode: Mode, 
     if len(candidates) == 0:
         return None
     delta = d - sliding_d(estimate, mode)
-    one_way = bool(np.all(delta >= 0.0)) or bool(np.all(delta <= 0.0))
-    if LAZY_BUDGET and one_way and len(candidates) > 1 and bool(np.all(delta[candidates] != 0.0)):
+    one_way = bool((delta >= 0.0).all()) or bool((delta <= 0.0).all())  # (ndarray.all: np.all's wrapper costs)
+    if LAZY_BUDGET and one_way and len(candidates) > 1 and bool((delta[candidates] != 0.0).all()):
         groups = [candidates[:1], candidates[1:]]
     else:
         groups = [np.arange(len(d))]
@@ -337,8 +337,8 @@ def chains_at(
             offset = (0.0, 0.0) if encoder is None else (encoder[0] - here[0], encoder[1] - here[1])
             grad_l, grad_r = _landing_gradients_one(hand, obj, mode, dl, dr, k, at[mode])
             landing = (RESEAT_LANDING_SIGMAS * landing_m * grad_l, RESEAT_LANDING_SIGMAS * landing_m * grad_r)
-            reachable = beyond_travel_m <= RESEAT_TRAVEL_SLACK_M and bool(
-                reseat_safe(hand, here[0], here[1], tl, tr, offset, reseat_spread_rad, landing))
+            reachable = beyond_travel_m <= RESEAT_TRAVEL_SLACK_M and _reseat_safe_one(
+                hand, here[0], here[1], tl, tr, offset, reseat_spread_rad, landing)
             sign = 1.0 if mode is Mode.SLIDE_LEFT else -1.0
             jump = np.array([sol[0][2] - here[2] + sign * jump_bias[0], sol[0][3] - here[3] + sign * jump_bias[1]])
             chains[mode] = ChainAt(mode, jac, dtheta_dd, jump, tl, tr, reachable, (grad_l, grad_r))
@@ -527,6 +527,17 @@ def reseat_safe(hand: HandGeometry, from_left: np.ndarray | float, from_right: n
     margin_l = RESEAT_MARGIN_RAD + RESEAT_UNCERTAINTY * np.abs(to_left - from_left) + spread + landing[0]
     margin_r = RESEAT_MARGIN_RAD + RESEAT_UNCERTAINTY * np.abs(to_right - from_right) + spread + landing[1]
     return inside_limits(hand, to_left + offset[0], to_right + offset[1], margin_l, margin_r)
+
+
+def _reseat_safe_one(hand: HandGeometry, from_left: float, from_right: float, to_left: float, to_right: float,
+                     offset: tuple[float, float], spread_rad: float, landing: tuple[float, float]) -> bool:
+    """:func:`reseat_safe` of one state, in floats: the same margins and comparisons on the same doubles."""
+    spread = RESEAT_SPREAD_SIGMAS * spread_rad
+    margin_l = RESEAT_MARGIN_RAD + RESEAT_UNCERTAINTY * abs(to_left - from_left) + spread + landing[0]
+    margin_r = RESEAT_MARGIN_RAD + RESEAT_UNCERTAINTY * abs(to_right - from_right) + spread + landing[1]
+    left, right = to_left + offset[0], to_right + offset[1]
+    return (hand.left_range.min_rad + margin_l <= left <= hand.left_range.max_rad - margin_l
+            and hand.right_range.min_rad + margin_r <= right <= hand.right_range.max_rad - margin_r)
 
 
 def landing_gradients(model: KinematicModel, mode: Mode, d_left: np.ndarray, d_right: np.ndarray,
