@@ -55,6 +55,15 @@ PENETRATION_TOL_M = 1e-7
 ROLL_SAMPLES = 31
 """Samples of phi on [0, 90 deg] at which roll limits are checked (3 deg apart)."""
 
+PROBE_STATES = 64
+"""Above this many states (a staging grid: :func:`vfopt.control.orientation.staging_states`), :func:`roll_feasible`
+looks at four samples of each roll first: the chain at the roll's start, the sample after, its middle and its end
+(about 40 % of a grid's states fail there), and the pads at the sample after the squeeze and at the end (about
+55 % of the rest push a corner in there). A state refused there is refused (every check must hold at every
+sample); the others are checked at every sample, as all states are below it: the same answer (the samples
+are the same doubles, each computed as in the whole array: ``tests/model/test_roll.py`` compares the two)
+for about half the work."""
+
 
 def roll_ccw_chain(
     hand: HandGeometry,
@@ -139,23 +148,37 @@ def roll_feasible(
     ok = within_travel(hand, d_left, d_right) & within_travel(hand, d_left + dl, d_right + dr)
     # Evaluate the four-bar only where the travel allows the roll at all.
     idx = np.flatnonzero(ok)
+    if len(idx) == 0:  # (the roll leaves the travel from every state: a servo's start often does)
+        return np.asarray(ok, dtype=bool).reshape(shape)
     phi = np.linspace(0.0, HALF_PI, samples)
+    probe = len(idx) > PROBE_STATES and samples > 3
+    if probe:  # a first look at a few samples: a state refused there is refused (every check must hold)
+        # the chain at the roll's start, middle and end, and the pads just after the squeeze and at the end
+        first = roll_chain(hand, obj, ccw, d_left[idx, None], d_right[idx, None], quarter_turns,
+                           phi[[0, 1, samples // 2, samples - 1]])
+        at = np.flatnonzero((first.closes & within_limits(hand, first.theta_left, first.theta_right)).all(axis=-1))
+        clear = _clear_of_pads(hand, obj, *(a[at][:, 1::2] for a in (first.theta_left, first.theta_right, first.x,
+                                                                      first.y, first.yaw)))  # samples 1 and end
+        idx = idx[at[clear]]
     sol = roll_chain(hand, obj, ccw, d_left[idx, None], d_right[idx, None], quarter_turns, phi)
     fits = np.asarray((sol.closes & within_limits(hand, sol.theta_left, sol.theta_right)).all(axis=-1))
     # The pinned corners hold only while no other corner is pushed into a pad. At
     # phi = 0 the squeeze re-seats the object from its fingertip corner onto D, so the
     # check starts at the first sample after it. Checked only where all else holds.
     sub = np.flatnonzero(fits)
-    gaps = pad_gaps(
-        hand,
-        obj,
-        sol.theta_left[sub, 1:],
-        sol.theta_right[sub, 1:],
-        sol.x[sub, 1:],
-        sol.y[sub, 1:],
-        sol.yaw[sub, 1:],
-    )
-    worst = np.minimum(gaps.left.min(axis=-1), gaps.right.min(axis=-1))
-    fits[sub] = (worst >= -PENETRATION_TOL_M).all(axis=-1)
+    if len(sub):
+        fits[sub] = _clear_of_pads(hand, obj, sol.theta_left[sub, 1:], sol.theta_right[sub, 1:], sol.x[sub, 1:],
+                                   sol.y[sub, 1:], sol.yaw[sub, 1:])
+    if probe:
+        ok[:] = False  # the states the first look refused; the rest are set below
     ok[idx] = fits
     return np.asarray(ok, dtype=bool).reshape(shape)
+
+
+def _clear_of_pads(hand: HandGeometry, obj: Rectangle, theta_left: np.ndarray, theta_right: np.ndarray,
+                   x: np.ndarray, y: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+    """Per row (a state's samples of its roll): whether no corner of the object enters either pad
+    by more than :data:`PENETRATION_TOL_M` at any of them."""
+    gaps = pad_gaps(hand, obj, theta_left, theta_right, x, y, yaw)
+    worst = np.minimum(gaps.left.min(axis=-1), gaps.right.min(axis=-1))
+    return np.asarray((worst >= -PENETRATION_TOL_M).all(axis=-1))
