@@ -199,16 +199,18 @@ def test_verdicts_say_whether_they_end_the_run() -> None:
 _ROLL_MOTION = RollStaging.roll_motion
 
 
-def _roll_starts(monkeypatch: pytest.MonkeyPatch) -> list[tuple[float, float]]:
-    """Record, for every roll the servo commands, its distance to the extreme staging pose and the time."""
-    starts: list[tuple[float, float]] = []
+def _roll_starts(monkeypatch: pytest.MonkeyPatch) -> list[tuple[float, float, bool]]:
+    """Record, for every roll the servo commands, its distance to the extreme staging pose, the time, and
+    whether the object was at least as far out as that pose (:meth:`RollStaging.as_extreme`)."""
+    starts: list[tuple[float, float, bool]] = []
     original = _ROLL_MOTION  # not the last test's recorder: each run records into its own list only
 
     def recording(self: RollStaging, m: Measurement, ccw: bool) -> Motion:
         extreme = self.staging(m, ccw)
         assert extreme is not None
         here = self.model.configuration(extreme, m.seat).object if self.model.is_feasible(extreme, m.seat) else None
-        starts.append((math.inf if here is None else m.pose.distance_to(here), m.t_s))
+        distance = math.inf if here is None else m.pose.distance_to(here)
+        starts.append((distance, m.t_s, self.as_extreme(m, extreme, ccw)))
         return original(self, m, ccw)
 
     monkeypatch.setattr(RollStaging, "roll_motion", recording)
@@ -234,7 +236,10 @@ def test_the_papers_rule_rolls_at_the_extreme_and_first_fit_rolls_sooner(
         assert starts, rule
         results[rule] = (result, starts)
     extreme_starts = results["extreme"][1]
-    assert min(d for d, _ in extreme_starts) <= IbvsParams().extreme_tolerance_m
+    # at the extreme staging state, or at least as far out that way as it (set F pair 12, session 9: the
+    # roll fitted 9 mm from that state, the object as far right, and the approach went on until it stalled)
+    distance, _, as_far_out = extreme_starts[0]
+    assert distance <= IbvsParams().extreme_tolerance_m or as_far_out
     first_fit_starts = results["first-fit"][1]
     assert first_fit_starts[0][1] < extreme_starts[0][1]  # it rolled sooner
     assert results["first-fit"][0].metrics.path_length_m < results["extreme"][0].metrics.path_length_m

@@ -218,6 +218,27 @@ class RollStaging:
             return start
         return _nearest(fits, state)
 
+    def as_extreme(self, m: Measurement, staging: FingerState, ccw: bool) -> bool:
+        """Whether the object is at least as far left (CCW) or right (CW) as the ``staging`` state, less
+        ``IbvsParams.extreme_tolerance_m``: both poses on the roll's seat (believed model), where the roll
+        starts (a roll from the other pad re-seats the object onto it first).
+
+        The paper's extreme position is the leftmost (rightmost) place where the roll fits, and the
+        staging state is only the extreme of a grid deep inside the believed roll-feasible region: an
+        object as far out that way, away from that state across the grasp, is at the extreme too (set F
+        pair 12, session 9: the roll fitted 9 mm from that state with the object as far right as it, and
+        the approach went on toward it until it stalled 2.3 cm away).
+        """
+        if m.estimate is None:
+            return False
+        seat = roll_seat(ccw)
+        here = self.model.chain(clamp_to_travel(self.model.hand, m.estimate)[0], seat)
+        there = self.model.chain(staging, seat)
+        if not (bool(here.closes) and bool(there.closes)):
+            return False
+        tolerance = self.params.extreme_tolerance_m
+        return bool(here.x <= there.x + tolerance) if ccw else bool(here.x >= there.x - tolerance)
+
     def roll_robust(self, state: FingerState, ccw: bool) -> bool:
         """Whether the believed model lets a roll start at ``state`` and within the clearance around it.
 
@@ -299,7 +320,8 @@ def _toward_roll(core: ServoCore, rolls: RollStaging, state: ServoState, m: Meas
     error = math.inf if here is None else m.pose.distance_to(here)
     state = track_progress(state, ("staging", ccw, m.quarter_turns, abandoned), error, p)
     # the paper rolls at the extreme position; "first-fit" and "nearest" as soon as the roll fits
-    arrived = p.roll_at != "extreme" or abandoned or error <= p.extreme_tolerance_m
+    arrived = (p.roll_at != "extreme" or abandoned or error <= p.extreme_tolerance_m
+               or (not p.paper and rolls.as_extreme(m, staging, ccw)))
     if (arrived or stalled(state, p)) and rolls.roll_ready(m, ccw):
         return Decision.move(replace(state, rolls=state.rolls + 1), rolls.roll_motion(m, ccw))
     if stalled(state, p):

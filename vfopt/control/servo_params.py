@@ -103,7 +103,9 @@ class IbvsParams:
         With ``"extreme"``, the roll starts within this distance of the extreme position.
         Where the approach stalls short of it, the servo rolls if the roll fits there,
         else heads for the nearest state where it fits and rolls there (the extreme is
-        out of reach from here: Fig. 4 stalls 2.2 cm short of it).
+        out of reach from here: Fig. 4 stalls 2.2 cm short of it). vfopt's servo also rolls where
+        the object is at least as far out that way as the extreme position, less this tolerance
+        (:meth:`~vfopt.control.orientation.RollStaging.as_extreme`).
     """
 
     gain: float = 0.7
