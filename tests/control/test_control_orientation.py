@@ -76,3 +76,32 @@ def test_a_roll_ready_state_to_the_right_of_the_extreme_is_not_as_extreme(monkey
     assert staging is not None and servo.rolls.roll_ready(m, CCW)
     assert not servo.rolls.as_extreme(m, staging, CCW)
     assert not _rolls(servo.fix_label(_idle(seat), m, 1))  # it heads on for the extreme
+
+
+def test_after_the_patience_without_progress_the_extreme_rule_rolls_where_the_roll_fits(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Set E1 pair 8 (session 9): the approach to the extreme was at a place where the roll fits 8
+    iterations after its last progress, swung between slides and escapes for 4 more, and stalled
+    where it did not fit; it reaches when it rolls there."""
+    monkeypatch.setattr(orientation, "dead_end", lambda *args: False)  # (a way on to the extreme)
+    servo = _servo()
+    seat = roll_seat(CCW)
+    m = _measured(servo, RIGHT, seat)
+    patience = IbvsParams().extreme_patience
+    key = ("staging", CCW, 0, False)
+
+    def waited(iterations: int) -> ServoState:
+        return ServoState(Phase.MEASURE, (Friction.HIGH, Friction.HIGH), seat, 0.0, iteration=20, target_key=key,
+                          best_error_m=0.001, best_iteration=20 - iterations)
+
+    assert not _rolls(servo.fix_label(waited(patience - 1), m, 1))
+    assert _rolls(servo.fix_label(waited(patience), m, 1))
+    paper = _servo(IbvsParams(servo=ServoKind.PAPER))
+    assert not _rolls(paper.fix_label(waited(patience), _measured(paper, RIGHT, seat), 1))
+
+
+def test_patience_is_a_positive_count() -> None:
+    from vfopt.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="extreme_patience"):
+        IbvsParams(extreme_patience=0)

@@ -321,7 +321,8 @@ def _toward_roll(core: ServoCore, rolls: RollStaging, state: ServoState, m: Meas
     state = track_progress(state, ("staging", ccw, m.quarter_turns, abandoned), error, p)
     # the paper rolls at the extreme position; "first-fit" and "nearest" as soon as the roll fits
     arrived = (p.roll_at != "extreme" or abandoned or error <= p.extreme_tolerance_m
-               or (not p.paper and rolls.as_extreme(m, staging, ccw)))
+               or (not p.paper and (state.iteration - state.best_iteration >= p.extreme_patience
+                                    or rolls.as_extreme(m, staging, ccw))))
     if (arrived or stalled(state, p)) and rolls.roll_ready(m, ccw):
         return Decision.move(replace(state, rolls=state.rolls + 1), rolls.roll_motion(m, ccw))
     if stalled(state, p):

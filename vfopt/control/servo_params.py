@@ -106,6 +106,10 @@ class IbvsParams:
         out of reach from here: Fig. 4 stalls 2.2 cm short of it). vfopt's servo also rolls where
         the object is at least as far out that way as the extreme position, less this tolerance
         (:meth:`~vfopt.control.orientation.RollStaging.as_extreme`).
+    extreme_patience
+        With ``"extreme"``, vfopt's servo also rolls where the roll fits once the approach to the
+        extreme position has made no progress for this many iterations (the stall window's
+        ``stall_iterations`` end it; by then the object may have left every place the roll fits).
     """
 
     gain: float = 0.7
@@ -127,6 +131,7 @@ class IbvsParams:
     max_roll_attempts: int = 3
     roll_at: str = "extreme"
     extreme_tolerance_m: float = 0.002
+    extreme_patience: int = 6
     step_rule: str = "paper"
     servo: ServoKind = ServoKind.FULL
     predict_s: float = 1.0
@@ -157,7 +162,8 @@ class IbvsParams:
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise ConfigError(f"expected a number >= 0, found {value!r}", key=f"ibvs.{name}")
-        for name in ("max_iterations", "stall_iterations", "max_missed_frames", "max_roll_attempts"):
+        counts = ("max_iterations", "stall_iterations", "max_missed_frames", "max_roll_attempts", "extreme_patience")
+        for name in counts:
             if getattr(self, name) < 1:
                 raise ConfigError(f"expected an integer >= 1, found {getattr(self, name)!r}", key=f"ibvs.{name}")
         if self.gain > 2.0:
