@@ -1,17 +1,21 @@
-"""Where the servo rolls (vfopt/control/orientation.py), decided on measurements built from the model
-(no run)."""
+"""Where the servo rolls (vfopt/control/orientation.py) and the slides back into the travel
+(vfopt/control/recovery.py), decided on measurements built from the model (no run)."""
 
 from __future__ import annotations
 
+import math
+
 import pytest
 
+import vfopt.control.law as law
 import vfopt.control.orientation as orientation
 from vfopt.control.ibvs import Ibvs, IbvsParams
 from vfopt.control.motion import roll_seat
+from vfopt.control.recovery import sliding_back
 from vfopt.control.servo import Servo
 from vfopt.control.servo_params import ServoKind
-from vfopt.control.servo_state import Decision, Measurement, Phase, ServoState
-from vfopt.model import FingerState, Mode
+from vfopt.control.servo_state import Decision, Measurement, Phase, ServoState, Target
+from vfopt.model import Action, FingerState, Mode
 from vfopt.model.state import Friction, ObjectPose
 from vfopt.problem import load_problem
 
@@ -105,3 +109,32 @@ def test_patience_is_a_positive_count() -> None:
 
     with pytest.raises(ConfigError, match="extreme_patience"):
         IbvsParams(extreme_patience=0)
+
+
+def test_a_sliding_contact_measured_beyond_the_travel_is_slid_back() -> None:
+    """Set F pair 9 (session 9): the left contact measured 4.5 mm below the travel on the slide-on-left
+    chain. The slip budget was checked from there with the fingers predicted from the estimate
+    clamped to the travel's end, so every slide back looked as if it began past the left finger's
+    joint limit: "no slide ... moves the object toward" the target, and the run stalled."""
+    servo = _servo()
+    seat = Mode.SLIDE_LEFT
+    estimate = FingerState(0.065, 0.096, 0)  # the travel's end
+    contacts = FingerState(0.0605, 0.096, 0)
+    theta_there = math.degrees(float(servo.model.chain(contacts, seat).theta_left))
+    assert theta_there > math.degrees(servo.model.hand.left_range.max_rad)  # where the old check put it
+    m = _measured(servo, estimate, seat, contacts)
+    assert m.beyond_travel_m == pytest.approx(0.0045)
+    inside = sliding_back(m)
+    assert inside is not None and inside.unclamped is None and inside.estimate == estimate
+    target = Target(FingerState(0.075, 0.096, 0), None, 0.001)
+    decision = law.position_step(servo.core, _idle(seat), m, target)
+    assert decision.motion is not None, decision.message  # before: stalled, no slide offered
+    assert decision.motion.mode is seat and decision.motion.action is Action.LEFT_SLIDE_UP  # back inside
+
+
+def test_a_sticking_contact_beyond_the_travel_is_left_to_the_creep_back() -> None:
+    servo = _servo()
+    seat = Mode.SLIDE_RIGHT  # the left contact sticks
+    m = _measured(servo, FingerState(0.065, 0.096, 0), seat, FingerState(0.0605, 0.096, 0))
+    assert sliding_back(m) is None
+    assert sliding_back(_measured(servo, FingerState(0.07, 0.096, 0), seat)) is None  # nothing beyond

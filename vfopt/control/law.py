@@ -17,7 +17,7 @@ from dataclasses import replace
 
 from vfopt.control.base import Verdict
 from vfopt.control.motion import Motion
-from vfopt.control.recovery import dead_end, escape_motion, route_motion
+from vfopt.control.recovery import dead_end, escape_motion, route_motion, sliding_back
 from vfopt.control.servo_core import ServoCore
 from vfopt.control.servo_state import (
     Decision,
@@ -74,6 +74,9 @@ def position_step(core: ServoCore, state: ServoState, m: Measurement, target: Ta
     state = replace(state, next_mode=None)
     if choice is None:
         choice = core.slide_toward(m, target, gain, penalty, bias, rule)
+    inside = None if choice is not None or p.paper else sliding_back(m)
+    if inside is not None:  # a sliding contact measured beyond the travel: from its end
+        choice = core.slide_toward(inside, target, gain, penalty, bias, rule)
     if not p.paper and dead_end(core, m, choice, bias):
         route = route_motion(core, m, target)
         if route is not None:

@@ -19,7 +19,7 @@ import numpy as np
 from vfopt.backends import Finger
 from vfopt.control.base import Verdict
 from vfopt.control.motion import Motion, driver_of, opening_sign, roll_seat
-from vfopt.control.recovery import dead_end, escape_motion
+from vfopt.control.recovery import dead_end, escape_motion, sliding_back
 from vfopt.control.servo_core import ServoCore
 from vfopt.control.servo_params import IbvsParams
 from vfopt.control.servo_state import (
@@ -337,6 +337,9 @@ def _toward_roll(core: ServoCore, rolls: RollStaging, state: ServoState, m: Meas
     state = replace(state, next_mode=None)
     if choice is None:
         choice = core.slide_toward(m, target, jump_bias=state.jump_bias)
+    inside = None if choice is not None or p.paper else sliding_back(m)
+    if inside is not None:  # a sliding contact measured beyond the travel: from its end
+        choice = core.slide_toward(inside, target, jump_bias=state.jump_bias)
     if not p.paper and dead_end(core, m, choice, state.jump_bias):
         escape = escape_motion(core, m)
         if escape is not None:

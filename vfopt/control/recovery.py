@@ -135,6 +135,26 @@ def creep_back_motion(core: ServoCore, m: Measurement) -> Motion | None:
     return _escape_along(seat, here, sol, passable - 1, sign)
 
 
+def sliding_back(m: Measurement) -> Measurement | None:
+    """``m`` with its contacts taken at the ends of the travel, where the seat's sliding contact alone is
+    measured beyond it; None elsewhere.
+
+    The slide selection checks the slip budget from the contacts as measured, but predicts the
+    fingers there from the encoders and the believed change since the estimate clamped into the
+    travel: from a sliding contact measured millimetres beyond its end, every slide back looks as
+    if it started that far out, at angles past the joint limit (set F pair 9, session 9: the left
+    contact 4.5 mm below the travel, the left finger read 140 deg and was predicted at 151, beyond
+    its 142.5 deg limit, so no slide was offered and the run stalled). A slide of the sliding
+    contact moves it back into the travel; the sticking one (:func:`creep_back_motion`'s) is inside.
+    """
+    estimate, contacts = m.estimate, m.unclamped
+    if estimate is None or contacts is None:
+        return None
+    if sticking_d(contacts, m.seat) != sticking_d(estimate, m.seat):
+        return None
+    return replace(m, unclamped=None)
+
+
 ROUTE_RANGE_M = 0.04
 """How far along the first chain a route may go before its middle slide (see :func:`route_motion`)."""
 DIRECT_FRACTION = 0.6
