@@ -295,10 +295,14 @@ def test_no_route_to_a_state_with_another_label() -> None:
     assert move is not None and move.origin is Origin.ROUTE and move.label.endswith("-route")
 
 
+@pytest.mark.parametrize("patience", [IbvsParams().stall_iterations, IbvsParams().extreme_patience])
 def test_when_the_extreme_position_is_out_of_reach_the_servo_rolls_where_it_fits(
-        monkeypatch: pytest.MonkeyPatch) -> None:
+        patience: int, monkeypatch: pytest.MonkeyPatch) -> None:
     """Fig. 4 with the paper's rule: the approach to the extreme stalls 2 cm short, where the roll
-    does not fit; the servo then rolls at the nearest place where it does, not end the run."""
+    does not fit; the servo then rolls at the nearest place where it does, not end the run. With
+    the default patience (``IbvsParams.extreme_patience``, shorter than the stall window) it rolls
+    before that, at the first place where the roll fits once the approach has stopped getting closer
+    (since session 9), and gives nothing up."""
     no_render(monkeypatch)
     problem = load_problem("problems/fig4.toml")
     abandoned: list[tuple[bool, int]] = []
@@ -312,9 +316,10 @@ def test_when_the_extreme_position_is_out_of_reach_the_servo_rolls_where_it_fits
 
     monkeypatch.setattr(Ibvs, "step", recording)
     hand = SimHand(problem, Faults(), CameraSettings())
-    result = run(Ibvs.for_problem(problem), hand, problem, seed=0, perceive=truth(hand))
+    params = IbvsParams(extreme_patience=patience)
+    result = run(Ibvs.for_problem(problem, params), hand, problem, seed=0, perceive=truth(hand))
     assert result.status is RunStatus.REACHED, result.message
-    assert abandoned
+    assert bool(abandoned) is (patience >= params.stall_iterations)
 
 
 _ROUTE_STALL = pytest.mark.xfail(strict=True, reason=(
