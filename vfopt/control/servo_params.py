@@ -14,8 +14,10 @@ class ServoKind(enum.Enum):
 
     ``FULL``: the law, the slide selection and the orientation strategy, with what vfopt
     adds: routes and escapes out of dead ends (:mod:`vfopt.control.recovery`), rolling at
-    the nearest fit where the extreme position proves out of reach, the learnt re-seat
-    jump, and the pose predicted from the encoders while the marker is hidden. ``PAPER``:
+    the nearest fit where the extreme position proves out of reach (and, on the way to it,
+    where the roll fits and the object is as far out as it, or the approach has stopped
+    getting closer), the learnt re-seat jump, and the pose predicted from the encoders
+    while the marker is hidden. ``PAPER``:
     the law, the slide selection and the paper's orientation rule only (section V-A), the
     baseline the paper's "visual servoing" row is.
     """
