@@ -199,16 +199,18 @@ def test_verdicts_say_whether_they_end_the_run() -> None:
 _ROLL_MOTION = RollStaging.roll_motion
 
 
-def _roll_starts(monkeypatch: pytest.MonkeyPatch) -> list[tuple[float, float]]:
-    """Record, for every roll the servo commands, its distance to the extreme staging pose and the time."""
-    starts: list[tuple[float, float]] = []
+def _roll_starts(monkeypatch: pytest.MonkeyPatch) -> list[tuple[float, float, bool]]:
+    """Record, for every roll the servo commands, its distance to the extreme staging pose, the time, and
+    whether the object was at least as far out as that pose (:meth:`RollStaging.as_extreme`)."""
+    starts: list[tuple[float, float, bool]] = []
     original = _ROLL_MOTION  # not the last test's recorder: each run records into its own list only
 
     def recording(self: RollStaging, m: Measurement, ccw: bool) -> Motion:
         extreme = self.staging(m, ccw)
         assert extreme is not None
         here = self.model.configuration(extreme, m.seat).object if self.model.is_feasible(extreme, m.seat) else None
-        starts.append((math.inf if here is None else m.pose.distance_to(here), m.t_s))
+        distance = math.inf if here is None else m.pose.distance_to(here)
+        starts.append((distance, m.t_s, self.as_extreme(m, extreme, ccw)))
         return original(self, m, ccw)
 
     monkeypatch.setattr(RollStaging, "roll_motion", recording)
@@ -234,7 +236,10 @@ def test_the_papers_rule_rolls_at_the_extreme_and_first_fit_rolls_sooner(
         assert starts, rule
         results[rule] = (result, starts)
     extreme_starts = results["extreme"][1]
-    assert min(d for d, _ in extreme_starts) <= IbvsParams().extreme_tolerance_m
+    # at the extreme staging state, or at least as far out that way as it (set F pair 12, session 9: the
+    # roll fitted 9 mm from that state, the object as far right, and the approach went on until it stalled)
+    distance, _, as_far_out = extreme_starts[0]
+    assert distance <= IbvsParams().extreme_tolerance_m or as_far_out
     first_fit_starts = results["first-fit"][1]
     assert first_fit_starts[0][1] < extreme_starts[0][1]  # it rolled sooner
     assert results["first-fit"][0].metrics.path_length_m < results["extreme"][0].metrics.path_length_m
@@ -290,10 +295,14 @@ def test_no_route_to_a_state_with_another_label() -> None:
     assert move is not None and move.origin is Origin.ROUTE and move.label.endswith("-route")
 
 
+@pytest.mark.parametrize("patience", [IbvsParams().stall_iterations, IbvsParams().extreme_patience])
 def test_when_the_extreme_position_is_out_of_reach_the_servo_rolls_where_it_fits(
-        monkeypatch: pytest.MonkeyPatch) -> None:
+        patience: int, monkeypatch: pytest.MonkeyPatch) -> None:
     """Fig. 4 with the paper's rule: the approach to the extreme stalls 2 cm short, where the roll
-    does not fit; the servo then rolls at the nearest place where it does, not end the run."""
+    does not fit; the servo then rolls at the nearest place where it does, not end the run. With
+    the default patience (``IbvsParams.extreme_patience``, shorter than the stall window) it rolls
+    before that, at the first place where the roll fits once the approach has stopped getting closer
+    (since session 9), and gives nothing up."""
     no_render(monkeypatch)
     problem = load_problem("problems/fig4.toml")
     abandoned: list[tuple[bool, int]] = []
@@ -307,9 +316,10 @@ def test_when_the_extreme_position_is_out_of_reach_the_servo_rolls_where_it_fits
 
     monkeypatch.setattr(Ibvs, "step", recording)
     hand = SimHand(problem, Faults(), CameraSettings())
-    result = run(Ibvs.for_problem(problem), hand, problem, seed=0, perceive=truth(hand))
+    params = IbvsParams(extreme_patience=patience)
+    result = run(Ibvs.for_problem(problem, params), hand, problem, seed=0, perceive=truth(hand))
     assert result.status is RunStatus.REACHED, result.message
-    assert abandoned
+    assert bool(abandoned) is (patience >= params.stall_iterations)
 
 
 _ROUTE_STALL = pytest.mark.xfail(strict=True, reason=(

@@ -14,8 +14,10 @@ class ServoKind(enum.Enum):
 
     ``FULL``: the law, the slide selection and the orientation strategy, with what vfopt
     adds: routes and escapes out of dead ends (:mod:`vfopt.control.recovery`), rolling at
-    the nearest fit where the extreme position proves out of reach, the learnt re-seat
-    jump, and the pose predicted from the encoders while the marker is hidden. ``PAPER``:
+    the nearest fit where the extreme position proves out of reach (and, on the way to it,
+    where the roll fits and the object is as far out as it, or the approach has stopped
+    getting closer), the learnt re-seat jump, and the pose predicted from the encoders
+    while the marker is hidden. ``PAPER``:
     the law, the slide selection and the paper's orientation rule only (section V-A), the
     baseline the paper's "visual servoing" row is.
     """
@@ -103,7 +105,13 @@ class IbvsParams:
         With ``"extreme"``, the roll starts within this distance of the extreme position.
         Where the approach stalls short of it, the servo rolls if the roll fits there,
         else heads for the nearest state where it fits and rolls there (the extreme is
-        out of reach from here: Fig. 4 stalls 2.2 cm short of it).
+        out of reach from here: Fig. 4 stalls 2.2 cm short of it). vfopt's servo also rolls where
+        the object is at least as far out that way as the extreme position, less this tolerance
+        (:meth:`~vfopt.control.orientation.RollStaging.as_extreme`).
+    extreme_patience
+        With ``"extreme"``, vfopt's servo also rolls where the roll fits once the approach to the
+        extreme position has made no progress for this many iterations (the stall window's
+        ``stall_iterations`` end it; by then the object may have left every place the roll fits).
     """
 
     gain: float = 0.7
@@ -125,6 +133,7 @@ class IbvsParams:
     max_roll_attempts: int = 3
     roll_at: str = "extreme"
     extreme_tolerance_m: float = 0.002
+    extreme_patience: int = 6
     step_rule: str = "paper"
     servo: ServoKind = ServoKind.FULL
     predict_s: float = 1.0
@@ -155,7 +164,8 @@ class IbvsParams:
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise ConfigError(f"expected a number >= 0, found {value!r}", key=f"ibvs.{name}")
-        for name in ("max_iterations", "stall_iterations", "max_missed_frames", "max_roll_attempts"):
+        counts = ("max_iterations", "stall_iterations", "max_missed_frames", "max_roll_attempts", "extreme_patience")
+        for name in counts:
             if getattr(self, name) < 1:
                 raise ConfigError(f"expected an integer >= 1, found {getattr(self, name)!r}", key=f"ibvs.{name}")
         if self.gain > 2.0:
