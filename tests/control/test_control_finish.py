@@ -152,7 +152,8 @@ def test_where_the_aimed_re_seat_is_not_safe_the_nearest_safe_aim_is_tried(monke
     assert aimed is not None and aimed.motion is not None and aimed.motion.mode is X
     seen: list[float] = []
 
-    def safe_off_the_aim(core_: object, state: object, m_: object, at: FingerState, chain: Mode) -> bool:
+    def safe_off_the_aim(core_: object, state: object, m_: object, at: FingerState, chain: Mode,
+                         here: object = None) -> bool:
         seen.append(sliding_d(at, X))
         return abs(sliding_d(at, X) - best) > 0.0004
 

@@ -13,12 +13,12 @@ from task3_pairs import later_pair, set_a_pair
 from vfopt.backends import Command, Finger, Friction, Observation
 from vfopt.control import servo_core
 from vfopt.control.base import ControlOutput, Feedback
+from vfopt.control.estimate import pad_residuals
 from vfopt.control.ibvs import Ibvs
 from vfopt.control.motion import Motion, Origin, begin, roll_seat
 from vfopt.control.orientation import ROLL_LANDING_SIGMAS, RollStaging
 from vfopt.control.recovery import creep_back_motion, escape_motion
 from vfopt.control.servo import _probed_seat, _reseat_first
-from vfopt.control.servo_core import pad_residuals
 from vfopt.control.servo_params import IbvsParams
 from vfopt.control.servo_state import (
     RESEAT_LANDING_PRIOR_M,
@@ -151,8 +151,10 @@ def test_the_pad_residuals_are_the_yaw_off_each_pad_finger_modulo_a_quarter_turn
     theta_left, theta_right = math.radians(100.0), math.radians(73.0)
     yaw = theta_right - math.pi / 2.0 + quarter_turns * math.pi / 2.0 + math.radians(0.4)
     residuals = pad_residuals(yaw, theta_left, theta_right)
-    assert residuals[Mode.SLIDE_LEFT] == pytest.approx(math.radians(0.4), abs=1e-12)
-    assert residuals[Mode.SLIDE_RIGHT] == pytest.approx(math.radians(26.6), abs=1e-12)  # 27 deg less the 0.4
+    assert residuals[Mode.SLIDE_LEFT] == (pytest.approx(math.radians(0.4), abs=1e-12), quarter_turns)
+    assert residuals[Mode.SLIDE_RIGHT][0] == pytest.approx(math.radians(26.6), abs=1e-12)  # 27 deg less the 0.4
+    offset = pad_residuals(yaw, theta_left, theta_right, (None, math.radians(-0.4)))  # the right encoder 0.4 deg low
+    assert offset[Mode.SLIDE_LEFT][0] == pytest.approx(0.0, abs=1e-12)
 
 
 def test_where_the_yaw_fits_one_pad_only_the_seat_guess_is_that_pad_whatever_the_object_size() -> None:

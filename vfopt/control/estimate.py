@@ -159,22 +159,34 @@ class SizeEstimate:
         return replace(self, offsets=offsets)
 
 
+def pad_residuals(yaw_rad: float, theta_left_rad: float, theta_right_rad: float,
+                  offsets: tuple[float | None, float | None] = (None, None)) -> dict[Mode, tuple[float, int]]:
+    r"""By chain, how far the yaw is from flush on that chain's pad, and the label k that fits best:
+    :math:`|\psi - (\theta - 90^\circ + k\,90^\circ)|` with theta the pad finger's encoder less its learnt
+    offset (the left pad's finger for the slide-on-right chain, the right pad's for slide-on-left), so each
+    residual is at most 45 deg.
+    """
+    out = {}
+    for chain, encoder, offset in ((Mode.SLIDE_RIGHT, theta_left_rad, offsets[0]),
+                                   (Mode.SLIDE_LEFT, theta_right_rad, offsets[1])):
+        theta = encoder - (offset or 0.0)
+        k = round((yaw_rad - theta + math.pi / 2.0) / (math.pi / 2.0))
+        out[chain] = (abs(yaw_rad - (theta - math.pi / 2.0 + k * math.pi / 2.0)), k % 4)
+    return out
+
+
 def flush_seat(yaw_rad: float, theta_left_rad: float, theta_right_rad: float,
                offsets: tuple[float | None, float | None] = (None, None)) -> tuple[Mode, int] | None:
     """(the chain, the label) of the pad whose finger's encoder (less its learnt offset) the yaw agrees with.
 
     Flush on a pad the yaw is the pad finger's angle - 90 deg + k 90 deg: the residual of
-    each finger modulo 90 deg says which pad it is (the other differs by the re-seat's
-    turn, a few degrees). None when neither is within :data:`FLUSH_TOLERANCE_RAD`.
+    each finger modulo 90 deg (:func:`pad_residuals`) says which pad it is (the other differs by
+    the re-seat's turn, a few degrees). None when neither is within :data:`FLUSH_TOLERANCE_RAD`.
     """
     best: tuple[float, Mode, int] | None = None
-    for chain, encoder, offset in ((Mode.SLIDE_RIGHT, theta_left_rad, offsets[0]),
-                                   (Mode.SLIDE_LEFT, theta_right_rad, offsets[1])):
-        theta = encoder - (offset or 0.0)
-        k = round((yaw_rad - theta + math.pi / 2.0) / (math.pi / 2.0))
-        residual = abs(yaw_rad - (theta - math.pi / 2.0 + k * math.pi / 2.0))
+    for chain, (residual, k) in pad_residuals(yaw_rad, theta_left_rad, theta_right_rad, offsets).items():
         if residual <= FLUSH_TOLERANCE_RAD and (best is None or residual < best[0]):
-            best = (residual, chain, k % 4)
+            best = (residual, chain, k)
     return None if best is None else (best[1], best[2])
 
 

@@ -30,6 +30,7 @@ is not available, the law decides. Not the paper's
 from __future__ import annotations
 
 from dataclasses import replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -40,6 +41,9 @@ from vfopt.control.slides import chains_at, slide_ends, sliding_d, sticking_d, w
 from vfopt.errors import InfeasibleStateError
 from vfopt.model import FingerState, Mode, kinematics
 from vfopt.model.state import ObjectPose
+
+if TYPE_CHECKING:
+    from vfopt.model.kinematics import ChainArrays
 
 TRUSTED_SIZE_M = 0.002
 """The last approach trusts the model's re-seats only while the object's size the frames show
@@ -98,8 +102,9 @@ def finish_step(core: ServoCore, state: ServoState, m: Measurement) -> Decision 
         return _try(state, y)
     # y's sticking coordinate is x's sliding one; the slide along y to G_y will creep it by kappa
     best = sticking_d(g_y, y) - m.creep * (sliding_d(g_y, y) - sliding_d(e, y))
+    here = core.model.chain(e, x)  # (the same for every aim tried)
     safe = (d for d in (best + off for off in AIM_OFFSETS_M)
-            if _reseat_ok(core, state, m, with_sliding_d(e, x, d, m.creep), y))
+            if _reseat_ok(core, state, m, with_sliding_d(e, x, d, m.creep), y, here))
     aim = next(safe, None)
     if aim is None:
         return None  # no re-seat near where it should happen would be safe: the law (and its routes) decide
@@ -136,14 +141,18 @@ def nearest_end(core: ServoCore, e: FingerState, chain: Mode, creep: float, pose
     return FingerState(float(dl[best]), float(dr[best]), e.quarter_turns), float(miss[best])
 
 
-def _reseat_ok(core: ServoCore, state: ServoState, m: Measurement, at: FingerState, chain: Mode) -> bool:
+def _reseat_ok(core: ServoCore, state: ServoState, m: Measurement, at: FingerState, chain: Mode,
+               here: ChainArrays | None = None) -> bool:
     """Whether re-seating onto ``chain`` at finger state ``at`` (on the seat's chain) will be safe, the
-    encoders there predicted as now plus the believed change (:func:`vfopt.control.slides.chains_at`)."""
+    encoders there predicted as now plus the believed change (:func:`vfopt.control.slides.chains_at`);
+    ``here``: the seat's chain at the measured state, where the caller has it already."""
     e = m.estimate
     assert e is not None
     if not core.model.is_feasible(at, m.seat):
         return False
-    here, then = core.model.chain(e, m.seat), core.model.chain(at, m.seat)
+    if here is None:
+        here = core.model.chain(e, m.seat)
+    then = core.model.chain(at, m.seat)
     encoder = (m.theta_left_rad + float(then.theta_left) - float(here.theta_left),
                m.theta_right_rad + float(then.theta_right) - float(here.theta_right))
     chains = chains_at(core.model, at, m.seat, encoder, state.jump_bias, m.creep, m.reseat_spread_rad,

@@ -19,7 +19,7 @@ import numpy as np
 
 from vfopt.backends import Finger, Observation
 from vfopt.control.base import goal_configuration
-from vfopt.control.estimate import FLUSH_TOLERANCE_RAD
+from vfopt.control.estimate import FLUSH_TOLERANCE_RAD, pad_residuals
 from vfopt.control.motion import Motion, MotionSettings, driver_of, opening_sign, slide_action
 from vfopt.control.servo_params import IbvsParams
 from vfopt.control.servo_state import RESEAT_LANDING_PRIOR_M, Measurement, Target, bias_between
@@ -190,7 +190,8 @@ class ServoCore:
         tell and a wrong guess would be harmless, where only one guess is harmless, or where
         both are; elsewhere the servo probes (:meth:`seat_probe`).
         """
-        residuals = pad_residuals(marker.pose.yaw_rad, obs.theta_left_rad, obs.theta_right_rad)
+        residuals = {chain: r for chain, (r, _) in
+                     pad_residuals(marker.pose.yaw_rad, obs.theta_left_rad, obs.theta_right_rad).items()}
         best = min(residuals, key=residuals.__getitem__)
         other = Mode.SLIDE_LEFT if best is Mode.SLIDE_RIGHT else Mode.SLIDE_RIGHT
         if residuals[best] <= FLUSH_TOLERANCE_RAD and residuals[other] - residuals[best] >= YAW_SEAT_MARGIN_RAD:
@@ -378,16 +379,3 @@ def make_core(
         settings or MotionSettings(), tolerance,
     )
 
-
-def pad_residuals(yaw_rad: float, theta_left_rad: float, theta_right_rad: float) -> dict[Mode, float]:
-    r"""How far the yaw is from flush on each pad, by chain: :math:`|\psi - (\theta - 90^\circ + k\,90^\circ)|`.
-
-    The left pad's finger angle gives the slide-on-right chain's residual, the right pad's the
-    slide-on-left chain's, each with the k that fits best (so each is at most 45 deg).
-    """
-    quarter = math.pi / 2.0
-    out = {}
-    for chain, theta in ((Mode.SLIDE_RIGHT, theta_left_rad), (Mode.SLIDE_LEFT, theta_right_rad)):
-        offset = yaw_rad - theta + quarter
-        out[chain] = abs(offset - round(offset / quarter) * quarter)
-    return out
