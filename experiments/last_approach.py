@@ -84,9 +84,10 @@ def run_split(job: Any, within_m: float) -> Split:
     if result is None:  # no plan, or the hand did not answer: nothing to split
         return Split(job.case, job.method, out["status"], 0, math.nan, math.nan, plan_sw, None, None)
     problem = table2.task_problem(job.path, job.case, job.pairs, job.pair_seed)
-    at, switches, t_s, path = split_run(result.samples, goal_pose(problem), within_m)
-    return Split(job.case, job.method, out["status"], switches, t_s, path, plan_sw,
-                 None if plan_path is None else plan_path / 100.0, at)
+    at, _, _, _ = split_run(result.samples, goal_pose(problem), within_m)
+    # the totals as table2.py reports them (the run's metrics: its time ends at the verdict, not the last sample)
+    return Split(job.case, job.method, out["status"], int(out["switches"]), float(out["time_s"]),
+                 float(out["path_cm"]) / 100.0, plan_sw, None if plan_path is None else plan_path / 100.0, at)
 
 
 def summary(rows: list[Split], within_m: float) -> list[str]:

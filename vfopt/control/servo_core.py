@@ -54,11 +54,12 @@ SEAT_EVIDENCE_RAD = math.radians(0.5)
 """At the start the object is judged flush on the right pad (the slide-on-left chain) only if that
 chain fits the encoders this much better than the other (:meth:`ServoCore.infer_seat`)."""
 YAW_SEAT_MARGIN_RAD = math.radians(2.0)
-"""The yaw says the pad (:func:`pad_residuals`) where one pad's residual is within the flush
+"""The yaw says the pad (:func:`~vfopt.control.estimate.pad_residuals`) where one pad's residual is within the flush
 tolerance and the other's is this much larger: about three standard deviations of the difference
 of two encoder offsets of 0.5 deg each (``--faults hardware``). On the first frames of 180 runs
 (Table II task 3 sets F, E1, H, J, K, L) the yaw told 81 times, never the wrong pad; the guesses
-wrong were 17 of 180 with the model's angles alone, 5 with the yaw first (where it did not tell)."""
+wrong were 17 of 180 with the model's angles alone, 5 with the yaw first (where it did not tell).
+On 90 fresh ones (sets P, Q, R, session 9) it told 43 times, never wrong: 17 -> 4 wrong guesses."""
 
 _FRACTIONS = np.linspace(1.0, 0.05, 20)
 """:meth:`ServoCore.slide_to`'s tries: the whole way, then shorter (built once, read-only)."""
@@ -167,7 +168,7 @@ class ServoCore:
         """The chain the object sits on, judged from one frame, and whether a wrong guess is harmless.
 
         First the yaw, which needs no model: flush on a pad, it is that finger's angle - 90 deg
-        + k 90 deg (:func:`pad_residuals`). Where it fits one pad's finger and not the other's
+        + k 90 deg (:func:`~vfopt.control.estimate.pad_residuals`). Where it fits one pad's finger and not the other's
         (by :data:`YAW_SEAT_MARGIN_RAD`), that is the seat, sure. Set N's pair 28 (case 27,
         0-based; session 8) started flush on the right pad, the yaw 0.3 deg from the right
         finger's angle and 6.8 deg from the left's; with the believed 2.0 cm object (2.5 cm
