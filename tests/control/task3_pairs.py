@@ -32,6 +32,7 @@ LATER = {  # (set, case) -> (start, goal): pairs of sets drawn later (docs/execu
     ("E1", 1): (FingerState(0.067, 0.073, 3), FingerState(0.082, 0.069, 0)),  # --pair-seed 5151, 30 pairs
     ("F", 28): (FingerState(0.091, 0.109, 2), FingerState(0.11, 0.075, 0)),  # --pair-seed 99848, 30 pairs
     ("N", 27): (FingerState(0.13, 0.092, 1), FingerState(0.106, 0.127, 2)),  # --pair-seed 90439, 30 pairs
+    ("K", 18): (FingerState(0.109, 0.107, 0), FingerState(0.101, 0.069, 1)),  # --pair-seed 19211, 30 pairs
 }
 
 

@@ -423,3 +423,29 @@ def test_where_no_slide_leads_to_the_extreme_roll_position_ibvs_rolls_where_it_f
         orientation._toward_roll = original  # type: ignore[assignment]
     assert abandoned, "the extreme position was never given up: the case tests nothing"
     assert result.status is RunStatus.REACHED, result.message
+
+
+def test_where_the_approach_to_the_goal_stalls_ibvs_starts_it_afresh() -> None:
+    """Set K's task 3 pair 18 under hardware faults (run seed 49201): the goal puts the right finger a
+    few degrees from its joint limit, re-seats there are refused, and the route's returns (re-seat a
+    centimetre back, slide on) land the sticking contact millimetres off. The first stall window ended
+    the run 1.2 cm away; with fresh approaches (``IbvsParams.goal_restarts``) it reaches."""
+    from dataclasses import replace
+
+    from task3_pairs import later_pair
+
+    from vfopt.sim.faults import fault_preset
+
+    problem = later_pair("K", 18)
+    results = {}
+    for restarts in (0, IbvsParams().goal_restarts):
+        hand = SimHand(problem, fault_preset("hardware"), CameraSettings())
+        params = replace(IbvsParams(), goal_restarts=restarts)
+        results[restarts] = run(Ibvs.for_problem(problem, params), hand, problem, seed=49201)
+    assert results[0].status is RunStatus.STALLED, results[0].message  # the case tests something
+    assert results[IbvsParams().goal_restarts].status is RunStatus.REACHED, results[IbvsParams().goal_restarts].message
+
+
+def test_a_negative_number_of_restarts_is_refused() -> None:
+    with pytest.raises(ConfigError, match="goal_restarts"):
+        IbvsParams(goal_restarts=-1)

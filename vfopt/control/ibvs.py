@@ -40,8 +40,10 @@ the object only in 90 deg rolls), so position and orientation are corrected sepa
 ``lambda`` is per iteration (each move aims to remove that fraction of the error). The
 loop stops when the measured position is within the tolerance with the right label
 (reached), at the iteration or time cap (not_reached), when the error has not improved
-over the stall window (stalled), or when the marker has been missing for too many frames
-or no frame came for too long (lost_marker).
+over the stall window (stalled; vfopt's servo first starts its approach to the goal
+afresh, up to ``IbvsParams.goal_restarts`` times, counting the approaches in
+``ServoState.goal_index``), or when the marker has been missing for too many frames or no
+frame came for too long (lost_marker).
 
 Where each part lives: the loop and the moves it offers, :mod:`vfopt.control.servo`; the
 position law, :mod:`vfopt.control.law`; the slide selection, :mod:`vfopt.control.slides`;
@@ -51,7 +53,7 @@ the orientation strategy, :mod:`vfopt.control.orientation`; the recoveries,
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 from vfopt.control.adapt import ModelSwitch
@@ -127,4 +129,10 @@ class Ibvs:
         k_error = (servo.goal.state.quarter_turns - m.quarter_turns) % 4
         if k_error != 0:
             return servo.fix_label(state, m, k_error)
-        return servo.finish(state, m) or servo.toward(state, m, servo.goal)
+        decision = servo.finish(state, m) or servo.toward(state, m, servo.goal)
+        p = servo.params
+        if decision.verdict is Verdict.STALLED and not p.paper and state.goal_index < p.goal_restarts:
+            # a fresh approach (the law's stall window is keyed by goal_index): see IbvsParams.goal_restarts
+            fresh = replace(decision.state, goal_index=state.goal_index + 1, routed=None, next_mode=None)
+            decision = servo.finish(fresh, m) or servo.toward(fresh, m, servo.goal)
+        return decision
