@@ -322,19 +322,15 @@ def test_when_the_extreme_position_is_out_of_reach_the_servo_rolls_where_it_fits
     assert bool(abandoned) is (patience >= params.stall_iterations)
 
 
-_ROUTE_STALL = pytest.mark.xfail(strict=True, reason=(
-    "random100-15 stalls short of the goal, 0.87 deg from the right finger's joint limit: it reached on "
-    "all four seeds after session 8's last approach, and stalls again (1.48 cm short) since the plant "
-    "sizes the creep on the slide it really makes (the same session); open"))
-
-
 @pytest.mark.parametrize(("case", "where"), [
     pytest.param(20, "at the end of the left finger's travel"),
-    pytest.param(14, "0.87 deg from the right finger's joint limit", marks=_ROUTE_STALL)])
+    pytest.param(14, "0.87 deg from the right finger's joint limit")])
 def test_a_goal_inside_the_servos_margins_is_still_reached(case: int, where: str,
                                                            monkeypatch: pytest.MonkeyPatch) -> None:
     """random100-21 and -15 put the goal closer to the travel's end or a joint limit than the
-    margins slides keep; the greedy law stalled 1 mm short, a route ends on the goal."""
+    margins slides keep; the greedy law stalled 1 mm short, a route ends on the goal. random100-15 stalled
+    again (1.48 cm short) once the plant sized the creep on the slide it really makes (session 8), and
+    reaches on all four seeds since IBVS starts a stalled approach afresh (``IbvsParams.goal_restarts``)."""
     no_render(monkeypatch)
     problem = load_problems("problems/random100.toml")[case]
     for seed in range(4):
@@ -449,3 +445,4 @@ def test_where_the_approach_to_the_goal_stalls_ibvs_starts_it_afresh() -> None:
 def test_a_negative_number_of_restarts_is_refused() -> None:
     with pytest.raises(ConfigError, match="goal_restarts"):
         IbvsParams(goal_restarts=-1)
+
