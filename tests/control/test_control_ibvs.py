@@ -330,7 +330,7 @@ def test_a_goal_inside_the_servos_margins_is_still_reached(case: int, where: str
     """random100-21 and -15 put the goal closer to the travel's end or a joint limit than the
     margins slides keep; the greedy law stalled 1 mm short, a route ends on the goal. random100-15 stalled
     again (1.48 cm short) once the plant sized the creep on the slide it really makes (session 8), and
-    reaches on all four seeds since IBVS starts a stalled approach afresh (``IbvsParams.goal_restarts``)."""
+    reaches on all four seeds since IBVS starts a stalled approach afresh (``IbvsParams.approach_restarts``)."""
     no_render(monkeypatch)
     problem = load_problems("problems/random100.toml")[case]
     for seed in range(4):
@@ -421,28 +421,34 @@ def test_where_no_slide_leads_to_the_extreme_roll_position_ibvs_rolls_where_it_f
     assert result.status is RunStatus.REACHED, result.message
 
 
-def test_where_the_approach_to_the_goal_stalls_ibvs_starts_it_afresh() -> None:
-    """Set K's task 3 pair 18 under hardware faults (run seed 49201): the goal puts the right finger a
-    few degrees from its joint limit, re-seats there are refused, and the route's returns (re-seat a
-    centimetre back, slide on) land the sticking contact millimetres off. The first stall window ended
-    the run 1.2 cm away; with fresh approaches (``IbvsParams.goal_restarts``) it reaches."""
+@pytest.mark.parametrize(("name", "case", "seed", "toward"), [("K", 18, 49201, "the goal"),
+                                                                ("F", 28, 36867, "ccw roll's staging position")])
+def test_where_an_approach_stalls_ibvs_starts_it_afresh(name: str, case: int, seed: int, toward: str) -> None:
+    """Task 3 pairs under hardware faults. Set K's pair 18: the goal puts the right finger a few degrees
+    from its joint limit, re-seats there are refused, and the route's returns (re-seat a centimetre
+    back, slide on) land the sticking contact millimetres off; the first stall window ended the run
+    1.2 cm from the goal. Set F's pair 28: the nearest states where the second ccw roll fits put the
+    left finger near its limit, and the law and the escapes took the object to and fro until the
+    approach stalled 1.8 cm from it. With fresh approaches (``IbvsParams.approach_restarts``) both reach."""
     from dataclasses import replace
 
     from task3_pairs import later_pair
 
     from vfopt.sim.faults import fault_preset
 
-    problem = later_pair("K", 18)
+    problem = later_pair(name, case)
     results = {}
-    for restarts in (0, IbvsParams().goal_restarts):
+    for restarts in (0, IbvsParams().approach_restarts):
         hand = SimHand(problem, fault_preset("hardware"), CameraSettings())
-        params = replace(IbvsParams(), goal_restarts=restarts)
-        results[restarts] = run(Ibvs.for_problem(problem, params), hand, problem, seed=49201)
-    assert results[0].status is RunStatus.STALLED, results[0].message  # the case tests something
-    assert results[IbvsParams().goal_restarts].status is RunStatus.REACHED, results[IbvsParams().goal_restarts].message
+        params = replace(IbvsParams(), approach_restarts=restarts)
+        results[restarts] = run(Ibvs.for_problem(problem, params), hand, problem, seed=seed)
+    stalled = results[0]  # the old servo's end: the case tests something
+    assert stalled.status is RunStatus.STALLED and f"toward {toward}" in stalled.message, stalled.message
+    restarted = results[IbvsParams().approach_restarts]
+    assert restarted.status is RunStatus.REACHED, restarted.message
 
 
 def test_a_negative_number_of_restarts_is_refused() -> None:
-    with pytest.raises(ConfigError, match="goal_restarts"):
-        IbvsParams(goal_restarts=-1)
+    with pytest.raises(ConfigError, match="approach_restarts"):
+        IbvsParams(approach_restarts=-1)
 

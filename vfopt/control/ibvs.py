@@ -40,10 +40,10 @@ the object only in 90 deg rolls), so position and orientation are corrected sepa
 ``lambda`` is per iteration (each move aims to remove that fraction of the error). The
 loop stops when the measured position is within the tolerance with the right label
 (reached), at the iteration or time cap (not_reached), when the error has not improved
-over the stall window (stalled; vfopt's servo first starts its approach to the goal
-afresh, up to ``IbvsParams.goal_restarts`` times, counting the approaches in
-``ServoState.goal_index``), or when the marker has been missing for too many frames or no
-frame came for too long (lost_marker).
+over the stall window (stalled; vfopt's servo first starts its approach to the goal, or
+to a roll's staging position, afresh, up to ``IbvsParams.approach_restarts`` times), or
+when the marker has been missing for too many frames or no frame came for too long
+(lost_marker).
 
 Where each part lives: the loop and the moves it offers, :mod:`vfopt.control.servo`; the
 position law, :mod:`vfopt.control.law`; the slide selection, :mod:`vfopt.control.slides`;
@@ -53,6 +53,7 @@ the orientation strategy, :mod:`vfopt.control.orientation`; the recoveries,
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
@@ -128,11 +129,17 @@ class Ibvs:
             return capped
         k_error = (servo.goal.state.quarter_turns - m.quarter_turns) % 4
         if k_error != 0:
-            return servo.fix_label(state, m, k_error)
-        decision = servo.finish(state, m) or servo.toward(state, m, servo.goal)
-        p = servo.params
-        if decision.verdict is Verdict.STALLED and not p.paper and state.goal_index < p.goal_restarts:
-            # a fresh approach (the law's stall window is keyed by goal_index): see IbvsParams.goal_restarts
-            fresh = replace(decision.state, goal_index=state.goal_index + 1, routed=None, next_mode=None)
-            decision = servo.finish(fresh, m) or servo.toward(fresh, m, servo.goal)
+            return _afresh(servo, state, lambda s: servo.fix_label(s, m, k_error))
+        return _afresh(servo, state, lambda s: servo.finish(s, m) or servo.toward(s, m, servo.goal))
+
+
+def _afresh(servo: Servo, state: ServoState, decide: Callable[[ServoState], Decision]) -> Decision:
+    """``decide(state)``; where that ends the run stalled, vfopt's servo decides again on a fresh approach
+    (:attr:`IbvsParams.approach_restarts` of them per run, counted in ``ServoState.goal_index``, which keys
+    the law's stall window): a new stall window (``target_key``), out of its route."""
+    decision = decide(state)
+    p = servo.params
+    if decision.verdict is not Verdict.STALLED or p.paper or state.goal_index >= p.approach_restarts:
         return decision
+    return decide(replace(decision.state, goal_index=state.goal_index + 1, target_key=(), routed=None,
+                          next_mode=None))

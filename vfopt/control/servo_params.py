@@ -112,14 +112,16 @@ class IbvsParams:
         With ``"extreme"``, vfopt's servo also rolls where the roll fits once the approach to the
         extreme position has made no progress for this many iterations (the stall window's
         ``stall_iterations`` end it; by then the object may have left every place the roll fits).
-    goal_restarts
-        vfopt's IBVS starts its approach to the goal afresh (a fresh stall window, the law
-        before any route) this many times where it stalls, as hybrid and replan plan again
-        where following their plan stalls (0: the first stall ends the run). Near a goal a few
-        degrees from a joint limit re-seats are safe only centimetres back, and each of the
-        route's returns lands the sticking contact millimetres off at random (the re-seat's
-        landing spread): a return is a try, and one stall window holds two or three of them
-        (sets F, H, J, K, L, session 10: 9 of 13 stalls toward the goal reached with 4, 11 with 8).
+    approach_restarts
+        vfopt's IBVS starts its approach to the goal, or to a roll's staging position, afresh (a
+        fresh stall window, the law before any route) this many times per run where it stalls,
+        as hybrid and replan plan again where following their plan stalls (0: the first stall
+        ends the run). Near a goal a few degrees from a joint limit re-seats are safe only
+        centimetres back, and each of the route's returns lands the sticking contact millimetres
+        off at random (the re-seat's landing spread): a return is a try, and one stall window
+        holds two or three of them; toward a staging state at such a place the law and the
+        escapes take the object to and fro (session 10, the six tuning sets: 11 of 13 stalls
+        toward the goal, and 2 of 3 toward a staging position, then reached).
     """
 
     gain: float = 0.7
@@ -142,7 +144,7 @@ class IbvsParams:
     roll_at: str = "extreme"
     extreme_tolerance_m: float = 0.002
     extreme_patience: int = 6
-    goal_restarts: int = 8
+    approach_restarts: int = 8
     step_rule: str = "paper"
     servo: ServoKind = ServoKind.FULL
     predict_s: float = 1.0
@@ -177,8 +179,9 @@ class IbvsParams:
         for name in counts:
             if getattr(self, name) < 1:
                 raise ConfigError(f"expected an integer >= 1, found {getattr(self, name)!r}", key=f"ibvs.{name}")
-        if self.goal_restarts < 0:
-            raise ConfigError(f"expected an integer >= 0, found {self.goal_restarts!r}", key="ibvs.goal_restarts")
+        if self.approach_restarts < 0:
+            raise ConfigError(f"expected an integer >= 0, found {self.approach_restarts!r}",
+                              key="ibvs.approach_restarts")
         if self.gain > 2.0:
             raise ConfigError(f"expected a gain <= 2 (per iteration), found {self.gain!r}", key="ibvs.gain")
         if self.min_step_m >= self.max_step_m:
