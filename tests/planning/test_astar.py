@@ -230,3 +230,58 @@ def test_fig4_with_the_papers_nodes_smooth_astar_switches_less() -> None:
     smooth = REGISTRY.create("astar-smooth", node="state-action", beta=0.7).solve(FIG4)
     assert smooth.cost == pytest.approx(plain.cost, abs=1e-12)
     assert smooth.metrics.switches < plain.metrics.switches
+
+
+def _grid_successors(n: int, blocked: frozenset[tuple[int, int]] = frozenset()) -> list[list[int]]:
+    """Successor tables of an n x n grid of (i_left, i_right) keys i_left * n + i_right: slides step one
+    cell, rolls go nowhere, a blocked cell is off the lattice."""
+    moves = {Action.LEFT_SLIDE_UP: (1, 0), Action.LEFT_SLIDE_DOWN: (-1, 0), Action.RIGHT_SLIDE_UP: (0, 1),
+             Action.RIGHT_SLIDE_DOWN: (0, -1)}
+    tables = []
+    for action in ACTIONS:
+        di, dj = moves.get(action, (n, n))
+        table = []
+        for key in range(n * n):
+            i, j = divmod(key, n)
+            ok = 0 <= i + di < n and 0 <= j + dj < n and (i + di, j + dj) not in blocked
+            table.append((i + di) * n + j + dj if ok else -1)
+        tables.append(table)
+    return tables
+
+
+LU, RU, RD = (ACTIONS.index(a) for a in (Action.LEFT_SLIDE_UP, Action.RIGHT_SLIDE_UP, Action.RIGHT_SLIDE_DOWN))
+
+
+def test_merged_slides_regroup_a_staircase_by_finger_first_finger_first() -> None:
+    from vfopt.planning.astar import merged_slides
+
+    stairs = [RU, LU, RU, LU, RU, LU]  # 5 switches
+    assert merged_slides(_grid_successors(5), 0, stairs) == [RU, RU, RU, LU, LU, LU]
+
+
+def test_merged_slides_take_the_other_order_or_none_where_the_lattice_ends() -> None:
+    from vfopt.planning.astar import merged_slides
+
+    stairs = [RU, LU, RU, LU]  # from (0, 0) to (2, 2)
+    corner = _grid_successors(3, frozenset({(0, 2)}))  # right first would pass (0, 2)
+    assert merged_slides(corner, 0, stairs) == [LU, LU, RU, RU]
+    both = _grid_successors(3, frozenset({(0, 2), (2, 0)}))
+    assert merged_slides(both, 0, stairs) == stairs
+    assert merged_slides(_grid_successors(3), 0, [RU, LU, RD, LU]) == [RU, LU, RD, LU]  # the right finger both ways
+
+
+def test_merge_slides_keeps_the_cost_and_never_switches_more() -> None:
+    """Over the random problems: the same cost and guarantee, valid plans, never more switches, fewer somewhere."""
+    from vfopt.planning.validate import plan_violations
+
+    plain, merging = REGISTRY.create("astar"), REGISTRY.create("astar", merge_slides=True)
+    fewer = 0
+    for problem in RANDOM:
+        a, b = plain.solve(problem), merging.solve(problem)
+        assert b.status is a.status and b.cost == pytest.approx(a.cost, abs=1e-12)
+        if not b.success:
+            continue
+        assert plan_violations(b, problem.model) == []
+        assert b.metrics.switches <= a.metrics.switches
+        fewer += b.metrics.switches < a.metrics.switches
+    assert fewer > 0

@@ -26,7 +26,7 @@ import enum
 import heapq
 import math
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from functools import partial
 from typing import TYPE_CHECKING
@@ -58,6 +58,7 @@ class _Outcome(enum.Enum):
 
 
 _SLOTS = len(ACTIONS) + 1  # per lattice key with node="state-action": each action, and none (the start)
+_MODE_OF = [a.mode for a in ACTIONS]  # per action index
 _CHECK_EVERY = 512  # expansions between clock reads
 
 
@@ -129,6 +130,13 @@ class BestFirstSearch(LatticeSearch):
         Move a start that is off the fixed grid d = travel_min + i * step to its nearest
         feasible node and plan from there, so that replans from measured states share one
         lattice (:mod:`vfopt.planning.lattice_cache`); a start on the grid is unaffected.
+    merge_slides
+        Reorder each run of slides between rolls into one slide per finger where every
+        state on the way is on the lattice (:func:`merged_slides`): the same steps, so the
+        same cost and guarantee, and fewer friction switches. A slide's cost is its length
+        in (d_L, d_R), so a staircase between two states costs what the one-switch path
+        does, and A* returns whichever its queue order meets first: replans from measured
+        states planned 5 to 7 switches where 1 or 2 would do (set F pair 13, session 10).
     """
 
     def __init__(
@@ -143,16 +151,21 @@ class BestFirstSearch(LatticeSearch):
         record_expanded: bool = True,
         node: str = "state",
         snap_start: bool = False,
+        merge_slides: bool = False,
     ) -> None:
         if node not in NODE_KINDS:
             raise ValueError(f"expected node to be one of {NODE_KINDS}, found {node!r}")
+        more: dict[str, object] = {"node": node}
+        if merge_slides:  # (only when set: the records of plans made without it stay as they were)
+            more["merge_slides"] = True
         super().__init__(
             name, {"epsilon": epsilon, "beta": beta}, step_cm=step_cm, gamma_rotate_cm=gamma_rotate_cm,
-            heuristic=heuristic, record_expanded=record_expanded, snap_start=snap_start, more={"node": node},
+            heuristic=heuristic, record_expanded=record_expanded, snap_start=snap_start, more=more,
         )
         self.epsilon = epsilon
         self.beta = beta
         self.node = node
+        self.merge_slides = merge_slides
 
     # -- set-up (the process's lattice store: each lattice is built once per process) ----
     def lattice(self, model: KinematicModel, anchor: FingerState) -> Lattice:
@@ -190,7 +203,7 @@ class BestFirstSearch(LatticeSearch):
                 stats=stats,
                 expanded=expanded_states,
             )
-        steps = tree.steps_to(lattice, end)
+        steps = tree.steps_to(lattice, end, start if self.merge_slides else None)
         waypoints, metrics = build_waypoints(model, lattice.state(start), steps, lattice)
         step_m, roll_m = lattice.step_m, lattice.roll_cost_m(self.gamma_rotate_m)
         cost = sum([roll_m if a is Action.ROTATE_CCW or a is Action.ROTATE_CW else step_m for a, _ in steps])
@@ -315,19 +328,78 @@ class _Tree:
     parent_action: list[int]
     slots: int
 
-    def steps_to(self, lattice: Lattice, end: int) -> list[tuple[Action, FingerState]]:
-        """The (action, state) steps from the start to node ``end``."""
+    def steps_to(self, lattice: Lattice, end: int,
+                 merge_from: int | None = None) -> list[tuple[Action, FingerState]]:
+        """The (action, state) steps from the start to node ``end``; with ``merge_from`` (the start's
+        lattice key) their slides merged (:func:`merged_slides`)."""
         parent, parent_action, slots = self.parent, self.parent_action, self.slots
-        actions: list[Action] = []
+        indices: list[int] = []
         keys: list[int] = []
         node = end
         while parent[node] >= 0:
-            actions.append(ACTIONS[parent_action[node]])
+            indices.append(parent_action[node])
             keys.append(node // slots)
             node = parent[node]
-        actions.reverse()
+        indices.reverse()
         keys.reverse()
-        return list(zip(actions, lattice.states(keys)))
+        if merge_from is not None:
+            merged = merged_slides(lattice.successors, merge_from, indices)
+            walked = _walk(lattice.successors, merge_from, merged) if merged != indices else None
+            if walked is not None:
+                indices, keys = merged, walked
+        return list(zip([ACTIONS[a] for a in indices], lattice.states(keys)))
+
+
+def merged_slides(successors: Sequence[Sequence[int]], start: int, actions: list[int]) -> list[int]:
+    """``actions`` (indices into ``ACTIONS``) from lattice key ``start``, each run of slides between rolls
+    reordered into one slide per finger where every state on the way is on the lattice.
+
+    A run whose slides along one finger go both ways, or that switches at most once, stays as
+    it is. Otherwise its slides are regrouped by finger, the run's first finger first, else the
+    other first, whichever walks the lattice (``successors[action][key]`` >= 0 at every step);
+    neither: as it was. The steps are the same, so the end and the cost are.
+    """
+    out: list[int] = []
+    key, i = start, 0
+    while i < len(actions):
+        j = i
+        while j < len(actions) and not ACTIONS[actions[j]].is_rotation:
+            j += 1
+        if j > i:  # a run of slides
+            run = actions[i:j]
+            out += _merged_run(successors, key, run)
+            for a in run:
+                key = successors[a][key]
+        if j < len(actions):  # the roll after it
+            out.append(actions[j])
+            key = successors[actions[j]][key]
+        i = j + 1
+    return out
+
+
+def _merged_run(successors: Sequence[Sequence[int]], key: int, run: list[int]) -> list[int]:
+    modes = [_MODE_OF[a] for a in run]
+    if sum(a is not b for a, b in zip(modes, modes[1:])) <= 1:
+        return run
+    first = [a for a, m in zip(run, modes) if m is modes[0]]
+    other = [a for a, m in zip(run, modes) if m is not modes[0]]
+    if len(set(first)) > 1 or len(set(other)) > 1:
+        return run  # a finger slid both ways: keep its detour as planned
+    for candidate in (first + other, other + first):
+        if _walk(successors, key, candidate) is not None:
+            return candidate
+    return run
+
+
+def _walk(successors: Sequence[Sequence[int]], key: int, actions: list[int]) -> list[int] | None:
+    """The lattice keys ``actions`` pass from ``key`` (one per action), or None where one leaves the lattice."""
+    keys = []
+    for a in actions:
+        key = successors[a][key]
+        if key < 0:
+            return None
+        keys.append(key)
+    return keys
 
 
 LOWER_BOUND_EXPANSIONS = 20_000
@@ -404,6 +476,10 @@ def solver_specs() -> list[SolverSpec]:
             choices=NODE_KINDS,
         ),
         snap,
+        ParamSpec(
+            "merge_slides", bool, False,
+            "regroup each run of slides between rolls by finger where the lattice allows: same cost, fewer switches",
+        ),
     )
     epsilon = ParamSpec("epsilon", float, 2.0, "heuristic weight (eq. 12); cost <= epsilon x optimal", 1.0)
 
