@@ -119,19 +119,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--draws", type=Integer(1), default=2000,
                         help="re-seats drawn per goal and chain (default 2000)")
     parser.add_argument("--seed", type=Integer(0), default=0, help="seed of the draws (default 0)")
-    parser.add_argument("--accept-mm", default="0.3,0.5,0.7,1",
+    parser.add_argument("--accept-mm", type=_radii, default=_radii("0.3,0.5,0.7,1"),
                         help="comma-separated acceptance radii in mm (default 0.3,0.5,0.7,1)")
     parser.add_argument("--json-out", metavar="FILE", type=OutputPath((".json",)), help="every goal's misses")
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:
         return int(exc.code or 0)
-    try:
-        radii = [float(text) / 1000.0 for text in args.accept_mm.split(",")]
-    except ValueError:
-        return _bad_input(f"expected --accept-mm as numbers in mm, found {args.accept_mm!r}")
-    if not radii or any(not (math.isfinite(r) and r > 0) for r in radii):
-        return _bad_input(f"expected --accept-mm radii > 0 mm, found {args.accept_mm!r}")
+    radii = args.accept_mm
     from vfopt.sim.faults import Faults
 
     std_m = Faults.hardware().reseat_std_m
@@ -159,9 +154,17 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def _bad_input(message: str) -> int:
-    print(f"try_floor.py: error: {message}", file=sys.stderr)
-    return 2
+def _radii(text: str) -> tuple[float, ...]:
+    """``--accept-mm``: comma-separated radii > 0 in mm, as metres."""
+    import argparse
+
+    try:
+        radii = tuple(float(part) / 1000.0 for part in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected numbers in mm, found {text!r}") from None
+    if any(not (math.isfinite(r) and r > 0) for r in radii):
+        raise argparse.ArgumentTypeError(f"expected radii > 0 mm, found {text!r}")
+    return radii
 
 
 if __name__ == "__main__":
