@@ -210,14 +210,25 @@ def _replan_summary(result: Any) -> dict[str, Any]:
               if s.note is not None and s.note.object_width_m is not None]
     if not widths:
         return {}
-    moved = next((i for i, s in enumerate(result.samples) if s.moving), None)
-    after_slide = None
-    if moved is not None:  # the first estimate once the first move is over
-        first_still = next((s.t_s for s in result.samples[moved:] if not s.moving), None)
-        after_slide = next((w for t, w in widths if first_still is not None and t >= first_still), None)
+    after_slide = _width_after_first_move(result.samples)
     return {"replans": len(times), "planning_times_ms": [t * 1e3 for t in times],
             "width_first_mm": widths[0][1] * 1e3, "width_after_slide_mm": None if after_slide is None
             else after_slide * 1e3, "width_final_mm": widths[-1][1] * 1e3}
+
+
+def _width_after_first_move(samples: Any) -> float | None:
+    """The size estimate the servo made its second move with: the first move over, and the frame after
+    it learnt (the estimate at the instant the first move ended, read before session 10, was the one
+    the first frames gave). The run's last estimate where there was no second move; None: no move."""
+    moving = [s.moving for s in samples]
+    first = next((i for i, m in enumerate(moving) if m), None)
+    if first is None:
+        return None
+    still = next((i for i in range(first, len(samples)) if not moving[i]), None)
+    second = None if still is None else next((i for i in range(still, len(samples)) if moving[i]), None)
+    widths = [s.note.object_width_m for s in samples[:len(samples) if second is None else second + 1]
+              if s.note is not None and s.note.object_width_m is not None]
+    return widths[-1] if widths else None
 
 
 def jobs(solver: str = SOLVER, refine: bool = False, backend: str = "sim", faults: str = "default",

@@ -140,3 +140,20 @@ def test_targets_say_n_a_for_a_controller_not_run(table2: ModuleType) -> None:
     assert "MISSED" in by_method["replan"] and "1/2 = 50 %" in by_method["replan"]
     assert "met" in by_method["hybrid"] and "1/1 = 100 %" in by_method["hybrid"]
     assert "n/a" in by_method["ibvs"] and "not run" in by_method["ibvs"] and "nan" not in by_method["ibvs"]
+
+
+def test_the_width_after_the_first_move_is_the_one_the_second_move_was_made_with(table2: ModuleType) -> None:
+    from vfopt.backends import Friction
+    from vfopt.control.base import StepNote
+    from vfopt.execution import RunSample
+
+    def sample(t: float, moving: bool, width: float | None) -> RunSample:
+        note = None if width is None else StepNote(object_width_m=width)
+        return RunSample(t, Friction.HIGH, Friction.LOW, 1.0, 1.0, moving, None, None, note)
+
+    widths = [0.020, 0.020, 0.020, 0.021, 0.024, 0.025, 0.025, 0.026]
+    moving = [False, True, True, False, False, False, True, False]
+    samples = [sample(0.1 * i, m, w) for i, (m, w) in enumerate(zip(moving, widths))]
+    assert table2._width_after_first_move(samples) == 0.025  # the frame after the move learnt, not 0.021
+    assert table2._width_after_first_move(samples[:6]) == 0.025  # no second move: the last estimate
+    assert table2._width_after_first_move([sample(0.0, False, 0.02)]) is None  # nothing moved
