@@ -452,3 +452,27 @@ def test_a_negative_number_of_restarts_is_refused() -> None:
     with pytest.raises(ConfigError, match="approach_restarts"):
         IbvsParams(approach_restarts=-1)
 
+
+
+def test_a_stalled_approach_is_decided_again_afresh_until_the_restarts_are_used() -> None:
+    """``ibvs._afresh`` on its own: a stall is decided again on a fresh stall window and no route, counted
+    in ``goal_index``, up to the restarts (the seeded runs above depend on every part of the servo)."""
+    from dataclasses import replace
+
+    from vfopt.control.ibvs import _afresh
+    from vfopt.control.servo_state import Decision
+
+    problem = load_problems("problems/table2_task3.toml")[0]
+    servo = Ibvs.for_problem(problem, replace(IbvsParams(), approach_restarts=2)).servo
+    seen: list[ServoState] = []
+
+    def stalls(state: ServoState) -> Decision:
+        seen.append(state)
+        return Decision.end(Verdict.STALLED, replace(state, target_key=("staging",)), "no progress toward it")
+
+    state = replace(ServoState(Phase.MEASURE, Mode.ROTATE.friction, Mode.SLIDE_RIGHT, 0.0), target_key=("staging",))
+    first = _afresh(servo, state, stalls)
+    assert first.verdict is Verdict.STALLED and len(seen) == 2  # decided again once, and stalled again
+    assert seen[1].goal_index == 1 and seen[1].target_key == () and seen[1].routed is None
+    last = _afresh(servo, replace(state, goal_index=2), stalls)
+    assert last.verdict is Verdict.STALLED and len(seen) == 3  # the restarts used: the stall ends the run
