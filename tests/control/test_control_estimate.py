@@ -11,7 +11,7 @@ import pytest
 
 from vfopt.backends import Friction, Observation
 from vfopt.control.adapt import ModelSwitch
-from vfopt.control.estimate import SizeEstimate, flush_seat, size_sample
+from vfopt.control.estimate import SizeEstimate, flush_seat, pad_residuals, size_sample, told_pad
 from vfopt.control.servo import Fresh
 from vfopt.control.servo_params import IbvsParams
 from vfopt.control.servo_state import Measurement, Phase, ServoState
@@ -35,7 +35,7 @@ def test_each_frame_gives_the_true_scale_from_the_camera_and_through_the_chain(s
                              c.theta_left_rad, c.theta_right_rad, (0.0, 0.0))
         assert sample.camera == pytest.approx(1.25, abs=1e-9)
         assert sample.chain == pytest.approx(1.25, abs=1e-9)
-        assert flush_seat(o.yaw_rad, c.theta_left_rad, c.theta_right_rad) is not None
+        assert flush_seat(o.yaw_rad, c.theta_left_rad, c.theta_right_rad, believed=seat) == (seat, state.quarter_turns)
 
 
 def test_the_prior_holds_with_no_data() -> None:
@@ -61,7 +61,7 @@ def test_noisy_frames_converge_to_the_truth_and_the_uncertainty_shrinks() -> Non
         estimate = estimate.update(TRUE.hand, seat, o.x_m + 1e-4 * rng.standard_normal(),
                                    o.y_m + 1e-4 * rng.standard_normal(),
                                    o.yaw_rad + math.radians(0.05) * rng.standard_normal(), state.quarter_turns,
-                                   c.theta_left_rad + offsets[0], c.theta_right_rad + offsets[1])
+                                   c.theta_left_rad + offsets[0], c.theta_right_rad + offsets[1], seat_known=True)
         stds.append(estimate.width_std_m)
     assert abs(estimate.width_m - 0.025) < 0.0005
     assert stds[-1] < 0.1 * stds[0] and stds[-1] < stds[1]
@@ -102,3 +102,34 @@ def test_the_model_never_takes_a_size_on_which_no_roll_the_goal_still_needs_fits
     assert not moved and fresh.state.model_width_m is None  # too wide to roll while a roll is needed
     _, fresh, moved = models.follow(_fresh_with_size(problem, 0.0293, problem.goal.quarter_turns))
     assert moved and fresh.state.model_width_m == pytest.approx(0.0292)  # the label is made: taken (0.2 mm steps)
+
+
+def test_where_the_yaw_does_not_tell_the_pad_the_frame_is_on_the_servos_seat() -> None:
+    """Set F pair 3 (replan, session 10): flush on the left pad, the fingers 1.2 deg from parallel and the left
+    encoder 0.8 deg high. The yaw fit the right finger's encoder better, the frame was taken as flush on the
+    right pad, and the estimate after the first slide said 23.0 mm for the 25 mm cube. The servo knew the pad
+    (its first slide had made the left one the sticking one)."""
+    state = FingerState(0.1255, 0.1005, 3)
+    c = TRUE.configuration(state, Mode.SLIDE_RIGHT)  # flush on the left pad
+    o = c.object
+    left, right = c.theta_left_rad + math.radians(0.8), c.theta_left_rad  # the right encoder reads the yaw's angle
+    assert abs(c.theta_left_rad - c.theta_right_rad) < math.radians(1.5)
+    assert told_pad(pad_residuals(o.yaw_rad, left, right)) is None
+    assert flush_seat(o.yaw_rad, left, right) == (Mode.SLIDE_LEFT, 3)  # the smaller residual: the wrong pad
+    assert flush_seat(o.yaw_rad, left, right, believed=Mode.SLIDE_RIGHT) == (Mode.SLIDE_RIGHT, 3)
+    wrong = size_sample(TRUE.hand, BELIEVED, Mode.SLIDE_LEFT, o.x_m, o.y_m, o.yaw_rad, 3, left, right)
+    assert wrong.camera is not None and abs(wrong.camera * 0.020 - 0.025) > 0.001  # what the wrong pad teaches
+    estimate = SizeEstimate(BELIEVED).update(TRUE.hand, Mode.SLIDE_RIGHT, o.x_m, o.y_m, o.yaw_rad, 3, left, right,
+                                             seat_known=True)
+    guess = SizeEstimate(BELIEVED).update(TRUE.hand, Mode.SLIDE_RIGHT, o.x_m, o.y_m, o.yaw_rad, 3, left, right)
+    assert abs(guess.width_m - 0.025) > 0.001  # the start's seat is a guess: the smaller residual, here wrong
+    assert estimate.width_m == pytest.approx(0.025, abs=0.0003)
+
+
+def test_where_the_yaw_tells_the_pad_it_overrules_the_servos_seat() -> None:
+    state = FingerState(0.09, 0.10, 0)
+    c = TRUE.configuration(state, Mode.SLIDE_LEFT)
+    o = c.object
+    residuals = pad_residuals(o.yaw_rad, c.theta_left_rad, c.theta_right_rad)
+    assert told_pad(residuals) is Mode.SLIDE_LEFT
+    assert flush_seat(o.yaw_rad, c.theta_left_rad, c.theta_right_rad, believed=Mode.SLIDE_RIGHT) == (Mode.SLIDE_LEFT, 0)

@@ -11,7 +11,7 @@ from standin_perception import no_render, truth
 from task3_pairs import later_pair, set_a_pair
 
 from vfopt.backends import Command, Finger, Friction, Observation
-from vfopt.control import servo_core
+from vfopt.control import estimate
 from vfopt.control.base import ControlOutput, Feedback
 from vfopt.control.estimate import pad_residuals
 from vfopt.control.ibvs import Ibvs
@@ -171,7 +171,7 @@ def test_where_neither_guess_is_harmless_a_probe_finds_the_pad_before_any_fricti
     usual guess (the left pad) ended the run at the first friction command. Its yaw tells the pad (the
     first test below); where it would not (here: the yaw test switched off), a probe tells."""
     no_render(monkeypatch)
-    monkeypatch.setattr(servo_core, "YAW_SEAT_MARGIN_RAD", math.inf)
+    monkeypatch.setattr(estimate, "YAW_SEAT_MARGIN_RAD", math.inf)
     problem = set_a_pair(2)
     first: list[Motion] = []
     seats: list[Mode] = []

@@ -63,6 +63,13 @@ GATE_AFTER = 3.0
 """... once the samples weigh this many frames' worth."""
 FLUSH_TOLERANCE_RAD = math.radians(1.5)
 """A frame teaches only if the yaw agrees this well with one finger's encoder (the object flush on its pad)."""
+YAW_SEAT_MARGIN_RAD = math.radians(2.0)
+"""The yaw says the pad (:func:`told_pad`) where one pad's residual (:func:`pad_residuals`) is within the flush
+tolerance and the other's is this much larger: about three standard deviations of the difference
+of two encoder offsets of 0.5 deg each (``--faults hardware``). On the first frames of 180 runs
+(Table II task 3 sets F, E1, H, J, K, L) the yaw told 81 times, never the wrong pad; the guesses
+wrong were 17 of 180 with the model's angles alone, 5 with the yaw first (where it did not tell).
+On 90 fresh ones (sets P, Q, R, session 9) it told 43 times, never wrong: 17 -> 4 wrong guesses."""
 SCALE_BOUNDS = (0.5, 2.0)
 """The estimate is kept within these scales of the believed object."""
 
@@ -119,15 +126,17 @@ class SizeEstimate:
         return Rectangle(self.believed.width_m * self.scale, self.believed.height_m * self.scale)
 
     def update(self, hand: HandGeometry, seat: Mode, x_m: float, y_m: float, yaw_rad: float, quarter_turns: int,
-               theta_left_rad: float, theta_right_rad: float) -> SizeEstimate:
+               theta_left_rad: float, theta_right_rad: float, seat_known: bool = False) -> SizeEstimate:
         """With one measured frame: the object at (x, y, yaw), the encoder angles.
 
         ``seat`` (the chain the controller believes the object on) and ``quarter_turns``
-        are only a guess: the pad the object is flush on is the one whose finger's encoder
-        the yaw agrees with (psi = theta - 90 deg + k 90 deg), and a frame where neither
-        agrees within :data:`FLUSH_TOLERANCE_RAD` (mid-roll, a wrong label) teaches nothing.
+        are only a guess: the pad the object is flush on is the one the yaw tells
+        (:func:`flush_seat`); where it does not, ``seat``'s if it is ``seat_known`` (a motion
+        put the object there; the start's seat is a guess); else the pad whose residual is the
+        smaller. A frame whose pad is beyond :data:`FLUSH_TOLERANCE_RAD` (mid-roll, a wrong
+        label) teaches nothing.
         """
-        flush = flush_seat(yaw_rad, theta_left_rad, theta_right_rad, self.offsets)
+        flush = flush_seat(yaw_rad, theta_left_rad, theta_right_rad, self.offsets, seat if seat_known else None)
         if flush is None:
             return replace(self, frames=self.frames + 1)
         seat, quarter_turns = flush
@@ -175,19 +184,37 @@ def pad_residuals(yaw_rad: float, theta_left_rad: float, theta_right_rad: float,
     return out
 
 
+def told_pad(residuals: dict[Mode, tuple[float, int]]) -> Mode | None:
+    """The chain whose pad the yaw tells from ``residuals`` (:func:`pad_residuals`): its residual within
+    :data:`FLUSH_TOLERANCE_RAD` and the other's :data:`YAW_SEAT_MARGIN_RAD` larger; else None."""
+    (a, (ra, _)), (b, (rb, _)) = residuals.items()
+    best, low, high = (a, ra, rb) if ra <= rb else (b, rb, ra)
+    return best if low <= FLUSH_TOLERANCE_RAD and high - low >= YAW_SEAT_MARGIN_RAD else None
+
+
 def flush_seat(yaw_rad: float, theta_left_rad: float, theta_right_rad: float,
-               offsets: tuple[float | None, float | None] = (None, None)) -> tuple[Mode, int] | None:
-    """(the chain, the label) of the pad whose finger's encoder (less its learnt offset) the yaw agrees with.
+               offsets: tuple[float | None, float | None] = (None, None),
+               believed: Mode | None = None) -> tuple[Mode, int] | None:
+    """(the chain, the label) of the pad the object is flush on, by the yaw and the finger encoders.
 
     Flush on a pad the yaw is the pad finger's angle - 90 deg + k 90 deg: the residual of
-    each finger modulo 90 deg (:func:`pad_residuals`) says which pad it is (the other differs by
-    the re-seat's turn, a few degrees). None when neither is within :data:`FLUSH_TOLERANCE_RAD`.
+    each finger modulo 90 deg (:func:`pad_residuals`) says which pad it is where it tells
+    (:func:`told_pad`). Where it does not (the fingers within a couple of degrees of parallel,
+    an encoder half a degree off), the pad of the chain the servo ``believed`` the object on,
+    if the yaw agrees with that finger within :data:`FLUSH_TOLERANCE_RAD` (where a motion put
+    the object, the servo knows which pad it made the sticking one): in set F's 30 replan runs,
+    25 of 1173 frames found the other pad's residual the smaller, wrongly, and the servo's seat
+    was never wrong where the yaw did not tell after a motion. With no belief (the start's seat
+    is a guess: set K pair 15's was wrong, and taking it said 29.5 mm for the 25 mm cube), the
+    pad whose residual is the smaller (set E1 pair 7's first frame: the wrong one, 29.3 mm; an
+    estimate from both pads, as uncertain as they disagree, was tried and left: it took set K's
+    pairs 3 and 12 from the right pad's 25 mm to 23.0). None when that pad's residual is beyond
+    the tolerance.
     """
-    best: tuple[float, Mode, int] | None = None
-    for chain, (residual, k) in pad_residuals(yaw_rad, theta_left_rad, theta_right_rad, offsets).items():
-        if residual <= FLUSH_TOLERANCE_RAD and (best is None or residual < best[0]):
-            best = (residual, chain, k)
-    return None if best is None else (best[1], best[2])
+    residuals = pad_residuals(yaw_rad, theta_left_rad, theta_right_rad, offsets)
+    pad = told_pad(residuals) or believed or min(residuals, key=lambda chain: residuals[chain][0])
+    residual, k = residuals[pad]
+    return (pad, k) if residual <= FLUSH_TOLERANCE_RAD else None
 
 
 def sticking_angle(yaw_rad: float, quarter_turns: int, near_rad: float) -> float:

@@ -177,7 +177,7 @@ class Servo:
                 return ControlOutput(waiting, state)
         if not p.paper:  # what vfopt's servo learns: the re-seat jump's error, the slip, the re-seats' spread
             state = learn_slip(learn_jump(state, measurement), measurement)
-            state = replace(state, size=self.learn_size(state.size, measurement))
+            state = replace(state, size=self.learn_size(state.size, measurement, state.last_motion is not None))
             measurement = replace(measurement, creep=state.slip.kappa, creep_budget=state.slip.budget,
                                   reseat_spread_rad=_quantized(state.reseat_spread_rad),
                                   reseat_landing_m=_quantized_m(state.reseat_landing_m))
@@ -205,12 +205,13 @@ class Servo:
         return replace(state, seen=Seen(obs.t_s, m.pose, m.quarter_turns, m.seat, obs.theta_left_rad,
                                         obs.theta_right_rad))
 
-    def learn_size(self, size: SizeEstimate | None, m: Measurement) -> SizeEstimate:
-        """``size`` (a fresh estimate of this servo's object, if None) with the frame ``m`` was measured in."""
+    def learn_size(self, size: SizeEstimate | None, m: Measurement, seat_known: bool = False) -> SizeEstimate:
+        """``size`` (a fresh estimate of this servo's object, if None) with the frame ``m`` was measured in;
+        ``seat_known``: ``m.seat`` is where a motion put the object, not the start's guess."""
         size = SizeEstimate(self.model.obj) if size is None else size
         pose = m.pose
         return size.update(self.model.hand, m.seat, pose.x_m, pose.y_m, pose.yaw_rad, m.quarter_turns,
-                           m.theta_left_rad, m.theta_right_rad)
+                           m.theta_left_rad, m.theta_right_rad, seat_known)
 
     def predict(self, state: ServoState, obs: Observation) -> Measurement | None:
         """The measurement the encoders give while the marker is hidden, or None where there is none.

@@ -19,7 +19,7 @@ import numpy as np
 
 from vfopt.backends import Finger, Observation
 from vfopt.control.base import goal_configuration
-from vfopt.control.estimate import FLUSH_TOLERANCE_RAD, pad_residuals
+from vfopt.control.estimate import pad_residuals, told_pad
 from vfopt.control.motion import Motion, MotionSettings, driver_of, opening_sign, slide_action
 from vfopt.control.servo_params import IbvsParams
 from vfopt.control.servo_state import RESEAT_LANDING_PRIOR_M, Measurement, Target, bias_between
@@ -53,14 +53,6 @@ PROBE_RAD = math.radians(2.0)
 SEAT_EVIDENCE_RAD = math.radians(0.5)
 """At the start the object is judged flush on the right pad (the slide-on-left chain) only if that
 chain fits the encoders this much better than the other (:meth:`ServoCore.infer_seat`)."""
-YAW_SEAT_MARGIN_RAD = math.radians(2.0)
-"""The yaw says the pad (:func:`~vfopt.control.estimate.pad_residuals`) where one pad's residual is within the flush
-tolerance and the other's is this much larger: about three standard deviations of the difference
-of two encoder offsets of 0.5 deg each (``--faults hardware``). On the first frames of 180 runs
-(Table II task 3 sets F, E1, H, J, K, L) the yaw told 81 times, never the wrong pad; the guesses
-wrong were 17 of 180 with the model's angles alone, 5 with the yaw first (where it did not tell).
-On 90 fresh ones (sets P, Q, R, session 9) it told 43 times, never wrong: 17 -> 4 wrong guesses."""
-
 _FRACTIONS = np.linspace(1.0, 0.05, 20)
 """:meth:`ServoCore.slide_to`'s tries: the whole way, then shorter (built once, read-only)."""
 _FRACTIONS.setflags(write=False)
@@ -168,9 +160,9 @@ class ServoCore:
         """The chain the object sits on, judged from one frame, and whether a wrong guess is harmless.
 
         First the yaw, which needs no model: flush on a pad, it is that finger's angle - 90 deg
-        + k 90 deg (:func:`~vfopt.control.estimate.pad_residuals`). Where it fits one pad's finger and not the other's
-        (by :data:`YAW_SEAT_MARGIN_RAD`), that is the seat, sure. Set N's pair 28 (case 27,
-        0-based; session 8) started flush on the right pad, the yaw 0.3 deg from the right
+        + k 90 deg (:func:`~vfopt.control.estimate.pad_residuals`). Where it fits one pad's finger
+        and not the other's (:func:`~vfopt.control.estimate.told_pad`), that is the seat, sure.
+        Set N's pair 28 (case 27, 0-based; session 8) started flush on the right pad, the yaw 0.3 deg from the right
         finger's angle and 6.8 deg from the left's; with the believed 2.0 cm object (2.5 cm
         true) the chains' angles did not tell, no probe was safe, and the usual guess re-seated
         the object into the right finger's joint limit at the first friction command, for every
@@ -191,12 +183,9 @@ class ServoCore:
         tell and a wrong guess would be harmless, where only one guess is harmless, or where
         both are; elsewhere the servo probes (:meth:`seat_probe`).
         """
-        residuals = {chain: r for chain, (r, _) in
-                     pad_residuals(marker.pose.yaw_rad, obs.theta_left_rad, obs.theta_right_rad).items()}
-        best = min(residuals, key=residuals.__getitem__)
-        other = Mode.SLIDE_LEFT if best is Mode.SLIDE_RIGHT else Mode.SLIDE_RIGHT
-        if residuals[best] <= FLUSH_TOLERANCE_RAD and residuals[other] - residuals[best] >= YAW_SEAT_MARGIN_RAD:
-            return best, True  # the yaw tells, whatever the object's size
+        told = told_pad(pad_residuals(marker.pose.yaw_rad, obs.theta_left_rad, obs.theta_right_rad))
+        if told is not None:
+            return told, True  # the yaw tells, whatever the object's size
         gaps, harmless = {}, {}
         encoder = (obs.theta_left_rad, obs.theta_right_rad)
         for chain in SLIDING_MODES:
