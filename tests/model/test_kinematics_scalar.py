@@ -53,3 +53,28 @@ def test_numpy_scalars_take_the_one_state_path_and_arrays_do_not() -> None:
 def test_one_state_rejects_a_rolling_mode() -> None:
     with pytest.raises(ValueError, match="expected a sliding mode"):
         kinematics.chain(REFERENCE_HAND, OBJECTS[0], Mode.ROTATE, 0.09, 0.10, 0)
+
+
+@pytest.mark.parametrize("mode", (Mode.SLIDE_RIGHT, Mode.SLIDE_LEFT))
+def test_feasible_one_is_feasible_of_one_state(mode: Mode) -> None:
+    """Inside and beyond the travel and the joint limits, chains that close and not, and states on the limits
+    themselves (tol 0): :func:`feasible_one` on a state's floats says what :func:`feasible` says of it."""
+    rng = np.random.default_rng(3)
+    hand, obj = REFERENCE_HAND, OBJECTS[0]
+    d_left, d_right = rng.uniform(0.055, 0.14, 600), rng.uniform(0.055, 0.14, 600)
+    d_left[:5] = hand.travel_min_m, hand.travel_max_m, hand.travel_max_m + 1e-9, 0.1, 0.1
+    sol = kinematics.chain(hand, obj, mode, d_left, d_right, 0)
+    for tol in (1e-9, 0.0):
+        want = kinematics.feasible(hand, sol, d_left, d_right) if tol else (
+            sol.closes & kinematics.within_limits(hand, sol.theta_left, sol.theta_right, d_left, d_right, tol=0.0))
+        got = [kinematics.feasible_one(hand, float(sol.theta_left[i]), float(sol.theta_right[i]),
+                                       float(sol.cos_arg[i]), float(d_left[i]), float(d_right[i]), tol)
+               for i in range(len(d_left))]
+        assert got == want.tolist(), tol
+        assert 50 < sum(got) < len(got) - 50  # feasible states and infeasible ones
+    # a joint angle exactly on its limit is inside; a hair beyond it is not
+    limit = hand.left_range.max_rad
+    assert kinematics.feasible_one(hand, limit, 1.0, 0.5, 0.1, 0.1, 0.0)
+    assert not kinematics.feasible_one(hand, math.nextafter(limit, 4.0), 1.0, 0.5, 0.1, 0.1, 0.0)
+    assert not kinematics.feasible_one(hand, 1.5, 1.0, math.inf, 0.1, 0.1)
+    assert not kinematics.feasible_one(hand, math.nan, 1.0, 0.5, 0.1, 0.1)

@@ -374,6 +374,17 @@ def feasible(hand: HandGeometry, sol: ChainArrays, d_left: ArrayLike, d_right: A
     return sol.closes & within_limits(hand, sol.theta_left, sol.theta_right, d_left, d_right)
 
 
+def feasible_one(hand: HandGeometry, theta_left: float, theta_right: float, cos_arg: float, d_left: float,
+                 d_right: float, tol: float = 1e-9) -> bool:
+    """:func:`feasible` of one state in floats (its chain's angles and ``cos_arg``): the same comparisons on
+    the same doubles."""
+    low, high = hand.travel_min_m - tol, hand.travel_max_m + tol
+    return (abs(cos_arg) <= 1.0
+            and hand.left_range.min_rad - tol <= theta_left <= hand.left_range.max_rad + tol
+            and hand.right_range.min_rad - tol <= theta_right <= hand.right_range.max_rad + tol
+            and low <= d_left <= high and low <= d_right <= high)
+
+
 def object_jacobian(
     hand: HandGeometry, obj: Rectangle, mode: Mode, sol: ChainArrays, d_left: ArrayLike, d_right: ArrayLike,
     quarter_turns: int,
