@@ -553,14 +553,16 @@ def refine_corners(grey: np.ndarray, corners: FloatArray, cells: int) -> tuple[F
     c = np.asarray(corners, dtype=float)
     start: list[Corners] = c.tolist()
     out, ok, shortest = _refine_once(grey, start, cells)
-    again = [i for i, (a, b) in enumerate(zip(out, start)) if ok[i] and _largest_move(a, b) > SECOND_PASS_PX]
+    moves = [_largest_move(a, b) if good else math.nan for a, b, good in zip(out, start, ok)]
+    again = [i for i, move in enumerate(moves) if move > SECOND_PASS_PX]
     if again:
         out2, ok2, _ = _refine_once(grey, [out[i] for i in again], cells)
         for j, i in enumerate(again):
             out[i], ok[i] = out2[j], ok2[j]
-    for i, (a, b) in enumerate(zip(out, start)):
+            moves[i] = _largest_move(out[i], start[i]) if ok[i] else math.nan
+    for i in range(len(out)):
         # (every corner's move is finite where ok holds: _refine_once checked it)
-        ok[i] = ok[i] and _largest_move(a, b) <= MAX_CORNER_MOVE_CELLS * (shortest[i] / cells)
+        ok[i] = ok[i] and moves[i] <= MAX_CORNER_MOVE_CELLS * (shortest[i] / cells)
     refined = np.array([a if good else b for a, b, good in zip(out, start, ok)]).reshape(c.shape)
     return refined, np.array(ok, dtype=bool)
 
@@ -609,21 +611,24 @@ def _refine_once(grey: np.ndarray, markers: list[Corners], cells: int) -> tuple[
     offsets = half[:, None] * _UNIT  # (k, S)
     rows = k * 4 * EDGE_SAMPLES
     # The profiles' points, base + offset * n with base = c + t vec, both coordinates in one array: (2, rows, S)
-    points = (c[..., None] + _ALONG * vec[..., None])[..., None] + offsets[:, None, None, :] * n[..., None, None]
-    map_x, map_y = points.reshape(2, rows, PROFILE_SAMPLES).astype(np.float32)
+    # (added straight into float32: each sum rounded once from its double, as astype(np.float32) of the doubles)
+    points = np.add((c[..., None] + _ALONG * vec[..., None])[..., None], offsets[:, None, None, :] * n[..., None, None],
+                    out=np.empty((2, k, 4, EDGE_SAMPLES, PROFILE_SAMPLES), dtype=np.float32), casting="same_kind")
+    map_x, map_y = points.reshape(2, rows, PROFILE_SAMPLES)
     prof = cv2.remap(grey, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).astype(np.float64)
     dark = (prof[:, 0] + prof[:, 1]) / 2.0  # the mean of the first two samples, as np.mean adds and divides
     bright = (prof[:, -2] + prof[:, -1]) / 2.0
     level = 0.5 * (dark + bright)
     idx = (prof >= level[:, None]).argmax(axis=1)
     valid = ((bright - dark) > MIN_CONTRAST) & (idx >= 1)
-    at = np.arange(0, rows * PROFILE_SAMPLES, PROFILE_SAMPLES) + np.maximum(idx, 1)  # the first sample >= level
+    first = np.maximum(idx, 1)
+    at = np.arange(0, rows * PROFILE_SAMPLES, PROFILE_SAMPLES) + first  # the first sample >= level
     flat = prof.ravel()
     p0, p1 = flat[at - 1], flat[at]
     rise = p1 - p0
     rising = rise > 0
     frac = np.where(rising, (level - p0) / np.where(rising, rise, 1.0), 0.5)
-    x = ((_UNIT[np.maximum(idx, 1) - 1] + frac * (2.0 / (PROFILE_SAMPLES - 1))).reshape(k, 4 * EDGE_SAMPLES)
+    x = ((_UNIT[first - 1] + frac * (2.0 / (PROFILE_SAMPLES - 1))).reshape(k, 4 * EDGE_SAMPLES)
          * half[:, None]).reshape(k, 4, EDGE_SAMPLES)
     w = valid.reshape(k, 4, EDGE_SAMPLES).astype(np.float64)
     a, b, w, rms = _robust_line_fit(_ALONG, x, w)
