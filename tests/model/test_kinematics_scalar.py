@@ -78,3 +78,28 @@ def test_feasible_one_is_feasible_of_one_state(mode: Mode) -> None:
     assert not kinematics.feasible_one(hand, math.nextafter(limit, 4.0), 1.0, 0.5, 0.1, 0.1, 0.0)
     assert not kinematics.feasible_one(hand, 1.5, 1.0, math.inf, 0.1, 0.1)
     assert not kinematics.feasible_one(hand, math.nan, 1.0, 0.5, 0.1, 0.1)
+
+
+@pytest.mark.parametrize("obj", OBJECTS, ids=("cube", "small", "rect"))
+def test_the_one_state_slide_left_needs_only_the_widths_the_mirror_keeps(obj: Rectangle) -> None:
+    """The one-state forms run slide-on-right's closed form on the mirrored state with the hand itself: it
+    must read nothing the mirror changes (the joint ranges), so the hand and its mirror give the same
+    doubles, and slide-on-left's one-state chain is still the array path's (which mirrors the hand)."""
+    rng = np.random.default_rng(13)
+    hand = REFERENCE_HAND
+    # a hand whose ranges are far from symmetric, so that a look at them would show
+    lopsided = type(hand)(left_range=type(hand.left_range).from_degrees(20.0, 170.0),
+                          right_range=type(hand.right_range).from_degrees(60.0, 100.0))
+    d_left, d_right = rng.uniform(0.04, 0.16, 200), rng.uniform(0.04, 0.16, 200)
+    for h in (hand, lopsided):
+        for k in range(4):
+            arrays = kinematics.chain(h, obj, Mode.SLIDE_LEFT, d_left, d_right, k)
+            for i in range(len(d_left)):
+                dl, dr = float(d_left[i]), float(d_right[i])
+                plain = kinematics._slide_right_floats(h, obj, dr, dl, -k)
+                assert all(map(_same, plain, kinematics._slide_right_floats(h.mirrored(), obj, dr, dl, -k)))
+                floats = kinematics.chain_floats(h, obj, Mode.SLIDE_LEFT, dl, dr, k)
+                for name, value in zip(FIELDS, floats):
+                    assert _same(float(value), float(getattr(arrays, name)[i])), (name, k, i)
+                angles = kinematics.chain_angles(h, obj, Mode.SLIDE_LEFT, dl, dr, k)
+                assert all(map(_same, angles, (floats[5], floats[0], floats[1])))

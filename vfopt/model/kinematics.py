@@ -204,7 +204,7 @@ def _scalar_chain(hand: HandGeometry, obj: Rectangle, mode: Mode, d_left: float,
     if mode is Mode.SLIDE_RIGHT:
         return _scalar_slide_right(hand, obj, d_left, d_right, quarter_turns)
     if mode is Mode.SLIDE_LEFT:
-        m = _scalar_slide_right(hand.mirrored(), obj, d_right, d_left, -quarter_turns)
+        m = _scalar_slide_right(hand, obj, d_right, d_left, -quarter_turns)  # (the hand: see chain_floats)
         w_p = hand.palm_width_m
         return ChainArrays(np.pi - m.theta_right, np.pi - m.theta_left, w_p - m.x, m.y, -m.yaw, m.cos_arg,
                            m.palm_corner)
@@ -216,12 +216,17 @@ def chain_floats(hand: HandGeometry, obj: Rectangle, mode: Mode, d_left: float, 
     """:func:`chain` of one state as Python floats: (theta_L, theta_R, x, y, yaw, cos_arg, palm_corner).
 
     The doubles of :func:`_scalar_chain` (and so of the array path), without the numpy scalars: for
-    callers that go on computing with them in ``math``.
+    callers that go on computing with them in ``math``. Slide-on-left is slide-on-right's closed form on
+    the mirrored state, here (and in the other one-state forms) with the hand itself rather than
+    ``hand.mirrored()``: the closed form reads only the palm and finger widths, which the mirror keeps
+    (the joint ranges it swaps are not looked at), and the mirror's cache lookup hashes the whole hand,
+    a fifth of a one-state chain (tests/model/test_kinematics_scalar.py holds both to the same doubles).
     """
     if mode is Mode.SLIDE_RIGHT:
         return _slide_right_floats(hand, obj, d_left, d_right, quarter_turns)
     if mode is Mode.SLIDE_LEFT:
-        tl, tr, x, y, yaw, cos_arg, palm = _slide_right_floats(hand.mirrored(), obj, d_right, d_left, -quarter_turns)
+        # the hand, not hand.mirrored(): the closed form reads only the widths, which the mirror keeps
+        tl, tr, x, y, yaw, cos_arg, palm = _slide_right_floats(hand, obj, d_right, d_left, -quarter_turns)
         return math.pi - tr, math.pi - tl, hand.palm_width_m - x, y, -yaw, cos_arg, palm
     raise ValueError(f"expected a sliding mode, found {mode}")
 
@@ -290,7 +295,8 @@ def chain_angles(
     if mode is Mode.SLIDE_RIGHT:
         return _slide_right_angles(hand, obj, d_left, d_right, quarter_turns)
     if mode is Mode.SLIDE_LEFT:
-        cos_arg, theta_left, theta_right = _slide_right_angles(hand.mirrored(), obj, d_right, d_left, -quarter_turns)
+        # (the hand, not its mirror: see chain_floats)
+        cos_arg, theta_left, theta_right = _slide_right_angles(hand, obj, d_right, d_left, -quarter_turns)
         return cos_arg, math.pi - theta_right, math.pi - theta_left
     raise ValueError(f"expected a sliding mode, found {mode}")
 
