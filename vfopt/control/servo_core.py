@@ -32,14 +32,13 @@ from vfopt.control.slides import (
     SlideChoice,
     chains_at,
     clamp_to_travel,
-    creep_clear,
+    first_alone,
     first_creep_clear,
     inside_limits,
     quarter_turns_from,
     select_slide,
     slide_ends,
     sliding_d,
-    sticking_d,
 )
 from vfopt.errors import InfeasibleStateError
 from vfopt.model import SLIDING_MODES, Configuration, FingerState, KinematicModel, Mode, kinematics
@@ -68,9 +67,6 @@ On 90 fresh ones (sets P, Q, R, session 9) it told 43 times, never wrong: 17 -> 
 _FRACTIONS = np.linspace(1.0, 0.05, 20)
 """:meth:`ServoCore.slide_to`'s tries: the whole way, then shorter (built once, read-only)."""
 _FRACTIONS.setflags(write=False)
-WHOLE_WAY_FIRST = True
-""":meth:`ServoCore.slide_to` checks the whole way alone before the shorter slides (False: all of them at
-once, the same answer; the whole way is what 9 in 10 of its slides take)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -326,27 +322,6 @@ class ServoCore:
             margin[0] = JOINT_EDGE_RAD
         return ends, kinematics.feasible(hand, ends, dl, dr) & inside_limits(hand, after_l, after_r, margin, margin)
 
-    def _whole_way_end(self, m: Measurement, estimate: FingerState, mode: Mode, d: float, seat_chain: ChainAt,
-                       on_goal: bool) -> tuple[float, float] | None:
-        """:meth:`_slide_ends_ok` of one slide, in floats (the same doubles and comparisons): the believed
-        (theta_L, theta_R) where it ends, or None where that end is not ok (or ``math`` refuses the state,
-        where numpy would give inf or nan)."""
-        hand = self.model.hand
-        stick = sticking_d(estimate, mode) + m.creep * (d - sliding_d(estimate, mode))
-        dl, dr = (stick, d) if mode is Mode.SLIDE_RIGHT else (d, stick)
-        try:
-            tl, tr, _, _, _, cos_arg, _ = kinematics.chain_floats(hand, self.model.obj, mode, dl, dr,
-                                                                  estimate.quarter_turns)
-        except (ValueError, ZeroDivisionError, OverflowError):
-            return None
-        margin = JOINT_EDGE_RAD if on_goal else JOINT_MARGIN_RAD
-        after_l = m.theta_left_rad + tl - seat_chain.theta_left_rad
-        after_r = m.theta_right_rad + tr - seat_chain.theta_right_rad
-        ok = (kinematics.feasible_one(hand, tl, tr, cos_arg, dl, dr)
-              and hand.left_range.min_rad + margin <= after_l <= hand.left_range.max_rad - margin
-              and hand.right_range.min_rad + margin <= after_r <= hand.right_range.max_rad - margin)
-        return (tl, tr) if ok else None
-
     def slide_to(self, m: Measurement, state: FingerState, mode: Mode,
                  goal: bool = False) -> tuple[Motion, float] | None:
         """The slide of ``mode`` that takes the estimated finger state to ``state``'s sliding coordinate.
@@ -387,12 +362,10 @@ class ServoCore:
         budget_from = m.contacts or estimate
         # the slip budget; a slide onto the goal may end at the joint limit itself in the worst case
         budget = (m.creep, m.creep_budget, encoder, seat_chain, 0.0 if goal else JOINT_EDGE_RAD)
-        end = None
-        if WHOLE_WAY_FIRST and budget_rows_apart(sliding_d(budget_from, mode), d):
-            end = self._whole_way_end(m, estimate, mode, float(d[0]), seat_chain, on_goal)
-            if end is not None and not creep_clear(self.model, budget_from, mode, d[:1], *budget)[0]:
-                end = None
-        if end is not None:  # what the candidates of all of d would give: each slide's checks are its own
+        # the whole way alone first (9 in 10 of these slides take it): where it passes, the twenty would give it
+        end = first_alone(self.model, estimate, budget_from, mode, d, m.creep, m.creep_budget, encoder,
+                          seat_chain, JOINT_EDGE_RAD if on_goal else JOINT_MARGIN_RAD, budget[-1])
+        if end is not None:
             i = 0
         else:
             ends, ok = self._slide_ends_ok(m, estimate, mode, d, seat_chain, on_goal)
@@ -407,16 +380,6 @@ class ServoCore:
         begin_rad = chain.theta_left_rad if driver is Finger.LEFT else chain.theta_right_rad
         end_rad = end[0] if driver is Finger.LEFT else end[1]
         return Motion(mode, driver, delta_rad=end_rad - begin_rad, action=action), delta_d
-
-
-def budget_rows_apart(d0: float, d: np.ndarray) -> bool:
-    """Whether the slip budget judges every slide from sliding coordinate ``d0`` to ``d`` on its own: all
-    of them move, and the same way (so :func:`~vfopt.control.slides.creep_clear`'s driver, the first
-    moving slide's, is each one's). Then the first of any candidates that passes it is the first that
-    passes alone, and :meth:`ServoCore.slide_to` may look at the whole way before the shorter ones."""
-    delta = d - d0
-    moving = bool((delta != 0.0).all())  # (ndarray.all: np.all's wrapper costs)
-    return moving and (bool((delta > 0.0).all()) or bool((delta < 0.0).all()))
 
 
 def make_core(

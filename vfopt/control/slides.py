@@ -241,6 +241,61 @@ def first_creep_clear(model: KinematicModel, estimate: FingerState, mode: Mode, 
     return None
 
 
+def budget_rows_apart(d0: float, d: np.ndarray) -> bool:
+    """Whether the slip budget judges every slide from sliding coordinate ``d0`` to ``d`` on its own: all
+    of them move, and the same way (so :func:`creep_clear`'s driver, the first moving slide's, is each
+    one's). Then the first of any candidates that passes it is the first that passes alone
+    (:func:`first_alone`)."""
+    delta = d - d0
+    moving = bool((delta != 0.0).all())  # (ndarray.all: np.all's wrapper costs)
+    return moving and (bool((delta > 0.0).all()) or bool((delta < 0.0).all()))
+
+
+def first_alone(model: KinematicModel, estimate: FingerState, budget_from: FingerState, mode: Mode, d: np.ndarray,
+                creep: float, budget: float, encoder: tuple[float, float] | None, seat_chain: ChainAt | None,
+                margin_rad: float, budget_margin_rad: float = JOINT_EDGE_RAD) -> tuple[float, float] | None:
+    """The believed (theta_L, theta_R) where the first of the slides of ``mode`` from ``estimate`` to ``d``
+    ends, where that slide is the one candidates over all of ``d`` would give; else None.
+
+    The first slide's end, the sticking contact crept by ``creep``, must be feasible and (with
+    ``encoder`` angles and ``seat_chain``) the encoders plus the believed change ``margin_rad`` inside the
+    joint limits, in floats (:func:`~vfopt.model.kinematics.chain_floats`,
+    :func:`~vfopt.model.kinematics.feasible_one`: the doubles and comparisons of :func:`slide_ends`,
+    :func:`~vfopt.model.kinematics.feasible` and :func:`inside_limits` on the arrays), and pass the slip
+    budget checked from ``budget_from`` alone. Where :func:`budget_rows_apart` holds, that is what
+    :func:`first_creep_clear` over the candidates among all of ``d`` would pick (it judges each slide on
+    its own), so the callers (:meth:`vfopt.control.servo_core.ServoCore.slide_to`, :func:`select_slide`:
+    the first slide is the one they take 9 times in 10) need not look at the others. None also where
+    ``math`` refuses the state (numpy would give inf or nan there): the caller looks at all of ``d``.
+    """
+    if not FIRST_ALONE or len(d) == 0 or not budget_rows_apart(sliding_d(budget_from, mode), d):
+        return None
+    hand = model.hand
+    first = float(d[0])
+    stick = sticking_d(estimate, mode) + creep * (first - sliding_d(estimate, mode))
+    dl, dr = (stick, first) if mode is Mode.SLIDE_RIGHT else (first, stick)
+    try:
+        tl, tr, _, _, _, cos_arg, _ = kinematics.chain_floats(hand, model.obj, mode, dl, dr, estimate.quarter_turns)
+    except (ValueError, ZeroDivisionError, OverflowError):
+        return None
+    if not kinematics.feasible_one(hand, tl, tr, cos_arg, dl, dr):
+        return None
+    if encoder is not None and seat_chain is not None:
+        after_l = encoder[0] + tl - seat_chain.theta_left_rad
+        after_r = encoder[1] + tr - seat_chain.theta_right_rad
+        if not (hand.left_range.min_rad + margin_rad <= after_l <= hand.left_range.max_rad - margin_rad
+                and hand.right_range.min_rad + margin_rad <= after_r <= hand.right_range.max_rad - margin_rad):
+            return None
+    if not creep_clear(model, budget_from, mode, d[:1], creep, budget, encoder, seat_chain, budget_margin_rad)[0]:
+        return None
+    return tl, tr
+
+
+FIRST_ALONE = True
+""":func:`first_alone` looks at the first slide alone (False: never, the callers look at all of them; the
+same answer)."""
+
+
 def clamp_to_travel(hand: HandGeometry, state: FingerState) -> tuple[FingerState, FingerState | None]:
     """``state`` with each contact clamped to the finger travel, and ``state`` itself where that moved
     it (else None): a measured contact a little beyond the travel (the pads are longer) counts as at
@@ -438,21 +493,28 @@ def select_slide(
         """``step``'s slide, halved until the believed model, the encoders and the slip budget allow it."""
         mode, chain, deltas = step.mode, step.chain, step.deltas
         d = step.d0 + deltas
-        ends, dl, dr = slide_ends(model, estimate, mode, d, creep)
-        ok = kinematics.feasible(model.hand, ends, dl, dr)
-        if encoder is not None and seat_chain is not None:
-            hand = model.hand
-            after_l = encoder[0] + ends.theta_left - seat_chain.theta_left_rad
-            after_r = encoder[1] + ends.theta_right - seat_chain.theta_right_rad
-            ok &= inside_limits(hand, after_l, after_r, JOINT_MARGIN_RAD, JOINT_MARGIN_RAD)
-        first = first_creep_clear(model, contacts or estimate, mode, d, np.flatnonzero(ok), creep, creep_budget,
-                                  encoder, seat_chain)  # and the slip budget
-        if first is None:
-            return None
-        i = first
+        budget_from = contacts or estimate
+        end = first_alone(model, estimate, budget_from, mode, d, creep, creep_budget, encoder, seat_chain,
+                          JOINT_MARGIN_RAD)
+        if end is not None:  # the whole step, as the candidates of all of d would give
+            i = 0
+            end_left, end_right = end
+        else:
+            ends, dl, dr = slide_ends(model, estimate, mode, d, creep)
+            ok = kinematics.feasible(model.hand, ends, dl, dr)
+            if encoder is not None and seat_chain is not None:
+                hand = model.hand
+                after_l = encoder[0] + ends.theta_left - seat_chain.theta_left_rad
+                after_r = encoder[1] + ends.theta_right - seat_chain.theta_right_rad
+                ok &= inside_limits(hand, after_l, after_r, JOINT_MARGIN_RAD, JOINT_MARGIN_RAD)
+            first = first_creep_clear(model, budget_from, mode, d, np.flatnonzero(ok), creep, creep_budget,
+                                      encoder, seat_chain)  # and the slip budget
+            if first is None:
+                return None
+            i = first
+            end_left, end_right = float(ends.theta_left[i]), float(ends.theta_right[i])
         delta_d = float(deltas[i])
         target = with_sliding_d(estimate, mode, float(d[i]), creep)
-        end_left, end_right = float(ends.theta_left[i]), float(ends.theta_right[i])
         action = slide_action(mode, delta_d)
         driver = driver_of(action)
         begin_rad = chain.theta_left_rad if driver is Finger.LEFT else chain.theta_right_rad
