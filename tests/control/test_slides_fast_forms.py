@@ -230,3 +230,16 @@ def test_the_one_state_reseat_check_in_floats_is_the_array_forms() -> None:
         agree += 1
         safe += want
     assert 100 < safe < agree - 100, (safe, agree)  # both answers
+
+
+def test_within_slack_is_beyond_travel_below_the_slack() -> None:
+    """The slip budget's travel check, one call fewer: the booleans of ``_beyond_travel(d) <= slack`` for every
+    slack it is asked with (> 0), inside, at and beyond both ends, and for nan."""
+    hand = KinematicModel().hand
+    rng = np.random.default_rng(4)
+    d = np.concatenate([rng.uniform(0.05, 0.15, 2000), [hand.travel_min_m, hand.travel_max_m, np.nan, -np.inf,
+                                                           hand.travel_max_m + 0.002, hand.travel_min_m - 0.002]])
+    for slack in (0.002 + 1e-12, 1e-12, 0.0035, 0.01):
+        want = slides._beyond_travel(hand, d) <= slack
+        assert slides._within_slack(hand, d, slack).tolist() == want.tolist(), slack
+        assert 100 < int(want.sum()) < len(d) - 100

@@ -127,6 +127,9 @@ BUDGET_MAX_FACTOR, BUDGET_FACTORS = 4.0, 41
 _BUDGET_FACTORS = np.linspace(0.0, BUDGET_MAX_FACTOR, BUDGET_FACTORS)
 """Those states' factors of the predicted slide (built once, read-only)."""
 _BUDGET_FACTORS.setflags(write=False)
+_BUDGET_STEPS = np.arange(BUDGET_FACTORS)[None, None, :]
+"""The states' indices along the way, (1, 1, F) (built once, read-only)."""
+_BUDGET_STEPS.setflags(write=False)
 
 
 def sticking_d(state: FingerState, mode: Mode) -> float:
@@ -189,14 +192,13 @@ def creep_clear(model: KinematicModel, estimate: FingerState, mode: Mode, d: np.
     along = np.concatenate((d, wide, wide))
     creeps = np.array([creep, creep + budget, creep - budget]).repeat((n, n * f, n * f))
     sol, dl, dr = slide_ends(model, estimate, mode, along, creeps)
-    theta = sol.theta_left if driver is Finger.LEFT else sol.theta_right
-    commanded = np.abs(theta[:n] - start)
-    turned = np.abs(theta[n:] - start).reshape(2, n, f)
+    moved = np.abs((sol.theta_left if driver is Finger.LEFT else sol.theta_right) - start)
+    commanded, turned = moved[:n], moved[n:].reshape(2, n, f)
     outside_left = _beyond_travel_one(hand, estimate.d_left_m)
     outside_right = _beyond_travel_one(hand, estimate.d_right_m)
     ok = (sol.closes[n:]
-          & (_beyond_travel(hand, dl[n:]) <= max(BUDGET_TRAVEL_SLACK_M, outside_left) + 1e-12)
-          & (_beyond_travel(hand, dr[n:]) <= max(BUDGET_TRAVEL_SLACK_M, outside_right) + 1e-12))
+          & _within_slack(hand, dl[n:], max(BUDGET_TRAVEL_SLACK_M, outside_left) + 1e-12)
+          & _within_slack(hand, dr[n:], max(BUDGET_TRAVEL_SLACK_M, outside_right) + 1e-12))
     if encoder is not None and seat_chain is not None:
         after_l = encoder[0] + sol.theta_left[n:] - seat_chain.theta_left_rad
         after_r = encoder[1] + sol.theta_right[n:] - seat_chain.theta_right_rad
@@ -204,8 +206,9 @@ def creep_clear(model: KinematicModel, estimate: FingerState, mode: Mode, d: np.
     # the driver's angle grows along the way: the states up to the first beyond the worst end are passed
     # (all of them, if the driver turns too little to get there within the widest factor)
     beyond = np.add.reduce(turned <= (commanded * (1.0 + STEP_BUDGET))[None, :, None], axis=2)  # (2, n), np.sum
-    passed = np.arange(f)[None, None, :] <= beyond[..., None]
-    clear: np.ndarray = np.logical_and.reduce(ok.reshape(2, n, f) | ~passed, axis=(0, 2))  # np.all, without its wrapper
+    passed = beyond[..., None] >= _BUDGET_STEPS
+    # ok or not passed (>= on booleans: one call, not two); np.all, without its wrapper
+    clear: np.ndarray = np.logical_and.reduce(ok.reshape(2, n, f) >= passed, axis=(0, 2))
     return clear
 
 
@@ -310,6 +313,12 @@ def clamp_to_travel(hand: HandGeometry, state: FingerState) -> tuple[FingerState
 def _beyond_travel(hand: HandGeometry, d: np.ndarray) -> np.ndarray:
     """How far contacts ``d`` lie outside the finger travel (0 inside)."""
     return np.maximum(np.maximum(hand.travel_min_m - d, d - hand.travel_max_m), 0.0)
+
+
+def _within_slack(hand: HandGeometry, d: np.ndarray, slack: float) -> np.ndarray:
+    """``_beyond_travel(hand, d) <= slack`` for a ``slack`` > 0: the same booleans with one call fewer (with
+    slack > 0, max(x, 0) <= slack where x <= slack, and a nan x passes neither)."""
+    return np.asarray(np.maximum(hand.travel_min_m - d, d - hand.travel_max_m) <= slack)
 
 
 def _beyond_travel_one(hand: HandGeometry, d: float) -> float:
