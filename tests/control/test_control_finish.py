@@ -166,3 +166,24 @@ def test_where_the_aimed_re_seat_is_not_safe_the_nearest_safe_aim_is_tried(monke
     assert shifted.motion == core.slide_to(m, with_sliding_d(here, X, best - 0.0005), X, goal=True)[0]
     monkeypatch.setattr(finish, "_reseat_ok", lambda *args: False)
     assert finish_step(core, _state(servo), m) is None
+
+
+def test_the_goal_on_each_chain_is_memoised_in_the_core() -> None:
+    """goal_on and goal_pose are pure functions of the core's model and goal: computed once per core (the last
+    approach asks for both chains every decision), the same values as computed afresh, None memoised too."""
+    from vfopt.control import finish
+
+    servo = _servo()
+    core = servo.core
+    calls: list[tuple[object, ...]] = []
+    assert core.memoised(("test key",), lambda: calls.append(("a",)) or None) is None
+    assert core.memoised(("test key",), lambda: calls.append(("b",)) or 1) is None  # the memoised None
+    assert calls == [("a",)]
+    for chain in (Mode.SLIDE_RIGHT, Mode.SLIDE_LEFT):
+        first = goal_on(core, chain)
+        assert goal_on(core, chain) is first
+        assert first == finish._goal_on(core, chain)
+    assert goal_pose(core) is goal_pose(core)
+    assert goal_pose(core) == finish._goal_pose(core)
+    other = _servo().core  # a core of its own computes its own
+    assert goal_on(other, X) == goal_on(core, X) and goal_on(other, X) is not goal_on(core, X)

@@ -161,7 +161,11 @@ def _reseat_ok(core: ServoCore, state: ServoState, m: Measurement, at: FingerSta
 
 
 def goal_pose(core: ServoCore) -> ObjectPose:
-    """The goal pose: the goal state on its chain, in the core's model."""
+    """The goal pose: the goal state on its chain, in the core's model (memoised in the core)."""
+    return core.memoised(("finish goal pose",), lambda: _goal_pose(core))
+
+
+def _goal_pose(core: ServoCore) -> ObjectPose:
     goal = core.goal_target
     pose = core.final_pose(goal, goal.chain or Mode.SLIDE_RIGHT)
     assert pose is not None
@@ -169,7 +173,12 @@ def goal_pose(core: ServoCore) -> ObjectPose:
 
 
 def goal_on(core: ServoCore, chain: Mode) -> FingerState | None:
-    """The finger state that puts the object at the goal pose on ``chain`` (the core's model), if feasible."""
+    """The finger state that puts the object at the goal pose on ``chain`` (the core's model), if feasible
+    (memoised in the core: the last approach asks for both chains' every decision)."""
+    return core.memoised(("finish goal on", chain), lambda: _goal_on(core, chain))
+
+
+def _goal_on(core: ServoCore, chain: Mode) -> FingerState | None:
     pose = goal_pose(core)
     try:
         state = core.model.state_from_position(pose.x_m, pose.y_m, core.goal_target.state.quarter_turns, chain,

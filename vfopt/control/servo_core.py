@@ -12,8 +12,9 @@ only.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, TypeVar
 
 import numpy as np
 
@@ -67,6 +68,7 @@ On 90 fresh ones (sets P, Q, R, session 9) it told 43 times, never wrong: 17 -> 
 _FRACTIONS = np.linspace(1.0, 0.05, 20)
 """:meth:`ServoCore.slide_to`'s tries: the whole way, then shorter (built once, read-only)."""
 _FRACTIONS.setflags(write=False)
+_T = TypeVar("_T")
 
 
 @dataclass(frozen=True, slots=True)
@@ -108,6 +110,15 @@ class ServoCore:
             self._remember(key, found)
         assert isinstance(found, np.ndarray)
         return found
+
+    def memoised(self, key: tuple[object, ...], compute: Callable[[], _T]) -> _T:
+        """``compute()``, memoised under ``key``: for a pure function of the core's fixed data (its model and
+        goal), as :meth:`features_of` and :meth:`pose_on` are."""
+        if key in self._memo:
+            return self._memo[key]  # type: ignore[return-value]
+        value = compute()
+        self._remember(key, value)
+        return value
 
     def _remember(self, key: tuple[object, ...], value: object) -> None:
         """Memoise a pure function of the core's fixed data (bounded: cleared when large)."""
