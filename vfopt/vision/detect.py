@@ -604,9 +604,9 @@ def _refine_once(grey: np.ndarray, markers: list[Corners], cells: int) -> tuple[
         return out, ok, shortest
     k = len(sides)
     # (x, y) first: (2, k, 4), each coordinate's profiles contiguous
-    c = np.array([markers[i] for i, _, _, _ in sides]).transpose(2, 0, 1)
-    vec = np.array([v for _, v, _, _ in sides]).transpose(2, 0, 1)
-    n = np.array([v for _, _, v, _ in sides]).transpose(2, 0, 1)
+    # the corners, side vectors and normals in one array: (3, 2, k, 4)
+    c, vec, n = np.array([[markers[i] for i, _, _, _ in sides], [v for _, v, _, _ in sides],
+                          [v for _, _, v, _ in sides]]).transpose(0, 3, 1, 2)
     half = np.array([h for _, _, _, h in sides])
     offsets = half[:, None] * _UNIT  # (k, S)
     rows = k * 4 * EDGE_SAMPLES
