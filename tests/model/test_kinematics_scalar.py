@@ -103,3 +103,28 @@ def test_the_one_state_slide_left_needs_only_the_widths_the_mirror_keeps(obj: Re
                     assert _same(float(value), float(getattr(arrays, name)[i])), (name, k, i)
                 angles = kinematics.chain_angles(h, obj, Mode.SLIDE_LEFT, dl, dr, k)
                 assert all(map(_same, angles, (floats[5], floats[0], floats[1])))
+
+
+@pytest.mark.parametrize("mode", (Mode.SLIDE_RIGHT, Mode.SLIDE_LEFT))
+@pytest.mark.parametrize("obj", OBJECTS, ids=("cube", "small", "rect"))
+def test_chain_angles_arrays_are_the_chains_angles(mode: Mode, obj: Rectangle) -> None:
+    """The fingers' part of :func:`chain` over arrays, without the object's pose: theta_L, theta_R and cos_arg
+    the same doubles as chain's, for a few states (chain's loop in math) and many (numpy), where the top
+    corner touches everywhere and where the bottom corner or no chain is the answer somewhere."""
+    rng = np.random.default_rng(29)
+    both = top_only = 0
+    for trial in range(60):
+        n = int(rng.choice([1, 5, 8, 9, 83, 400]))
+        centre = rng.uniform(0.07, 0.12, 2)
+        spread = float(rng.choice([0.0005, 0.004, 0.06]))  # near one state (one corner) or all over
+        d_left, d_right = (centre[i] + rng.uniform(-spread, spread, n) for i in range(2))
+        k = int(rng.integers(-1, 5))
+        want = kinematics.chain(REFERENCE_HAND, obj, mode, d_left, d_right, k)
+        got = kinematics.chain_angles_arrays(REFERENCE_HAND, obj, mode, d_left, d_right, k)
+        for name, value in zip(("theta_left", "theta_right", "cos_arg"), got):
+            assert np.array_equal(value, getattr(want, name), equal_nan=True), (name, trial)
+        both += bool(want.palm_corner.any()) and n > kinematics.SMALL_CHAIN
+        top_only += not bool(want.palm_corner.any()) and n > kinematics.SMALL_CHAIN
+    assert both > 3 and top_only > 3
+    with pytest.raises(ValueError, match="sliding mode"):
+        kinematics.chain_angles_arrays(REFERENCE_HAND, obj, Mode.ROTATE, np.ones(20) * 0.1, np.ones(20) * 0.1, 0)

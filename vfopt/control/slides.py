@@ -191,17 +191,20 @@ def creep_clear(model: KinematicModel, estimate: FingerState, mode: Mode, d: np.
     # back) in one chain: each state's doubles are those of a chain of its own
     along = np.concatenate((d, wide, wide))
     creeps = np.array([creep, creep + budget, creep - budget]).repeat((n, n * f, n * f))
-    sol, dl, dr = slide_ends(model, estimate, mode, along, creeps)
-    moved = np.abs((sol.theta_left if driver is Finger.LEFT else sol.theta_right) - start)
+    stick = sticking_d(estimate, mode) + creeps * (along - d0)  # slide_ends', without the object's pose
+    dl, dr = (stick, along) if mode is Mode.SLIDE_RIGHT else (along, stick)
+    theta_left, theta_right, cos_arg = kinematics.chain_angles_arrays(hand, model.obj, mode, dl, dr,
+                                                                      estimate.quarter_turns)
+    moved = np.abs((theta_left if driver is Finger.LEFT else theta_right) - start)
     commanded, turned = moved[:n], moved[n:].reshape(2, n, f)
     outside_left = _beyond_travel_one(hand, estimate.d_left_m)
     outside_right = _beyond_travel_one(hand, estimate.d_right_m)
-    ok = (sol.closes[n:]
+    ok = ((np.abs(cos_arg[n:]) <= 1.0)
           & _within_slack(hand, dl[n:], max(BUDGET_TRAVEL_SLACK_M, outside_left) + 1e-12)
           & _within_slack(hand, dr[n:], max(BUDGET_TRAVEL_SLACK_M, outside_right) + 1e-12))
     if encoder is not None and seat_chain is not None:
-        after_l = encoder[0] + sol.theta_left[n:] - seat_chain.theta_left_rad
-        after_r = encoder[1] + sol.theta_right[n:] - seat_chain.theta_right_rad
+        after_l = encoder[0] + theta_left[n:] - seat_chain.theta_left_rad
+        after_r = encoder[1] + theta_right[n:] - seat_chain.theta_right_rad
         ok &= inside_limits(hand, after_l, after_r, joint_margin_rad, joint_margin_rad)
     # the driver's angle grows along the way: the states up to the first beyond the worst end are passed
     # (all of them, if the driver turns too little to get there within the widest factor)

@@ -134,6 +134,21 @@ def slide_right_chain(
         small = _small_slide_right(hand, obj, left, right, quarter_turns)
         if small is not None:
             return small
+    theta_left, theta_right, cos_arg, use_top, top, bottom = _right_corner_arrays(hand, obj, d_left, d_right,
+                                                                                  quarter_turns)
+    # the rotation of the chosen corner's theta_L is already at hand
+    c, s = top if bottom is None else (np.where(use_top, top[0], bottom[0]), np.where(use_top, top[1], bottom[1]))
+    x, y = _centre(hand, obj, d_left, c, s, quarter_turns)
+    yaw = theta_left - HALF_PI + quarter_turns * HALF_PI
+    return ChainArrays(theta_left, theta_right, x, y, yaw, cos_arg, ~use_top)
+
+
+def _right_corner_arrays(
+    hand: HandGeometry, obj: Rectangle, d_left: FloatArray, d_right: FloatArray, quarter_turns: int
+) -> tuple[FloatArray, FloatArray, FloatArray, BoolArray, tuple[FloatArray, FloatArray],
+           tuple[FloatArray, FloatArray] | None]:
+    """:func:`slide_right_chain`'s corner choice on arrays: (theta_L, theta_R, cos_arg, where the top corner is
+    used, (cos, sin) of the top corner's theta_L, the bottom corner's (None where the top is used everywhere))."""
     f_w = hand.finger_width_m
     (top_sigma, top_tau), (bottom_sigma, bottom_tau) = obj.far_vertices(quarter_turns)
     tl_top, tr_top, cos_top, c_top, s_top = _on_right_pad(
@@ -141,9 +156,7 @@ def slide_right_chain(
     )
     top_touches = (np.abs(cos_top) <= 1.0) & (tr_top >= tl_top)
     if top_touches.all():  # the top corner everywhere: what follows would pick it in every state
-        x, y = _centre(hand, obj, d_left, c_top, s_top, quarter_turns)
-        yaw = tl_top - HALF_PI + quarter_turns * HALF_PI
-        return ChainArrays(tl_top, tr_top, x, y, yaw, cos_top, ~top_touches)
+        return tl_top, tr_top, cos_top, top_touches, (c_top, s_top), None
     tl_bot, tr_bot, cos_bot, c_bot, s_bot = _on_right_pad(
         d_left + bottom_sigma, -(f_w + bottom_tau), d_right + bottom_sigma, hand
     )
@@ -159,10 +172,26 @@ def slide_right_chain(
     # A bottom-corner solution must itself be diverging, or neither corner is consistent.
     inconsistent = ~use_top & (tr_bot > tl_bot + 1e-12)
     cos_arg = np.where(inconsistent, np.inf, cos_arg)
-    # the rotation of the chosen corner's theta_L is already at hand
-    x, y = _centre(hand, obj, d_left, np.where(use_top, c_top, c_bot), np.where(use_top, s_top, s_bot), quarter_turns)
-    yaw = theta_left - HALF_PI + quarter_turns * HALF_PI
-    return ChainArrays(theta_left, theta_right, x, y, yaw, cos_arg, ~use_top)
+    return theta_left, theta_right, cos_arg, use_top, (c_top, s_top), (c_bot, s_bot)
+
+
+def chain_angles_arrays(hand: HandGeometry, obj: Rectangle, mode: Mode, d_left: ArrayLike, d_right: ArrayLike,
+                        quarter_turns: int) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """(theta_L, theta_R, cos_arg) of :func:`chain` over arrays of states: the same doubles, without the
+    object's pose (some ten numpy calls fewer, for callers that check the fingers only: the slip budget)."""
+    d_left = np.asarray(d_left, dtype=float)
+    d_right = np.asarray(d_right, dtype=float)
+    if d_left.size <= SMALL_CHAIN and d_right.size <= SMALL_CHAIN:  # chain's loop in math
+        sol = chain(hand, obj, mode, d_left, d_right, quarter_turns)
+        return sol.theta_left, sol.theta_right, sol.cos_arg
+    if mode is Mode.SLIDE_RIGHT:
+        theta_left, theta_right, cos_arg, *_ = _right_corner_arrays(hand, obj, d_left, d_right, quarter_turns)
+        return theta_left, theta_right, cos_arg
+    if mode is Mode.SLIDE_LEFT:  # the mirror, as slide_left_chain
+        theta_left, theta_right, cos_arg, *_ = _right_corner_arrays(hand.mirrored(), obj, d_right, d_left,
+                                                                    -quarter_turns)
+        return np.pi - theta_right, np.pi - theta_left, cos_arg
+    raise ValueError(f"expected a sliding mode, found {mode}")
 
 
 def slide_left_chain(
