@@ -127,6 +127,9 @@ BUDGET_MAX_FACTOR, BUDGET_FACTORS = 4.0, 41
 _BUDGET_FACTORS = np.linspace(0.0, BUDGET_MAX_FACTOR, BUDGET_FACTORS)
 """Those states' factors of the predicted slide (built once, read-only)."""
 _BUDGET_FACTORS.setflags(write=False)
+_HALVINGS = 2.0 ** np.arange(6)
+""":func:`select_slide`'s step and its halvings: the step divided by these (built once, read-only)."""
+_HALVINGS.setflags(write=False)
 _BUDGET_STEPS = np.arange(BUDGET_FACTORS)[None, None, :]
 """The states' indices along the way, (1, 1, F) (built once, read-only)."""
 _BUDGET_STEPS.setflags(write=False)
@@ -495,7 +498,7 @@ def select_slide(
         if low < high and not low <= d0 + delta_d <= high:
             delta_d = min(max(d0 + delta_d, low), high) - d0
         # the step and its halvings, checked in one vectorised call
-        deltas = delta_d / 2.0 ** np.arange(6)
+        deltas = delta_d / _HALVINGS
         deltas = deltas[np.abs(deltas) >= min_step_m / 4.0]
         if len(deltas) == 0:
             continue
