@@ -128,3 +128,33 @@ def test_chain_angles_arrays_are_the_chains_angles(mode: Mode, obj: Rectangle) -
     assert both > 3 and top_only > 3
     with pytest.raises(ValueError, match="sliding mode"):
         kinematics.chain_angles_arrays(REFERENCE_HAND, obj, Mode.ROTATE, np.ones(20) * 0.1, np.ones(20) * 0.1, 0)
+
+
+def test_slide_left_state_from_position_is_the_mirrored_models() -> None:
+    """Slide-on-left's inverse solves the mirror image on the model itself: the same doubles as on a mirrored
+    model of its own (the old form), on a hand whose joint ranges are far from symmetric."""
+    from vfopt.errors import InfeasibleStateError
+    from vfopt.model import FingerState, KinematicModel
+
+    hand = REFERENCE_HAND
+    lopsided = type(hand)(left_range=type(hand.left_range).from_degrees(20.0, 170.0),
+                          right_range=type(hand.right_range).from_degrees(60.0, 100.0))
+    rng = np.random.default_rng(31)
+    solved = 0
+    for obj in OBJECTS:
+        model = KinematicModel(lopsided, obj)
+        mirrored = KinematicModel(lopsided.mirrored(), obj)
+        for _ in range(200):
+            x, y, k = float(rng.uniform(-0.01, 0.06)), float(rng.uniform(0.04, 0.16)), int(rng.integers(-1, 5))
+            try:
+                image = mirrored.state_from_position(hand.palm_width_m - x, y, -k, Mode.SLIDE_RIGHT,
+                                                     within_travel=False)
+            except InfeasibleStateError as err:  # the same refusal, message and all
+                with pytest.raises(InfeasibleStateError) as refused:
+                    model.state_from_position(x, y, k, Mode.SLIDE_LEFT, within_travel=False)
+                assert str(refused.value) == str(err)
+                continue
+            want = FingerState(image.d_right_m, image.d_left_m, k % 4)
+            assert model.state_from_position(x, y, k, Mode.SLIDE_LEFT, within_travel=False) == want
+            solved += 1
+    assert solved > 300

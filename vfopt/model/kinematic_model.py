@@ -149,8 +149,9 @@ class KinematicModel:
 
     def _state_from_position(self, x_m: float, y_m: float, quarter_turns: int, mode: Mode) -> FingerState:
         if mode is Mode.SLIDE_LEFT:
-            mirrored = KinematicModel(self.hand.mirrored(), self.obj)
-            image = mirrored._state_from_position(self.hand.palm_width_m - x_m, y_m, -quarter_turns, Mode.SLIDE_RIGHT)
+            # the mirror image, with this model: the closed form below reads only the hand's widths, which the
+            # mirror keeps (a mirrored model of its own to solve it on cost a fifth of the solve)
+            image = self._state_from_position(self.hand.palm_width_m - x_m, y_m, -quarter_turns, Mode.SLIDE_RIGHT)
             return FingerState(image.d_right_m, image.d_left_m, quarter_turns % 4)
         if mode is not Mode.SLIDE_RIGHT:
             raise ValueError(f"expected a sliding mode, found {mode}")
