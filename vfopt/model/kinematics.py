@@ -275,8 +275,9 @@ def _scalar_slide_right(hand: HandGeometry, obj: Rectangle, d_left: float, d_rig
 def _slide_right_floats(hand: HandGeometry, obj: Rectangle, d_left: float, d_right: float,
                         quarter_turns: int) -> tuple[float, float, float, float, float, float, bool]:
     """:func:`slide_right_chain` of one state as Python floats: (theta_L, theta_R, x, y, yaw, cos_arg, palm_corner)."""
-    cos_arg, theta_left, theta_right, palm_corner = _slide_right_corner(hand, obj, d_left, d_right, quarter_turns)
-    x, y = _centre(hand, obj, d_left, math.cos(theta_left), math.sin(theta_left), quarter_turns)
+    cos_arg, theta_left, theta_right, palm_corner, c, sn = _slide_right_corner(hand, obj, d_left, d_right,
+                                                                               quarter_turns)
+    x, y = _centre(hand, obj, d_left, c, sn, quarter_turns)  # (the rotation of the chosen theta_L is at hand)
     yaw = theta_left - HALF_PI + quarter_turns * HALF_PI
     return theta_left, theta_right, x, y, yaw, cos_arg, palm_corner
 
@@ -333,27 +334,34 @@ def chain_angles(
 def _slide_right_angles(
     hand: HandGeometry, obj: Rectangle, d_left: float, d_right: float, quarter_turns: int
 ) -> tuple[float, float, float]:
-    cos_arg, theta_left, theta_right, _ = _slide_right_corner(hand, obj, d_left, d_right, quarter_turns)
+    cos_arg, theta_left, theta_right, _, _, _ = _slide_right_corner(hand, obj, d_left, d_right, quarter_turns)
     return cos_arg, theta_left, theta_right
 
 
 def _slide_right_corner(
     hand: HandGeometry, obj: Rectangle, d_left: float, d_right: float, quarter_turns: int
-) -> tuple[float, float, float, bool]:
-    """(cos_arg, theta_L, theta_R, palm_corner) of one slide-on-right state: :func:`slide_right_chain`'s
-    corner choice and consistency rule, with the same operations in the same order (no numpy)."""
-    f_w = hand.finger_width_m
+) -> tuple[float, float, float, bool, float, float]:
+    """(cos_arg, theta_L, theta_R, palm_corner, cos theta_L, sin theta_L) of one slide-on-right state:
+    :func:`slide_right_chain`'s corner choice and consistency rule, with the same operations in the same order
+    (no numpy). The top corner's :func:`_scalar_on_right_pad` is inline (the usual state needs no other)."""
+    w_p, f_w = hand.palm_width_m, hand.finger_width_m
     (top_sigma, top_tau), (bottom_sigma, bottom_tau) = obj.far_vertices(quarter_turns)
-    top = _scalar_on_right_pad(hand, d_left + top_sigma, -(f_w + top_tau), d_right + top_sigma)
-    top_closes = abs(top[0]) <= 1.0
-    if top_closes and top[2] >= top[1]:  # the top corner touches: the bottom one is not looked at
-        return top[0], top[1], top[2], False
+    qa, qb, s = d_left + top_sigma, -(f_w + top_tau), d_right + top_sigma
+    q_sq = qa * qa + qb * qb
+    cos_arg = (q_sq + w_p * w_p - s * s - f_w * f_w) / (2.0 * w_p * math.sqrt(q_sq))
+    theta_left = math.acos(min(max(cos_arg, -1.0), 1.0)) - math.atan2(qb, qa)
+    c, sn = math.cos(theta_left), math.sin(theta_left)
+    theta_right = math.atan2(sn * qa + c * qb, c * qa - sn * qb - w_p) - math.atan2(f_w, s)
+    top_closes = abs(cos_arg) <= 1.0
+    if top_closes and theta_right >= theta_left:  # the top corner touches: the bottom one is not looked at
+        return cos_arg, theta_left, theta_right, False, c, sn
     bottom = _scalar_on_right_pad(hand, d_left + bottom_sigma, -(f_w + bottom_tau), d_right + bottom_sigma)
     if not (top_closes or abs(bottom[0]) <= 1.0):
-        return top[0], top[1], top[2], False
+        return cos_arg, theta_left, theta_right, False, c, sn
+    c, sn = math.cos(bottom[1]), math.sin(bottom[1])
     if bottom[2] > bottom[1] + 1e-12:  # a bottom-corner solution must itself be diverging
-        return math.inf, bottom[1], bottom[2], True
-    return bottom[0], bottom[1], bottom[2], True
+        return math.inf, bottom[1], bottom[2], True, c, sn
+    return bottom[0], bottom[1], bottom[2], True, c, sn
 
 
 def object_centre_on_left_pad(
