@@ -306,7 +306,7 @@ class MarkerDetector:
             return None, found
         keys = self._ids
         if self.refine_edges:
-            refined, ok = refine_corners(grey, np.stack([found[k] for k in keys]), layout.cells)
+            refined, ok = refine_corners(grey, np.array([found[k] for k in keys]), layout.cells)  # (np.stack's array)
             if not ok.all():
                 log.debug("marker edges could not be refined (occluded or too blurred)")
                 return None, found
@@ -414,9 +414,9 @@ class MarkerDetector:
             self._object_points[marker_id], corners_px, self._matrix, None, flags=cv2.SOLVEPNP_IPPE_SQUARE
         )
         found = []
-        errors = np.asarray(errors).ravel()
+        errors = np.asarray(errors).ravel().tolist()
         for i in range(int(count)):  # (the checks on Python floats: ndarray.all() is 3 us a call, a frame's hot path)
-            rvec, tvec, err = np.asarray(rvecs[i]).ravel(), np.asarray(tvecs[i]).ravel(), float(errors[i])
+            rvec, tvec, err = rvecs[i].ravel(), tvecs[i].ravel(), errors[i]  # (OpenCV's (3, 1) float64 arrays)
             values = rvec.tolist() + tvec.tolist()
             if all(map(math.isfinite, values)) and values[5] > 0 and math.isfinite(err):
                 found.append((err, rvec, tvec))
