@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 
+import numpy as np
 import pytest
 
 from vfopt.control.estimate import SizeEstimate
@@ -187,3 +188,19 @@ def test_the_goal_on_each_chain_is_memoised_in_the_core() -> None:
     assert goal_pose(core) == finish._goal_pose(core)
     other = _servo().core  # a core of its own computes its own
     assert goal_on(other, X) == goal_on(core, X) and goal_on(other, X) is not goal_on(core, X)
+
+
+def test_the_reseat_checks_angles_are_the_models_chain() -> None:
+    """_reseat_ok predicts the encoders from the seat's chain angles as floats (finish._angles): the doubles of
+    core.model.chain, on either chain, where it closes and where it does not."""
+    from vfopt.control import finish
+
+    core = _servo().core
+    rng = np.random.default_rng(8)
+    for _ in range(300):
+        state = FingerState(float(rng.uniform(0.05, 0.15)), float(rng.uniform(0.05, 0.15)), int(rng.integers(4)))
+        for chain in (Mode.SLIDE_RIGHT, Mode.SLIDE_LEFT):
+            sol = core.model.chain(state, chain)
+            got = finish._angles(core, state, chain)
+            want = (float(sol.theta_left), float(sol.theta_right))
+            assert all(a == b or (a != a and b != b) for a, b in zip(got, want)), (state, chain)

@@ -30,7 +30,6 @@ is not available, the law decides. Not the paper's
 from __future__ import annotations
 
 from dataclasses import replace
-from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -41,9 +40,6 @@ from vfopt.control.slides import chains_at, slide_ends, sliding_d, sticking_d, w
 from vfopt.errors import InfeasibleStateError
 from vfopt.model import FingerState, Mode, kinematics
 from vfopt.model.state import ObjectPose
-
-if TYPE_CHECKING:
-    from vfopt.model.kinematics import ChainArrays
 
 TRUSTED_SIZE_M = 0.002
 """The last approach trusts the model's re-seats only while the object's size the frames show
@@ -102,7 +98,7 @@ def finish_step(core: ServoCore, state: ServoState, m: Measurement) -> Decision 
         return _try(state, y)
     # y's sticking coordinate is x's sliding one; the slide along y to G_y will creep it by kappa
     best = sticking_d(g_y, y) - m.creep * (sliding_d(g_y, y) - sliding_d(e, y))
-    here = core.model.chain(e, x)  # (the same for every aim tried)
+    here = _angles(core, e, x)  # (the same for every aim tried)
     safe = (d for d in (best + off for off in AIM_OFFSETS_M)
             if _reseat_ok(core, state, m, with_sliding_d(e, x, d, m.creep), y, here))
     aim = next(safe, None)
@@ -134,27 +130,33 @@ def nearest_end(core: ServoCore, e: FingerState, chain: Mode, creep: float, pose
     d = sliding_d(near, chain) + _OFFSETS
     ends, dl, dr = slide_ends(core.model, e, chain, d, creep)
     ok = kinematics.feasible(core.model.hand, ends, dl, dr)
-    if not ok.any():
-        return None
     miss = np.hypot(ends.x - pose.x_m, ends.y - pose.y_m)
-    best = int(np.argmin(np.where(ok, miss, np.inf)))
+    best = int(np.where(ok, miss, np.inf).argmin())
+    if not ok[best] and not ok.any():  # (where one is feasible, the least is, but for a miss of inf)
+        return None
     return FingerState(float(dl[best]), float(dr[best]), e.quarter_turns), float(miss[best])
 
 
+def _angles(core: ServoCore, state: FingerState, chain: Mode) -> tuple[float, float]:
+    """(theta_L, theta_R) of ``chain`` at ``state`` in the core's model: ``core.model.chain``'s doubles, as floats."""
+    sol = kinematics.chain_floats(core.model.hand, core.model.obj, chain, state.d_left_m, state.d_right_m,
+                                  state.quarter_turns)
+    return sol[0], sol[1]
+
+
 def _reseat_ok(core: ServoCore, state: ServoState, m: Measurement, at: FingerState, chain: Mode,
-               here: ChainArrays | None = None) -> bool:
+               here: tuple[float, float] | None = None) -> bool:
     """Whether re-seating onto ``chain`` at finger state ``at`` (on the seat's chain) will be safe, the
     encoders there predicted as now plus the believed change (:func:`vfopt.control.slides.chains_at`);
-    ``here``: the seat's chain at the measured state, where the caller has it already."""
+    ``here``: the seat's chain's (theta_L, theta_R) at the measured state, where the caller has them already."""
     e = m.estimate
     assert e is not None
     if not core.model.is_feasible(at, m.seat):
         return False
     if here is None:
-        here = core.model.chain(e, m.seat)
-    then = core.model.chain(at, m.seat)
-    encoder = (m.theta_left_rad + float(then.theta_left) - float(here.theta_left),
-               m.theta_right_rad + float(then.theta_right) - float(here.theta_right))
+        here = _angles(core, e, m.seat)
+    then = _angles(core, at, m.seat)
+    encoder = (m.theta_left_rad + then[0] - here[0], m.theta_right_rad + then[1] - here[1])
     chains = chains_at(core.model, at, m.seat, encoder, state.jump_bias, m.creep, m.reseat_spread_rad,
                        m.reseat_landing_m)
     return chain in chains and chains[chain].reachable
