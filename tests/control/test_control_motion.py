@@ -130,3 +130,21 @@ def test_a_roll_first_seats_the_object_on_its_pad() -> None:
     assert command.right.drive is Drive.HOLD
     command, progress = advance(progress, obs(3 * slowest, HH), HAND, SETTINGS)
     assert progress.stage is Stage.MOVE and command.right.drive is Drive.POSITION
+
+
+def test_friction_step_is_the_set_rule_on_every_pair() -> None:
+    """Through high-high exactly where {observed, wanted} is the two sliding frictions (the rule as sets), for
+    every pair of the four frictions; the squeezing finger's command is the squeeze's."""
+    from itertools import product
+
+    from vfopt.backends import FingerCommand
+    from vfopt.model.state import Friction
+
+    frictions = list(product((Friction.HIGH, Friction.LOW), repeat=2))
+    sliding = {Mode.SLIDE_RIGHT.friction, Mode.SLIDE_LEFT.friction}
+    for observed, wanted in product(frictions, repeat=2):
+        want = Mode.ROTATE.friction if {observed, wanted} == sliding else wanted
+        assert friction_step(observed, wanted) == want, (observed, wanted)
+    progress = begin(Motion(Mode.SLIDE_RIGHT, Finger.RIGHT, delta_rad=0.1), HL)
+    command, _ = advance(progress, obs(0.0, HL), HAND, SETTINGS)
+    assert command.left == FingerCommand.squeeze() and command.right.drive is Drive.POSITION

@@ -183,7 +183,9 @@ def hold(friction: tuple[Friction, Friction], capture: bool = False) -> Command:
 
 def friction_step(observed: tuple[Friction, Friction], wanted: tuple[Friction, Friction]) -> tuple[Friction, Friction]:
     """The friction to command next on the way from ``observed`` to ``wanted``."""
-    swap = {observed, wanted} == {Mode.SLIDE_RIGHT.friction, Mode.SLIDE_LEFT.friction}
+    right, left = Mode.SLIDE_RIGHT.friction, Mode.SLIDE_LEFT.friction
+    # {observed, wanted} == {right, left}, without hashing the enums (an enum's hash is Python code)
+    swap = (observed == right and wanted == left) or (observed == left and wanted == right)
     return Mode.ROTATE.friction if swap else wanted
 
 
@@ -288,9 +290,12 @@ def _drive(progress: MotionProgress, target: float, capture: bool, settings: Mot
     """The driver to ``target``, the other finger squeezing, the surfaces as commanded."""
     driver = progress.motion.driver
     position = FingerCommand.position(target, settings.speed_rad_s)
-    squeeze = FingerCommand.squeeze()
-    left, right = (position, squeeze) if driver is Finger.LEFT else (squeeze, position)
+    left, right = (position, _SQUEEZE) if driver is Finger.LEFT else (_SQUEEZE, position)
     return Command(progress.commanded[0], progress.commanded[1], left, right, capture=capture)
+
+
+_SQUEEZE = FingerCommand.squeeze()
+"""The squeezing finger's command (frozen: one for every period that drives the other)."""
 
 
 def _initial_target(motion: Motion, obs: Observation, hand: HandGeometry, settings: MotionSettings) -> float:
