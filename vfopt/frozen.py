@@ -36,10 +36,13 @@ def _copier(cls: type) -> Callable[[Any], Any] | None:
     names = [f.name for f in fields]
     if set(names) != set(cls.__dict__["__slots__"]) or not all(name.isidentifier() for name in names):
         return None
+    # each slot set through its own descriptor's __set__ (what object.__setattr__ ends in, without looking
+    # the name up on the class each time: about half the copy's time)
     lines = ["def copy(obj):", "    new = make(cls)"]
-    lines += [f"    put(new, {name!r}, obj.{name})" for name in names]
+    lines += [f"    set_{i}(new, obj.{name})" for i, name in enumerate(names)]
     lines.append("    return new")
-    scope: dict[str, Any] = {"make": object.__new__, "put": object.__setattr__, "cls": cls}
+    scope: dict[str, Any] = {"make": object.__new__, "cls": cls}
+    scope.update({f"set_{i}": cls.__dict__[name].__set__ for i, name in enumerate(names)})
     exec("\n".join(lines), scope)  # the names are the class's own field identifiers
     return cast("Callable[[Any], Any]", scope["copy"])
 
