@@ -36,10 +36,11 @@ def test_budget_rows_apart_wants_every_slide_moving_one_way() -> None:
 @pytest.mark.parametrize("model", MODELS, ids=("cube", "small"))
 def test_first_alone_is_the_first_candidates_answer(model: KinematicModel) -> None:
     """Against the array form: the ends of all of ``d`` checked in numpy, and first_creep_clear over the ones
-    that pass. first_alone answers exactly where that picks the first slide (and says None elsewhere), with
-    the same end angles; where the slides do not all move one way it leaves the answer to the caller."""
+    that pass. first_alone gives the first end's angles where it is ok, clear exactly where that picks the
+    first slide; None where the first end is not ok, and where the slides do not all move one way (the
+    caller looks at all of them)."""
     rng = np.random.default_rng(17)
-    seen = {"first": 0, "a later one": 0, "none": 0, "both ways": 0}
+    seen = {"first": 0, "first refused by the budget": 0, "a later one": 0, "none": 0, "both ways": 0}
     for trial in range(400):
         mode = (Mode.SLIDE_RIGHT, Mode.SLIDE_LEFT)[trial % 2]
         state = FingerState(float(rng.uniform(0.062, 0.133)), float(rng.uniform(0.062, 0.133)), int(rng.integers(4)))
@@ -68,9 +69,9 @@ def test_first_alone_is_the_first_candidates_answer(model: KinematicModel) -> No
             assert got is None, trial
             seen["both ways"] += 1
             continue
-        if want == 0:
-            assert got == (float(ends.theta_left[0]), float(ends.theta_right[0])), trial
-            seen["first"] += 1
+        if ok[0]:  # the first end's angles, and whether its slip budget passes (then it is the answer)
+            assert got == (float(ends.theta_left[0]), float(ends.theta_right[0]), want == 0), trial
+            seen["first" if want == 0 else "first refused by the budget"] += 1
         else:
             assert got is None, trial
             seen["none" if want is None else "a later one"] += 1
@@ -96,7 +97,7 @@ def test_slide_to_gives_the_twenty_candidates_motion(monkeypatch: pytest.MonkeyP
 
     def watching(*args: object) -> object:
         out = real(*args)  # type: ignore[arg-type]
-        answered.append(out is not None)
+        answered.append(out is not None and out[2])
         return out
 
     monkeypatch.setattr("vfopt.control.servo_core.first_alone", watching)
@@ -147,7 +148,7 @@ def test_select_slide_gives_the_halvings_choice(model: KinematicModel, monkeypat
 
     def watching(*args: object) -> object:
         out = real(*args)  # type: ignore[arg-type]
-        answered.append(out is not None)
+        answered.append(out is not None and out[2])
         return out
 
     for trial in range(300):

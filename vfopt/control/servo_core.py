@@ -374,13 +374,17 @@ class ServoCore:
         # the slip budget; a slide onto the goal may end at the joint limit itself in the worst case
         budget = (m.creep, m.creep_budget, encoder, seat_chain, 0.0 if goal else JOINT_EDGE_RAD)
         # the whole way alone first (9 in 10 of these slides take it): where it passes, the twenty would give it
-        end = first_alone(self.model, estimate, budget_from, mode, d, m.creep, m.creep_budget, encoder,
-                          seat_chain, JOINT_EDGE_RAD if on_goal else JOINT_MARGIN_RAD, budget[-1])
-        if end is not None:
+        alone = first_alone(self.model, estimate, budget_from, mode, d, m.creep, m.creep_budget, encoder,
+                            seat_chain, JOINT_EDGE_RAD if on_goal else JOINT_MARGIN_RAD, budget[-1])
+        if alone is not None and alone[2]:
             i = 0
+            end = (alone[0], alone[1])
         else:
             ends, ok = self._slide_ends_ok(m, estimate, mode, d, seat_chain, on_goal)
-            first = first_creep_clear(self.model, budget_from, mode, d, np.flatnonzero(ok), *budget)
+            candidates = np.flatnonzero(ok)
+            if alone is not None:  # the whole way's end is ok, its slip budget refused it: no need to look again
+                candidates = candidates[candidates != 0]
+            first = first_creep_clear(self.model, budget_from, mode, d, candidates, *budget)
             if first is None:
                 return None
             i = first

@@ -229,16 +229,17 @@ def first_creep_clear(model: KinematicModel, estimate: FingerState, mode: Mode, 
 
     :func:`creep_clear` judges each slide on its own (the driver is the first moving slide's,
     the same for all where they all go one way), so where they do, the first candidate is
-    checked alone (41 states a worst case, not 41 per slide) and the rest only if it fails:
-    the same index as :func:`creep_clear` over all of ``d``.
+    checked alone (41 states a worst case, not 41 per slide) and the rest only if it fails
+    (a lone candidate alone, not every slide of ``d``): the same index as :func:`creep_clear`
+    over all of ``d``.
     """
     d = np.asarray(d, dtype=float)
     if len(candidates) == 0:
         return None
     delta = d - sliding_d(estimate, mode)
     one_way = bool((delta >= 0.0).all()) or bool((delta <= 0.0).all())  # (ndarray.all: np.all's wrapper costs)
-    if LAZY_BUDGET and one_way and len(candidates) > 1 and bool((delta[candidates] != 0.0).all()):
-        groups = [candidates[:1], candidates[1:]]
+    if LAZY_BUDGET and one_way and bool((delta[candidates] != 0.0).all()):
+        groups = [candidates[:1], candidates[1:]] if len(candidates) > 1 else [candidates]  # (one: itself alone)
     else:
         groups = [np.arange(len(d))]
     wanted = set(candidates.tolist())
@@ -262,9 +263,10 @@ def budget_rows_apart(d0: float, d: np.ndarray) -> bool:
 
 def first_alone(model: KinematicModel, estimate: FingerState, budget_from: FingerState, mode: Mode, d: np.ndarray,
                 creep: float, budget: float, encoder: tuple[float, float] | None, seat_chain: ChainAt | None,
-                margin_rad: float, budget_margin_rad: float = JOINT_EDGE_RAD) -> tuple[float, float] | None:
+                margin_rad: float, budget_margin_rad: float = JOINT_EDGE_RAD) -> tuple[float, float, bool] | None:
     """The believed (theta_L, theta_R) where the first of the slides of ``mode`` from ``estimate`` to ``d``
-    ends, where that slide is the one candidates over all of ``d`` would give; else None.
+    ends, and whether that slide is the one candidates over all of ``d`` would give (its slip budget
+    passes; where not, it is no candidate); None where its end is not ok, or the caller must look at all.
 
     The first slide's end, the sticking contact crept by ``creep``, must be feasible and (with
     ``encoder`` angles and ``seat_chain``) the encoders plus the believed change ``margin_rad`` inside the
@@ -295,9 +297,9 @@ def first_alone(model: KinematicModel, estimate: FingerState, budget_from: Finge
         if not (hand.left_range.min_rad + margin_rad <= after_l <= hand.left_range.max_rad - margin_rad
                 and hand.right_range.min_rad + margin_rad <= after_r <= hand.right_range.max_rad - margin_rad):
             return None
-    if not creep_clear(model, budget_from, mode, d[:1], creep, budget, encoder, seat_chain, budget_margin_rad)[0]:
-        return None
-    return tl, tr
+    clear = bool(creep_clear(model, budget_from, mode, d[:1], creep, budget, encoder, seat_chain,
+                             budget_margin_rad)[0])
+    return tl, tr, clear
 
 
 FIRST_ALONE = True
@@ -509,11 +511,11 @@ def select_slide(
         mode, chain, deltas = step.mode, step.chain, step.deltas
         d = step.d0 + deltas
         budget_from = contacts or estimate
-        end = first_alone(model, estimate, budget_from, mode, d, creep, creep_budget, encoder, seat_chain,
-                          JOINT_MARGIN_RAD)
-        if end is not None:  # the whole step, as the candidates of all of d would give
+        alone = first_alone(model, estimate, budget_from, mode, d, creep, creep_budget, encoder, seat_chain,
+                            JOINT_MARGIN_RAD)
+        if alone is not None and alone[2]:  # the whole step, as the candidates of all of d would give
             i = 0
-            end_left, end_right = end
+            end_left, end_right = alone[0], alone[1]
         else:
             ends, dl, dr = slide_ends(model, estimate, mode, d, creep)
             ok = kinematics.feasible(model.hand, ends, dl, dr)
@@ -522,7 +524,10 @@ def select_slide(
                 after_l = encoder[0] + ends.theta_left - seat_chain.theta_left_rad
                 after_r = encoder[1] + ends.theta_right - seat_chain.theta_right_rad
                 ok &= inside_limits(hand, after_l, after_r, JOINT_MARGIN_RAD, JOINT_MARGIN_RAD)
-            first = first_creep_clear(model, budget_from, mode, d, np.flatnonzero(ok), creep, creep_budget,
+            candidates = np.flatnonzero(ok)
+            if alone is not None:  # the whole step's end is ok, its slip budget refused it: no need to look again
+                candidates = candidates[candidates != 0]
+            first = first_creep_clear(model, budget_from, mode, d, candidates, creep, creep_budget,
                                       encoder, seat_chain)  # and the slip budget
             if first is None:
                 return None
