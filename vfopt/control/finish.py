@@ -29,8 +29,6 @@ is not available, the law decides. Not the paper's
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 
 from vfopt.control.motion import Motion
@@ -38,6 +36,7 @@ from vfopt.control.servo_core import ServoCore
 from vfopt.control.servo_state import Decision, Measurement, ServoState
 from vfopt.control.slides import chains_at, slide_ends, sliding_d, sticking_d, with_sliding_d
 from vfopt.errors import InfeasibleStateError
+from vfopt.frozen import replace
 from vfopt.model import FingerState, Mode, kinematics
 from vfopt.model.state import ObjectPose
 

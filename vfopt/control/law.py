@@ -13,8 +13,6 @@ it needs is out of reach) it hands over to the recoveries of
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 from vfopt.control.base import Verdict
 from vfopt.control.motion import Motion
 from vfopt.control.recovery import dead_end, escape_motion, route_motion, sliding_back
@@ -30,6 +28,7 @@ from vfopt.control.servo_state import (
     track_progress,
 )
 from vfopt.control.slides import chains_at
+from vfopt.frozen import replace
 from vfopt.model import Mode
 
 
