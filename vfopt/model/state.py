@@ -11,6 +11,8 @@ class Friction(enum.Enum):
     HIGH = "high"
     LOW = "low"
 
+    __hash__ = object.__hash__  # (see Mode)
+
 
 class Mode(enum.Enum):
     """Friction configuration of the two pads and what it makes the object do.
@@ -26,6 +28,10 @@ class Mode(enum.Enum):
     NONE = "none"
 
     _friction: tuple[Friction, Friction]  # set once per member below: no dict lookup in hot loops
+
+    # An enum's own hash (of its name) is Python code, some 40 of them a servo decision (dict and cache keys);
+    # members are singletons compared by identity, so the identity hash is as good a hash, and C code.
+    __hash__ = object.__hash__
 
     @property
     def friction(self) -> tuple[Friction, Friction]:
@@ -55,6 +61,8 @@ class Action(enum.Enum):
     RIGHT_SLIDE_DOWN = "right_slide_down"
     ROTATE_CCW = "rotate_ccw"
     ROTATE_CW = "rotate_cw"
+
+    __hash__ = object.__hash__  # (see Mode)
 
     # Set once per member below. An enum's hash is Python code, so a dict lookup per call
     # (or a tuple search) cost more than the rest of a step of a plan's waypoints.
