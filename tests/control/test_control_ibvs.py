@@ -322,19 +322,15 @@ def test_when_the_extreme_position_is_out_of_reach_the_servo_rolls_where_it_fits
     assert bool(abandoned) is (patience >= params.stall_iterations)
 
 
-_ROUTE_STALL = pytest.mark.xfail(strict=True, reason=(
-    "random100-15 stalls short of the goal, 0.87 deg from the right finger's joint limit: it reached on "
-    "all four seeds after session 8's last approach, and stalls again (1.48 cm short) since the plant "
-    "sizes the creep on the slide it really makes (the same session); open"))
-
-
 @pytest.mark.parametrize(("case", "where"), [
     pytest.param(20, "at the end of the left finger's travel"),
-    pytest.param(14, "0.87 deg from the right finger's joint limit", marks=_ROUTE_STALL)])
+    pytest.param(14, "0.87 deg from the right finger's joint limit")])
 def test_a_goal_inside_the_servos_margins_is_still_reached(case: int, where: str,
                                                            monkeypatch: pytest.MonkeyPatch) -> None:
     """random100-21 and -15 put the goal closer to the travel's end or a joint limit than the
-    margins slides keep; the greedy law stalled 1 mm short, a route ends on the goal."""
+    margins slides keep; the greedy law stalled 1 mm short, a route ends on the goal. random100-15 stalled
+    again (1.48 cm short) once the plant sized the creep on the slide it really makes (session 8), and
+    reaches on all four seeds since IBVS starts a stalled approach afresh (``IbvsParams.approach_restarts``)."""
     no_render(monkeypatch)
     problem = load_problems("problems/random100.toml")[case]
     for seed in range(4):
@@ -423,3 +419,60 @@ def test_where_no_slide_leads_to_the_extreme_roll_position_ibvs_rolls_where_it_f
         orientation._toward_roll = original  # type: ignore[assignment]
     assert abandoned, "the extreme position was never given up: the case tests nothing"
     assert result.status is RunStatus.REACHED, result.message
+
+
+@pytest.mark.parametrize(("name", "case", "seed", "toward"), [("K", 18, 49201, "the goal"),
+                                                                ("F", 28, 36867, "ccw roll's staging position")])
+def test_where_an_approach_stalls_ibvs_starts_it_afresh(name: str, case: int, seed: int, toward: str) -> None:
+    """Task 3 pairs under hardware faults. Set K's pair 18: the goal puts the right finger a few degrees
+    from its joint limit, re-seats there are refused, and the route's returns (re-seat a centimetre
+    back, slide on) land the sticking contact millimetres off; the first stall window ended the run
+    1.2 cm from the goal. Set F's pair 28: the nearest states where the second ccw roll fits put the
+    left finger near its limit, and the law and the escapes took the object to and fro until the
+    approach stalled 1.8 cm from it. With fresh approaches (``IbvsParams.approach_restarts``) both reach."""
+    from dataclasses import replace
+
+    from task3_pairs import later_pair
+
+    from vfopt.sim.faults import fault_preset
+
+    problem = later_pair(name, case)
+    results = {}
+    for restarts in (0, IbvsParams().approach_restarts):
+        hand = SimHand(problem, fault_preset("hardware"), CameraSettings())
+        params = replace(IbvsParams(), approach_restarts=restarts)
+        results[restarts] = run(Ibvs.for_problem(problem, params), hand, problem, seed=seed)
+    stalled = results[0]  # the old servo's end: the case tests something
+    assert stalled.status is RunStatus.STALLED and f"toward {toward}" in stalled.message, stalled.message
+    restarted = results[IbvsParams().approach_restarts]
+    assert restarted.status is RunStatus.REACHED, restarted.message
+
+
+def test_a_negative_number_of_restarts_is_refused() -> None:
+    with pytest.raises(ConfigError, match="approach_restarts"):
+        IbvsParams(approach_restarts=-1)
+
+
+
+def test_a_stalled_approach_is_decided_again_afresh_until_the_restarts_are_used() -> None:
+    """``ibvs._afresh`` on its own: a stall is decided again on a fresh stall window and no route, counted
+    in ``goal_index``, up to the restarts (the seeded runs above depend on every part of the servo)."""
+    from dataclasses import replace
+
+    from vfopt.control.ibvs import _afresh
+    from vfopt.control.servo_state import Decision
+
+    problem = load_problems("problems/table2_task3.toml")[0]
+    servo = Ibvs.for_problem(problem, replace(IbvsParams(), approach_restarts=2)).servo
+    seen: list[ServoState] = []
+
+    def stalls(state: ServoState) -> Decision:
+        seen.append(state)
+        return Decision.end(Verdict.STALLED, replace(state, target_key=("staging",)), "no progress toward it")
+
+    state = replace(ServoState(Phase.MEASURE, Mode.ROTATE.friction, Mode.SLIDE_RIGHT, 0.0), target_key=("staging",))
+    first = _afresh(servo, state, stalls)
+    assert first.verdict is Verdict.STALLED and len(seen) == 2  # decided again once, and stalled again
+    assert seen[1].goal_index == 1 and seen[1].target_key == () and seen[1].routed is None
+    last = _afresh(servo, replace(state, goal_index=2), stalls)
+    assert last.verdict is Verdict.STALLED and len(seen) == 3  # the restarts used: the stall ends the run
