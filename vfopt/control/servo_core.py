@@ -12,8 +12,9 @@ only.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, TypeVar
 
 import numpy as np
 
@@ -28,9 +29,11 @@ from vfopt.control.slides import (
     JOINT_MARGIN_RAD,
     TRAVEL_EDGE_M,
     TRAVEL_MARGIN_M,
+    ChainAt,
     SlideChoice,
     chains_at,
     clamp_to_travel,
+    first_alone,
     first_creep_clear,
     inside_limits,
     quarter_turns_from,
@@ -43,6 +46,7 @@ from vfopt.model import SLIDING_MODES, Configuration, FingerState, KinematicMode
 from vfopt.model.state import ObjectPose
 
 if TYPE_CHECKING:
+    from vfopt.model.kinematics import ChainArrays
     from vfopt.problem import Problem
     from vfopt.vision.camera import Camera
     from vfopt.vision.detect import MarkerObservation
@@ -56,6 +60,7 @@ chain fits the encoders this much better than the other (:meth:`ServoCore.infer_
 _FRACTIONS = np.linspace(1.0, 0.05, 20)
 """:meth:`ServoCore.slide_to`'s tries: the whole way, then shorter (built once, read-only)."""
 _FRACTIONS.setflags(write=False)
+_T = TypeVar("_T")
 
 
 @dataclass(frozen=True, slots=True)
@@ -97,6 +102,15 @@ class ServoCore:
             self._remember(key, found)
         assert isinstance(found, np.ndarray)
         return found
+
+    def memoised(self, key: tuple[object, ...], compute: Callable[[], _T]) -> _T:
+        """``compute()``, memoised under ``key``: for a pure function of the core's fixed data (its model and
+        goal), as :meth:`features_of` and :meth:`pose_on` are."""
+        if key in self._memo:
+            return self._memo[key]  # type: ignore[return-value]
+        value = compute()
+        self._remember(key, value)
+        return value
 
     def _remember(self, key: tuple[object, ...], value: object) -> None:
         """Memoise a pure function of the core's fixed data (bounded: cleared when large)."""
@@ -294,6 +308,20 @@ class ServoCore:
     def slide_motion(self, choice: SlideChoice) -> Motion:
         return Motion(choice.mode, choice.driver, delta_rad=choice.delta_driver_rad, action=choice.action)
 
+    def _slide_ends_ok(self, m: Measurement, estimate: FingerState, mode: Mode, d: np.ndarray,
+                       seat_chain: ChainAt, on_goal: bool) -> tuple[ChainArrays, np.ndarray]:
+        """The believed chain where slides of ``mode`` from ``estimate`` to ``d`` end, and where those ends are
+        feasible with the encoders plus the believed change :data:`JOINT_MARGIN_RAD` inside the joint limits
+        (the first end, with ``on_goal``, :data:`JOINT_EDGE_RAD`)."""
+        hand = self.model.hand
+        ends, dl, dr = slide_ends(self.model, estimate, mode, d, m.creep)
+        after_l = m.theta_left_rad + ends.theta_left - seat_chain.theta_left_rad
+        after_r = m.theta_right_rad + ends.theta_right - seat_chain.theta_right_rad
+        margin = np.full_like(d, JOINT_MARGIN_RAD)
+        if on_goal:
+            margin[0] = JOINT_EDGE_RAD
+        return ends, kinematics.feasible(hand, ends, dl, dr) & inside_limits(hand, after_l, after_r, margin, margin)
+
     def slide_to(self, m: Measurement, state: FingerState, mode: Mode,
                  goal: bool = False) -> tuple[Motion, float] | None:
         """The slide of ``mode`` that takes the estimated finger state to ``state``'s sliding coordinate.
@@ -330,24 +358,31 @@ class ServoCore:
             return None
         # the whole way if the believed model allows it, else as far as it does
         d = d0 + whole * _FRACTIONS
-        ends, dl, dr = slide_ends(self.model, estimate, mode, d, m.creep)
-        after_l = m.theta_left_rad + ends.theta_left - seat_chain.theta_left_rad
-        after_r = m.theta_right_rad + ends.theta_right - seat_chain.theta_right_rad
-        margin = np.full_like(d, JOINT_MARGIN_RAD)
-        if goal and d0 + whole == wanted:  # the whole way ends on the goal itself
-            margin[0] = JOINT_EDGE_RAD
-        ok = kinematics.feasible(hand, ends, dl, dr) & inside_limits(hand, after_l, after_r, margin, margin)
+        on_goal = goal and d0 + whole == wanted  # the whole way ends on the goal itself
+        budget_from = m.contacts or estimate
         # the slip budget; a slide onto the goal may end at the joint limit itself in the worst case
-        first = first_creep_clear(self.model, m.contacts or estimate, mode, d, np.flatnonzero(ok), m.creep,
-                                  m.creep_budget, encoder, seat_chain, 0.0 if goal else JOINT_EDGE_RAD)
-        if first is None:
-            return None
-        i = first
+        budget = (m.creep, m.creep_budget, encoder, seat_chain, 0.0 if goal else JOINT_EDGE_RAD)
+        # the whole way alone first (9 in 10 of these slides take it): where it passes, the twenty would give it
+        alone = first_alone(self.model, estimate, budget_from, mode, d, m.creep, m.creep_budget, encoder,
+                            seat_chain, JOINT_EDGE_RAD if on_goal else JOINT_MARGIN_RAD, budget[-1])
+        if alone is not None and alone[2]:
+            i = 0
+            end = (alone[0], alone[1])
+        else:
+            ends, ok = self._slide_ends_ok(m, estimate, mode, d, seat_chain, on_goal)
+            candidates = np.flatnonzero(ok)
+            if alone is not None:  # the whole way's end is ok, its slip budget refused it: no need to look again
+                candidates = candidates[candidates != 0]
+            first = first_creep_clear(self.model, budget_from, mode, d, candidates, *budget)
+            if first is None:
+                return None
+            i = first
+            end = (float(ends.theta_left[i]), float(ends.theta_right[i]))
         delta_d = float(d[i]) - d0
         action = slide_action(mode, delta_d)
         driver = driver_of(action)
         begin_rad = chain.theta_left_rad if driver is Finger.LEFT else chain.theta_right_rad
-        end_rad = float(ends.theta_left[i] if driver is Finger.LEFT else ends.theta_right[i])
+        end_rad = end[0] if driver is Finger.LEFT else end[1]
         return Motion(mode, driver, delta_rad=end_rad - begin_rad, action=action), delta_d
 
 

@@ -127,6 +127,12 @@ BUDGET_MAX_FACTOR, BUDGET_FACTORS = 4.0, 41
 _BUDGET_FACTORS = np.linspace(0.0, BUDGET_MAX_FACTOR, BUDGET_FACTORS)
 """Those states' factors of the predicted slide (built once, read-only)."""
 _BUDGET_FACTORS.setflags(write=False)
+_HALVINGS = 2.0 ** np.arange(6)
+""":func:`select_slide`'s step and its halvings: the step divided by these (built once, read-only)."""
+_HALVINGS.setflags(write=False)
+_BUDGET_STEPS = np.arange(BUDGET_FACTORS)[None, None, :]
+"""The states' indices along the way, (1, 1, F) (built once, read-only)."""
+_BUDGET_STEPS.setflags(write=False)
 
 
 def sticking_d(state: FingerState, mode: Mode) -> float:
@@ -188,24 +194,27 @@ def creep_clear(model: KinematicModel, estimate: FingerState, mode: Mode, d: np.
     # back) in one chain: each state's doubles are those of a chain of its own
     along = np.concatenate((d, wide, wide))
     creeps = np.array([creep, creep + budget, creep - budget]).repeat((n, n * f, n * f))
-    sol, dl, dr = slide_ends(model, estimate, mode, along, creeps)
-    theta = sol.theta_left if driver is Finger.LEFT else sol.theta_right
-    commanded = np.abs(theta[:n] - start)
-    turned = np.abs(theta[n:] - start).reshape(2, n, f)
+    stick = sticking_d(estimate, mode) + creeps * (along - d0)  # slide_ends', without the object's pose
+    dl, dr = (stick, along) if mode is Mode.SLIDE_RIGHT else (along, stick)
+    theta_left, theta_right, cos_arg = kinematics.chain_angles_arrays(hand, model.obj, mode, dl, dr,
+                                                                      estimate.quarter_turns)
+    moved = np.abs((theta_left if driver is Finger.LEFT else theta_right) - start)
+    commanded, turned = moved[:n], moved[n:].reshape(2, n, f)
     outside_left = _beyond_travel_one(hand, estimate.d_left_m)
     outside_right = _beyond_travel_one(hand, estimate.d_right_m)
-    ok = (sol.closes[n:]
-          & (_beyond_travel(hand, dl[n:]) <= max(BUDGET_TRAVEL_SLACK_M, outside_left) + 1e-12)
-          & (_beyond_travel(hand, dr[n:]) <= max(BUDGET_TRAVEL_SLACK_M, outside_right) + 1e-12))
+    ok = ((np.abs(cos_arg[n:]) <= 1.0)
+          & _within_slack(hand, dl[n:], max(BUDGET_TRAVEL_SLACK_M, outside_left) + 1e-12)
+          & _within_slack(hand, dr[n:], max(BUDGET_TRAVEL_SLACK_M, outside_right) + 1e-12))
     if encoder is not None and seat_chain is not None:
-        after_l = encoder[0] + sol.theta_left[n:] - seat_chain.theta_left_rad
-        after_r = encoder[1] + sol.theta_right[n:] - seat_chain.theta_right_rad
+        after_l = encoder[0] + theta_left[n:] - seat_chain.theta_left_rad
+        after_r = encoder[1] + theta_right[n:] - seat_chain.theta_right_rad
         ok &= inside_limits(hand, after_l, after_r, joint_margin_rad, joint_margin_rad)
     # the driver's angle grows along the way: the states up to the first beyond the worst end are passed
     # (all of them, if the driver turns too little to get there within the widest factor)
     beyond = np.add.reduce(turned <= (commanded * (1.0 + STEP_BUDGET))[None, :, None], axis=2)  # (2, n), np.sum
-    passed = np.arange(f)[None, None, :] <= beyond[..., None]
-    clear: np.ndarray = np.logical_and.reduce(ok.reshape(2, n, f) | ~passed, axis=(0, 2))  # np.all, without its wrapper
+    passed = beyond[..., None] >= _BUDGET_STEPS
+    # ok or not passed (>= on booleans: one call, not two); np.all, without its wrapper
+    clear: np.ndarray = np.logical_and.reduce(ok.reshape(2, n, f) >= passed, axis=(0, 2))
     return clear
 
 
@@ -220,16 +229,17 @@ def first_creep_clear(model: KinematicModel, estimate: FingerState, mode: Mode, 
 
     :func:`creep_clear` judges each slide on its own (the driver is the first moving slide's,
     the same for all where they all go one way), so where they do, the first candidate is
-    checked alone (41 states a worst case, not 41 per slide) and the rest only if it fails:
-    the same index as :func:`creep_clear` over all of ``d``.
+    checked alone (41 states a worst case, not 41 per slide) and the rest only if it fails
+    (a lone candidate alone, not every slide of ``d``): the same index as :func:`creep_clear`
+    over all of ``d``.
     """
     d = np.asarray(d, dtype=float)
     if len(candidates) == 0:
         return None
     delta = d - sliding_d(estimate, mode)
     one_way = bool((delta >= 0.0).all()) or bool((delta <= 0.0).all())  # (ndarray.all: np.all's wrapper costs)
-    if LAZY_BUDGET and one_way and len(candidates) > 1 and bool((delta[candidates] != 0.0).all()):
-        groups = [candidates[:1], candidates[1:]]
+    if LAZY_BUDGET and one_way and bool((delta[candidates] != 0.0).all()):
+        groups = [candidates[:1], candidates[1:]] if len(candidates) > 1 else [candidates]  # (one: itself alone)
     else:
         groups = [np.arange(len(d))]
     wanted = set(candidates.tolist())
@@ -239,6 +249,62 @@ def first_creep_clear(model: KinematicModel, estimate: FingerState, mode: Mode, 
         if passing:
             return passing[0]
     return None
+
+
+def budget_rows_apart(d0: float, d: np.ndarray) -> bool:
+    """Whether the slip budget judges every slide from sliding coordinate ``d0`` to ``d`` on its own: all
+    of them move, and the same way (so :func:`creep_clear`'s driver, the first moving slide's, is each
+    one's). Then the first of any candidates that passes it is the first that passes alone
+    (:func:`first_alone`)."""
+    delta = d - d0
+    moving = bool((delta != 0.0).all())  # (ndarray.all: np.all's wrapper costs)
+    return moving and (bool((delta > 0.0).all()) or bool((delta < 0.0).all()))
+
+
+def first_alone(model: KinematicModel, estimate: FingerState, budget_from: FingerState, mode: Mode, d: np.ndarray,
+                creep: float, budget: float, encoder: tuple[float, float] | None, seat_chain: ChainAt | None,
+                margin_rad: float, budget_margin_rad: float = JOINT_EDGE_RAD) -> tuple[float, float, bool] | None:
+    """The believed (theta_L, theta_R) where the first of the slides of ``mode`` from ``estimate`` to ``d``
+    ends, and whether that slide is the one candidates over all of ``d`` would give (its slip budget
+    passes; where not, it is no candidate); None where its end is not ok, or the caller must look at all.
+
+    The first slide's end, the sticking contact crept by ``creep``, must be feasible and (with
+    ``encoder`` angles and ``seat_chain``) the encoders plus the believed change ``margin_rad`` inside the
+    joint limits, in floats (:func:`~vfopt.model.kinematics.chain_floats`,
+    :func:`~vfopt.model.kinematics.feasible_one`: the doubles and comparisons of :func:`slide_ends`,
+    :func:`~vfopt.model.kinematics.feasible` and :func:`inside_limits` on the arrays), and pass the slip
+    budget checked from ``budget_from`` alone. Where :func:`budget_rows_apart` holds, that is what
+    :func:`first_creep_clear` over the candidates among all of ``d`` would pick (it judges each slide on
+    its own), so the callers (:meth:`vfopt.control.servo_core.ServoCore.slide_to`, :func:`select_slide`:
+    the first slide is the one they take 9 times in 10) need not look at the others. None also where
+    ``math`` refuses the state (numpy would give inf or nan there): the caller looks at all of ``d``.
+    """
+    if not FIRST_ALONE or len(d) == 0 or not budget_rows_apart(sliding_d(budget_from, mode), d):
+        return None
+    hand = model.hand
+    first = float(d[0])
+    stick = sticking_d(estimate, mode) + creep * (first - sliding_d(estimate, mode))
+    dl, dr = (stick, first) if mode is Mode.SLIDE_RIGHT else (first, stick)
+    try:
+        tl, tr, _, _, _, cos_arg, _ = kinematics.chain_floats(hand, model.obj, mode, dl, dr, estimate.quarter_turns)
+    except (ValueError, ZeroDivisionError, OverflowError):
+        return None
+    if not kinematics.feasible_one(hand, tl, tr, cos_arg, dl, dr):
+        return None
+    if encoder is not None and seat_chain is not None:
+        after_l = encoder[0] + tl - seat_chain.theta_left_rad
+        after_r = encoder[1] + tr - seat_chain.theta_right_rad
+        if not (hand.left_range.min_rad + margin_rad <= after_l <= hand.left_range.max_rad - margin_rad
+                and hand.right_range.min_rad + margin_rad <= after_r <= hand.right_range.max_rad - margin_rad):
+            return None
+    clear = bool(creep_clear(model, budget_from, mode, d[:1], creep, budget, encoder, seat_chain,
+                             budget_margin_rad)[0])
+    return tl, tr, clear
+
+
+FIRST_ALONE = True
+""":func:`first_alone` looks at the first slide alone (False: never, the callers look at all of them; the
+same answer)."""
 
 
 def clamp_to_travel(hand: HandGeometry, state: FingerState) -> tuple[FingerState, FingerState | None]:
@@ -255,6 +321,12 @@ def clamp_to_travel(hand: HandGeometry, state: FingerState) -> tuple[FingerState
 def _beyond_travel(hand: HandGeometry, d: np.ndarray) -> np.ndarray:
     """How far contacts ``d`` lie outside the finger travel (0 inside)."""
     return np.maximum(np.maximum(hand.travel_min_m - d, d - hand.travel_max_m), 0.0)
+
+
+def _within_slack(hand: HandGeometry, d: np.ndarray, slack: float) -> np.ndarray:
+    """``_beyond_travel(hand, d) <= slack`` for a ``slack`` > 0: the same booleans with one call fewer (with
+    slack > 0, max(x, 0) <= slack where x <= slack, and a nan x passes neither)."""
+    return np.asarray(np.maximum(hand.travel_min_m - d, d - hand.travel_max_m) <= slack)
 
 
 def _beyond_travel_one(hand: HandGeometry, d: float) -> float:
@@ -428,7 +500,7 @@ def select_slide(
         if low < high and not low <= d0 + delta_d <= high:
             delta_d = min(max(d0 + delta_d, low), high) - d0
         # the step and its halvings, checked in one vectorised call
-        deltas = delta_d / 2.0 ** np.arange(6)
+        deltas = delta_d / _HALVINGS
         deltas = deltas[np.abs(deltas) >= min_step_m / 4.0]
         if len(deltas) == 0:
             continue
@@ -438,21 +510,31 @@ def select_slide(
         """``step``'s slide, halved until the believed model, the encoders and the slip budget allow it."""
         mode, chain, deltas = step.mode, step.chain, step.deltas
         d = step.d0 + deltas
-        ends, dl, dr = slide_ends(model, estimate, mode, d, creep)
-        ok = kinematics.feasible(model.hand, ends, dl, dr)
-        if encoder is not None and seat_chain is not None:
-            hand = model.hand
-            after_l = encoder[0] + ends.theta_left - seat_chain.theta_left_rad
-            after_r = encoder[1] + ends.theta_right - seat_chain.theta_right_rad
-            ok &= inside_limits(hand, after_l, after_r, JOINT_MARGIN_RAD, JOINT_MARGIN_RAD)
-        first = first_creep_clear(model, contacts or estimate, mode, d, np.flatnonzero(ok), creep, creep_budget,
-                                  encoder, seat_chain)  # and the slip budget
-        if first is None:
-            return None
-        i = first
+        budget_from = contacts or estimate
+        alone = first_alone(model, estimate, budget_from, mode, d, creep, creep_budget, encoder, seat_chain,
+                            JOINT_MARGIN_RAD)
+        if alone is not None and alone[2]:  # the whole step, as the candidates of all of d would give
+            i = 0
+            end_left, end_right = alone[0], alone[1]
+        else:
+            ends, dl, dr = slide_ends(model, estimate, mode, d, creep)
+            ok = kinematics.feasible(model.hand, ends, dl, dr)
+            if encoder is not None and seat_chain is not None:
+                hand = model.hand
+                after_l = encoder[0] + ends.theta_left - seat_chain.theta_left_rad
+                after_r = encoder[1] + ends.theta_right - seat_chain.theta_right_rad
+                ok &= inside_limits(hand, after_l, after_r, JOINT_MARGIN_RAD, JOINT_MARGIN_RAD)
+            candidates = np.flatnonzero(ok)
+            if alone is not None:  # the whole step's end is ok, its slip budget refused it: no need to look again
+                candidates = candidates[candidates != 0]
+            first = first_creep_clear(model, budget_from, mode, d, candidates, creep, creep_budget,
+                                      encoder, seat_chain)  # and the slip budget
+            if first is None:
+                return None
+            i = first
+            end_left, end_right = float(ends.theta_left[i]), float(ends.theta_right[i])
         delta_d = float(deltas[i])
         target = with_sliding_d(estimate, mode, float(d[i]), creep)
-        end_left, end_right = float(ends.theta_left[i]), float(ends.theta_right[i])
         action = slide_action(mode, delta_d)
         driver = driver_of(action)
         begin_rad = chain.theta_left_rad if driver is Finger.LEFT else chain.theta_right_rad

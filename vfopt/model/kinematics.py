@@ -134,6 +134,21 @@ def slide_right_chain(
         small = _small_slide_right(hand, obj, left, right, quarter_turns)
         if small is not None:
             return small
+    theta_left, theta_right, cos_arg, use_top, top, bottom = _right_corner_arrays(hand, obj, d_left, d_right,
+                                                                                  quarter_turns)
+    # the rotation of the chosen corner's theta_L is already at hand
+    c, s = top if bottom is None else (np.where(use_top, top[0], bottom[0]), np.where(use_top, top[1], bottom[1]))
+    x, y = _centre(hand, obj, d_left, c, s, quarter_turns)
+    yaw = theta_left - HALF_PI + quarter_turns * HALF_PI
+    return ChainArrays(theta_left, theta_right, x, y, yaw, cos_arg, ~use_top)
+
+
+def _right_corner_arrays(
+    hand: HandGeometry, obj: Rectangle, d_left: FloatArray, d_right: FloatArray, quarter_turns: int
+) -> tuple[FloatArray, FloatArray, FloatArray, BoolArray, tuple[FloatArray, FloatArray],
+           tuple[FloatArray, FloatArray] | None]:
+    """:func:`slide_right_chain`'s corner choice on arrays: (theta_L, theta_R, cos_arg, where the top corner is
+    used, (cos, sin) of the top corner's theta_L, the bottom corner's (None where the top is used everywhere))."""
     f_w = hand.finger_width_m
     (top_sigma, top_tau), (bottom_sigma, bottom_tau) = obj.far_vertices(quarter_turns)
     tl_top, tr_top, cos_top, c_top, s_top = _on_right_pad(
@@ -141,9 +156,7 @@ def slide_right_chain(
     )
     top_touches = (np.abs(cos_top) <= 1.0) & (tr_top >= tl_top)
     if top_touches.all():  # the top corner everywhere: what follows would pick it in every state
-        x, y = _centre(hand, obj, d_left, c_top, s_top, quarter_turns)
-        yaw = tl_top - HALF_PI + quarter_turns * HALF_PI
-        return ChainArrays(tl_top, tr_top, x, y, yaw, cos_top, ~top_touches)
+        return tl_top, tr_top, cos_top, top_touches, (c_top, s_top), None
     tl_bot, tr_bot, cos_bot, c_bot, s_bot = _on_right_pad(
         d_left + bottom_sigma, -(f_w + bottom_tau), d_right + bottom_sigma, hand
     )
@@ -159,10 +172,26 @@ def slide_right_chain(
     # A bottom-corner solution must itself be diverging, or neither corner is consistent.
     inconsistent = ~use_top & (tr_bot > tl_bot + 1e-12)
     cos_arg = np.where(inconsistent, np.inf, cos_arg)
-    # the rotation of the chosen corner's theta_L is already at hand
-    x, y = _centre(hand, obj, d_left, np.where(use_top, c_top, c_bot), np.where(use_top, s_top, s_bot), quarter_turns)
-    yaw = theta_left - HALF_PI + quarter_turns * HALF_PI
-    return ChainArrays(theta_left, theta_right, x, y, yaw, cos_arg, ~use_top)
+    return theta_left, theta_right, cos_arg, use_top, (c_top, s_top), (c_bot, s_bot)
+
+
+def chain_angles_arrays(hand: HandGeometry, obj: Rectangle, mode: Mode, d_left: ArrayLike, d_right: ArrayLike,
+                        quarter_turns: int) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """(theta_L, theta_R, cos_arg) of :func:`chain` over arrays of states: the same doubles, without the
+    object's pose (some ten numpy calls fewer, for callers that check the fingers only: the slip budget)."""
+    d_left = np.asarray(d_left, dtype=float)
+    d_right = np.asarray(d_right, dtype=float)
+    if d_left.size <= SMALL_CHAIN and d_right.size <= SMALL_CHAIN:  # chain's loop in math
+        sol = chain(hand, obj, mode, d_left, d_right, quarter_turns)
+        return sol.theta_left, sol.theta_right, sol.cos_arg
+    if mode is Mode.SLIDE_RIGHT:
+        theta_left, theta_right, cos_arg, *_ = _right_corner_arrays(hand, obj, d_left, d_right, quarter_turns)
+        return theta_left, theta_right, cos_arg
+    if mode is Mode.SLIDE_LEFT:  # the mirror, as slide_left_chain
+        theta_left, theta_right, cos_arg, *_ = _right_corner_arrays(hand.mirrored(), obj, d_right, d_left,
+                                                                    -quarter_turns)
+        return np.pi - theta_right, np.pi - theta_left, cos_arg
+    raise ValueError(f"expected a sliding mode, found {mode}")
 
 
 def slide_left_chain(
@@ -204,7 +233,7 @@ def _scalar_chain(hand: HandGeometry, obj: Rectangle, mode: Mode, d_left: float,
     if mode is Mode.SLIDE_RIGHT:
         return _scalar_slide_right(hand, obj, d_left, d_right, quarter_turns)
     if mode is Mode.SLIDE_LEFT:
-        m = _scalar_slide_right(hand.mirrored(), obj, d_right, d_left, -quarter_turns)
+        m = _scalar_slide_right(hand, obj, d_right, d_left, -quarter_turns)  # (the hand: see chain_floats)
         w_p = hand.palm_width_m
         return ChainArrays(np.pi - m.theta_right, np.pi - m.theta_left, w_p - m.x, m.y, -m.yaw, m.cos_arg,
                            m.palm_corner)
@@ -216,12 +245,17 @@ def chain_floats(hand: HandGeometry, obj: Rectangle, mode: Mode, d_left: float, 
     """:func:`chain` of one state as Python floats: (theta_L, theta_R, x, y, yaw, cos_arg, palm_corner).
 
     The doubles of :func:`_scalar_chain` (and so of the array path), without the numpy scalars: for
-    callers that go on computing with them in ``math``.
+    callers that go on computing with them in ``math``. Slide-on-left is slide-on-right's closed form on
+    the mirrored state, here (and in the other one-state forms) with the hand itself rather than
+    ``hand.mirrored()``: the closed form reads only the palm and finger widths, which the mirror keeps
+    (the joint ranges it swaps are not looked at), and the mirror's cache lookup hashes the whole hand,
+    a fifth of a one-state chain (tests/model/test_kinematics_scalar.py holds both to the same doubles).
     """
     if mode is Mode.SLIDE_RIGHT:
         return _slide_right_floats(hand, obj, d_left, d_right, quarter_turns)
     if mode is Mode.SLIDE_LEFT:
-        tl, tr, x, y, yaw, cos_arg, palm = _slide_right_floats(hand.mirrored(), obj, d_right, d_left, -quarter_turns)
+        # the hand, not hand.mirrored(): the closed form reads only the widths, which the mirror keeps
+        tl, tr, x, y, yaw, cos_arg, palm = _slide_right_floats(hand, obj, d_right, d_left, -quarter_turns)
         return math.pi - tr, math.pi - tl, hand.palm_width_m - x, y, -yaw, cos_arg, palm
     raise ValueError(f"expected a sliding mode, found {mode}")
 
@@ -241,8 +275,9 @@ def _scalar_slide_right(hand: HandGeometry, obj: Rectangle, d_left: float, d_rig
 def _slide_right_floats(hand: HandGeometry, obj: Rectangle, d_left: float, d_right: float,
                         quarter_turns: int) -> tuple[float, float, float, float, float, float, bool]:
     """:func:`slide_right_chain` of one state as Python floats: (theta_L, theta_R, x, y, yaw, cos_arg, palm_corner)."""
-    cos_arg, theta_left, theta_right, palm_corner = _slide_right_corner(hand, obj, d_left, d_right, quarter_turns)
-    x, y = _centre(hand, obj, d_left, math.cos(theta_left), math.sin(theta_left), quarter_turns)
+    cos_arg, theta_left, theta_right, palm_corner, c, sn = _slide_right_corner(hand, obj, d_left, d_right,
+                                                                               quarter_turns)
+    x, y = _centre(hand, obj, d_left, c, sn, quarter_turns)  # (the rotation of the chosen theta_L is at hand)
     yaw = theta_left - HALF_PI + quarter_turns * HALF_PI
     return theta_left, theta_right, x, y, yaw, cos_arg, palm_corner
 
@@ -290,7 +325,8 @@ def chain_angles(
     if mode is Mode.SLIDE_RIGHT:
         return _slide_right_angles(hand, obj, d_left, d_right, quarter_turns)
     if mode is Mode.SLIDE_LEFT:
-        cos_arg, theta_left, theta_right = _slide_right_angles(hand.mirrored(), obj, d_right, d_left, -quarter_turns)
+        # (the hand, not its mirror: see chain_floats)
+        cos_arg, theta_left, theta_right = _slide_right_angles(hand, obj, d_right, d_left, -quarter_turns)
         return cos_arg, math.pi - theta_right, math.pi - theta_left
     raise ValueError(f"expected a sliding mode, found {mode}")
 
@@ -298,27 +334,34 @@ def chain_angles(
 def _slide_right_angles(
     hand: HandGeometry, obj: Rectangle, d_left: float, d_right: float, quarter_turns: int
 ) -> tuple[float, float, float]:
-    cos_arg, theta_left, theta_right, _ = _slide_right_corner(hand, obj, d_left, d_right, quarter_turns)
+    cos_arg, theta_left, theta_right, _, _, _ = _slide_right_corner(hand, obj, d_left, d_right, quarter_turns)
     return cos_arg, theta_left, theta_right
 
 
 def _slide_right_corner(
     hand: HandGeometry, obj: Rectangle, d_left: float, d_right: float, quarter_turns: int
-) -> tuple[float, float, float, bool]:
-    """(cos_arg, theta_L, theta_R, palm_corner) of one slide-on-right state: :func:`slide_right_chain`'s
-    corner choice and consistency rule, with the same operations in the same order (no numpy)."""
-    f_w = hand.finger_width_m
+) -> tuple[float, float, float, bool, float, float]:
+    """(cos_arg, theta_L, theta_R, palm_corner, cos theta_L, sin theta_L) of one slide-on-right state:
+    :func:`slide_right_chain`'s corner choice and consistency rule, with the same operations in the same order
+    (no numpy). The top corner's :func:`_scalar_on_right_pad` is inline (the usual state needs no other)."""
+    w_p, f_w = hand.palm_width_m, hand.finger_width_m
     (top_sigma, top_tau), (bottom_sigma, bottom_tau) = obj.far_vertices(quarter_turns)
-    top = _scalar_on_right_pad(hand, d_left + top_sigma, -(f_w + top_tau), d_right + top_sigma)
-    top_closes = abs(top[0]) <= 1.0
-    if top_closes and top[2] >= top[1]:  # the top corner touches: the bottom one is not looked at
-        return top[0], top[1], top[2], False
+    qa, qb, s = d_left + top_sigma, -(f_w + top_tau), d_right + top_sigma
+    q_sq = qa * qa + qb * qb
+    cos_arg = (q_sq + w_p * w_p - s * s - f_w * f_w) / (2.0 * w_p * math.sqrt(q_sq))
+    theta_left = math.acos(min(max(cos_arg, -1.0), 1.0)) - math.atan2(qb, qa)
+    c, sn = math.cos(theta_left), math.sin(theta_left)
+    theta_right = math.atan2(sn * qa + c * qb, c * qa - sn * qb - w_p) - math.atan2(f_w, s)
+    top_closes = abs(cos_arg) <= 1.0
+    if top_closes and theta_right >= theta_left:  # the top corner touches: the bottom one is not looked at
+        return cos_arg, theta_left, theta_right, False, c, sn
     bottom = _scalar_on_right_pad(hand, d_left + bottom_sigma, -(f_w + bottom_tau), d_right + bottom_sigma)
     if not (top_closes or abs(bottom[0]) <= 1.0):
-        return top[0], top[1], top[2], False
+        return cos_arg, theta_left, theta_right, False, c, sn
+    c, sn = math.cos(bottom[1]), math.sin(bottom[1])
     if bottom[2] > bottom[1] + 1e-12:  # a bottom-corner solution must itself be diverging
-        return math.inf, bottom[1], bottom[2], True
-    return bottom[0], bottom[1], bottom[2], True
+        return math.inf, bottom[1], bottom[2], True, c, sn
+    return bottom[0], bottom[1], bottom[2], True, c, sn
 
 
 def object_centre_on_left_pad(
@@ -372,6 +415,17 @@ def within_travel(hand: HandGeometry, d_left: ArrayLike, d_right: ArrayLike, tol
 def feasible(hand: HandGeometry, sol: ChainArrays, d_left: ArrayLike, d_right: ArrayLike) -> BoolArray:
     """Where the chain closes, within joint limits and finger travel."""
     return sol.closes & within_limits(hand, sol.theta_left, sol.theta_right, d_left, d_right)
+
+
+def feasible_one(hand: HandGeometry, theta_left: float, theta_right: float, cos_arg: float, d_left: float,
+                 d_right: float, tol: float = 1e-9) -> bool:
+    """:func:`feasible` of one state in floats (its chain's angles and ``cos_arg``): the same comparisons on
+    the same doubles."""
+    low, high = hand.travel_min_m - tol, hand.travel_max_m + tol
+    return (abs(cos_arg) <= 1.0
+            and hand.left_range.min_rad - tol <= theta_left <= hand.left_range.max_rad + tol
+            and hand.right_range.min_rad - tol <= theta_right <= hand.right_range.max_rad + tol
+            and low <= d_left <= high and low <= d_right <= high)
 
 
 def object_jacobian(
