@@ -176,8 +176,8 @@ class ServoCore:
         First the yaw, which needs no model: flush on a pad, it is that finger's angle - 90 deg
         + k 90 deg (:func:`~vfopt.control.estimate.pad_residuals`). Where it fits one pad's finger
         and not the other's (:func:`~vfopt.control.estimate.told_pad`), that is the seat, sure.
-        Set N's pair 28 (case 27, 0-based; session 8) started flush on the right pad, the yaw 0.3 deg from the right
-        finger's angle and 6.8 deg from the left's; with the believed 2.0 cm object (2.5 cm
+        Set N's pair 28 (case 27, 0-based; session 8) started flush on the right pad, the yaw
+        0.3 deg from the right finger's angle and 6.8 deg from the left's; with the believed 2.0 cm object (2.5 cm
         true) the chains' angles did not tell, no probe was safe, and the usual guess re-seated
         the object into the right finger's joint limit at the first friction command, for every
         servo controller (the paper's servo too: it guesses the seat the same way).
