@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from slide_fields import choice_fields
 
 from vfopt.control import slides
 from vfopt.control.ibvs import IbvsParams
@@ -85,6 +86,18 @@ def _motion_fields(step: tuple[object, float] | None) -> tuple[object, ...] | No
     return (motion.mode, motion.driver, motion.delta_rad, motion.action, delta)  # type: ignore[attr-defined]
 
 
+def _watching(answered: list[bool]) -> object:
+    """slides.first_alone, noting in ``answered`` whether each call answered with the first slide alone."""
+    real = slides.first_alone
+
+    def watching(*args: object) -> object:
+        out = real(*args)  # type: ignore[arg-type]
+        answered.append(out is not None and out[2])  # type: ignore[index]
+        return out
+
+    return watching
+
+
 def test_slide_to_gives_the_twenty_candidates_motion(monkeypatch: pytest.MonkeyPatch) -> None:
     """Random measurements (either seat, either chain, encoders off the model, creep and a slip budget, contacts
     beyond the travel, slides onto the goal and not): the same motion with the first slide alone and without."""
@@ -92,14 +105,8 @@ def test_slide_to_gives_the_twenty_candidates_motion(monkeypatch: pytest.MonkeyP
     model = core.model
     rng = np.random.default_rng(11)
     outcomes = {"the whole way alone": 0, "the twenty": 0, "none": 0}
-    real = slides.first_alone
     answered: list[bool] = []
-
-    def watching(*args: object) -> object:
-        out = real(*args)  # type: ignore[arg-type]
-        answered.append(out is not None and out[2])
-        return out
-
+    watching = _watching(answered)
     monkeypatch.setattr("vfopt.control.servo_core.first_alone", watching)
     for trial in range(300):
         seat = (Mode.SLIDE_RIGHT, Mode.SLIDE_LEFT)[trial % 2]
@@ -130,27 +137,14 @@ def test_slide_to_gives_the_twenty_candidates_motion(monkeypatch: pytest.MonkeyP
     assert min(outcomes.values()) > 3, outcomes
 
 
-def _fields(choice: slides.SlideChoice | None) -> tuple[object, ...] | None:
-    if choice is None:
-        return None
-    return (choice.mode, choice.action, choice.estimate, choice.target, choice.theta_dot_rad, choice.delta_driver_rad,
-            choice.predicted_velocity.tolist(), choice.residual, choice.jump.tolist(), choice.wanted_d_m)
-
-
 @pytest.mark.parametrize("model", MODELS, ids=("cube", "small"))
 def test_select_slide_gives_the_halvings_choice(model: KinematicModel, monkeypatch: pytest.MonkeyPatch) -> None:
     """select_slide with the whole step alone first and without: the same choice to the last bit (near the
     travel's ends and the joint limits, with a slip budget, with contacts beyond the travel)."""
     rng = np.random.default_rng(23)
     taken = {"alone": 0, "not alone": 0}
-    real = slides.first_alone
     answered: list[bool] = []
-
-    def watching(*args: object) -> object:
-        out = real(*args)  # type: ignore[arg-type]
-        answered.append(out is not None and out[2])
-        return out
-
+    watching = _watching(answered)
     for trial in range(300):
         seat = (Mode.SLIDE_RIGHT, Mode.SLIDE_LEFT)[trial % 2]
         state = FingerState(float(rng.uniform(0.06, 0.135)), float(rng.uniform(0.06, 0.135)), int(rng.integers(4)))
@@ -170,7 +164,7 @@ def test_select_slide_gives_the_halvings_choice(model: KinematicModel, monkeypat
         with monkeypatch.context() as patch:
             patch.setattr(slides, "FIRST_ALONE", False)
             want = slides.select_slide(model, state, seat, v_ref, **kwargs)  # type: ignore[arg-type]
-        assert _fields(got) == _fields(want), trial
+        assert choice_fields(got) == choice_fields(want), trial
         if want is not None:
             taken["alone" if answered and answered[-1] else "not alone"] += 1
     assert min(taken.values()) > 5, taken

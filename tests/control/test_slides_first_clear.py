@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from slide_fields import choice_fields
 
 from vfopt.control import slides
 from vfopt.control.slides import chains_at, creep_clear, first_creep_clear, sliding_d
@@ -81,13 +82,6 @@ def test_it_can_be_switched_to_the_whole_budget(monkeypatch: pytest.MonkeyPatch)
     assert calls == [3]
 
 
-def _fields(choice: slides.SlideChoice | None) -> tuple[object, ...] | None:
-    if choice is None:
-        return None
-    return (choice.mode, choice.action, choice.estimate, choice.target, choice.theta_dot_rad, choice.delta_driver_rad,
-            choice.predicted_velocity.tolist(), choice.residual, choice.jump.tolist(), choice.wanted_d_m)
-
-
 @pytest.mark.parametrize("model", MODELS, ids=("cube", "small"))
 def test_the_best_residual_first_picks_the_slide_every_chains_sizing_would(model: KinematicModel,
                                                                           monkeypatch: pytest.MonkeyPatch) -> None:
@@ -123,7 +117,7 @@ def test_the_best_residual_first_picks_the_slide_every_chains_sizing_would(model
         with monkeypatch.context() as m:
             m.setattr(slides, "LAZY_MODES", False)
             want = slides.select_slide(model, state, seat, v_ref, **kwargs)  # type: ignore[arg-type]
-        assert _fields(got) == _fields(want), trial
+        assert choice_fields(got) == choice_fields(want), trial
         picked["none" if want is None else "best" if len(sizings) == 1 else "second"] += 1
     # the best chain's slide taken, the other's where the best could not be sized, and neither
     assert min(picked.values()) > 5, picked
