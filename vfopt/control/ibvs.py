@@ -54,7 +54,7 @@ the orientation strategy, :mod:`vfopt.control.orientation`; the recoveries,
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from vfopt.control.adapt import ModelSwitch
@@ -64,6 +64,7 @@ from vfopt.control.servo import Servo
 from vfopt.control.servo_core import ServoCore
 from vfopt.control.servo_params import ROLL_RULES, IbvsParams
 from vfopt.control.servo_state import Decision, Measurement, ServoState
+from vfopt.frozen import replace
 
 if TYPE_CHECKING:
     from vfopt.problem import Problem

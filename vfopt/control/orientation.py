@@ -12,7 +12,7 @@ same slide selection as the position law).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -40,6 +40,7 @@ from vfopt.control.slides import (
     reseat_safe,
     slides_reach,
 )
+from vfopt.frozen import replace
 from vfopt.model import Action, FingerState, KinematicModel, Mode, kinematics
 from vfopt.model.roll import roll_feasible
 

@@ -12,8 +12,6 @@ quarter of IBVS's moves.
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 
 from vfopt.backends import Finger
@@ -34,6 +32,7 @@ from vfopt.control.slides import (
     sticking_d,
     with_sliding_d,
 )
+from vfopt.frozen import replace
 from vfopt.model import SLIDING_MODES, Mode, kinematics
 from vfopt.model.kinematics import ChainArrays
 
