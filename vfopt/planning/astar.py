@@ -137,8 +137,8 @@ class BestFirstSearch(LatticeSearch):
         in (d_L, d_R), so a staircase between two states costs what the one-switch path
         does, and A* returns whichever its queue order meets first: replans from measured
         states planned 5 to 7 switches where 1 or 2 would do (set F pair 13, session 10).
-        Replan does not use it: its merged plans hug the corners of the feasible region, and
-        on six tuning sets it reached 172 of 180 runs against 177 (docs/execution.md).
+        Replan does not use it: on six tuning sets it reached 172 of 180 runs with it against
+        177 without (docs/execution.md, session 10).
     """
 
     def __init__(
