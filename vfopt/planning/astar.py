@@ -346,8 +346,9 @@ class _Tree:
         keys.reverse()
         if merge_from is not None:
             merged = merged_slides(lattice.successors, merge_from, indices)
-            walked = _walk(lattice.successors, merge_from, merged) if merged != indices else None
-            if walked is not None:
+            if merged != indices:
+                walked = _walk(lattice.successors, merge_from, merged)
+                assert walked is not None  # (every run merged_slides changes walks the lattice)
                 indices, keys = merged, walked
         return list(zip([ACTIONS[a] for a in indices], lattice.states(keys)))
 
