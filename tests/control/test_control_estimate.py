@@ -133,3 +133,21 @@ def test_where_the_yaw_tells_the_pad_it_overrules_the_servos_seat() -> None:
     residuals = pad_residuals(o.yaw_rad, c.theta_left_rad, c.theta_right_rad)
     assert told_pad(residuals) is Mode.SLIDE_LEFT
     assert flush_seat(o.yaw_rad, c.theta_left_rad, c.theta_right_rad, believed=Mode.SLIDE_RIGHT) == (Mode.SLIDE_LEFT, 0)
+
+
+def test_frames_taught_on_a_guessed_pad_give_way_to_the_first_whose_pad_is_known() -> None:
+    """Set E1 pair 6 (replan, session 11): the start's frames took the wrong pad (29.3 mm for the 25 mm cube),
+    and after the first slide the estimate had only come down to 27.5 mm, averaging the guesses with the frames
+    the servo knew the pad of. The guesses are now provisional: the first frame on a known pad replaces them."""
+    state = FingerState(0.1255, 0.1005, 3)  # as above: the yaw does not tell, the smaller residual is wrong
+    c = TRUE.configuration(state, Mode.SLIDE_RIGHT)
+    o = c.object
+    left, right = c.theta_left_rad + math.radians(0.8), c.theta_left_rad
+    guess = SizeEstimate(BELIEVED)
+    for _ in range(5):
+        guess = guess.update(TRUE.hand, Mode.SLIDE_RIGHT, o.x_m, o.y_m, o.yaw_rad, 3, left, right)
+    assert guess.provisional and abs(guess.width_m - 0.025) > 0.001
+    known = guess.update(TRUE.hand, Mode.SLIDE_RIGHT, o.x_m, o.y_m, o.yaw_rad, 3, left, right, seat_known=True)
+    assert not known.provisional and known.width_m == pytest.approx(0.025, abs=0.0003)
+    again = known.update(TRUE.hand, Mode.SLIDE_RIGHT, o.x_m, o.y_m, o.yaw_rad, 3, left, right)  # (no more guesses)
+    assert not again.provisional and again.width_m != guess.width_m

@@ -61,6 +61,10 @@ GATE = 5.0
 """Samples further than this many standard deviations from the estimate are ignored ..."""
 GATE_AFTER = 3.0
 """... once the samples weigh this many frames' worth."""
+PROVISIONAL_GATE = 3.0
+"""Frames taught on a guessed pad (the start's, where the yaw does not tell) give way to the first frame whose
+pad is known if its sample is further than this many standard deviations from their estimate
+(:meth:`SizeEstimate.update`)."""
 FLUSH_TOLERANCE_RAD = math.radians(1.5)
 """A frame teaches only if the yaw agrees this well with one finger's encoder (the object flush on its pad)."""
 YAW_SEAT_MARGIN_RAD = math.radians(2.0)
@@ -95,6 +99,7 @@ class SizeEstimate:
     sum_wx: float = 0.0
     frames: int = 0
     offsets: tuple[float | None, float | None] = (None, None)  # encoder minus true angle, left and right
+    provisional: bool = False  # every sample so far taught on a guessed pad (see update)
 
     @property
     def scale(self) -> float:
@@ -135,14 +140,25 @@ class SizeEstimate:
         put the object there; the start's seat is a guess); else the pad whose residual is the
         smaller. A frame whose pad is beyond :data:`FLUSH_TOLERANCE_RAD` (mid-roll, a wrong
         label) teaches nothing.
+
+        What frames on a guessed pad teach is provisional: the first frame whose pad is
+        known, if :data:`PROVISIONAL_GATE` standard deviations from it, replaces it (and the
+        encoder offsets learnt with it). Set E1 pair 6 (replan, session 11): the start's frames
+        took the wrong pad, 29.3 mm for the 25 mm cube, and averaged with the frames after the
+        first slide the servo's second move was made with 27.5 mm; now with 25.4 mm.
         """
-        flush = flush_seat(yaw_rad, theta_left_rad, theta_right_rad, self.offsets, seat if seat_known else None)
+        flush = flush_pad(yaw_rad, theta_left_rad, theta_right_rad, self.offsets, seat if seat_known else None)
         if flush is None:
             return replace(self, frames=self.frames + 1)
-        seat, quarter_turns = flush
-        est = self._learn_offset(seat, yaw_rad, quarter_turns, theta_left_rad, theta_right_rad)
-        sample = size_sample(hand, self.believed, seat, x_m, y_m, yaw_rad, quarter_turns, theta_left_rad,
-                             theta_right_rad, est.offsets)
+        seat, quarter_turns, known = flush
+        frame = (seat, x_m, y_m, yaw_rad, quarter_turns, theta_left_rad, theta_right_rad)
+        est = self if known else replace(self, provisional=self.provisional or self.sum_w == 0.0)
+        est, sample = est._taught(hand, *frame)
+        if known and est.provisional:  # the first frame whose pad is known: the guesses give way if it disagrees
+            std = math.hypot(CAMERA_STD_M / est.reference_m, est.scale_std)
+            if sample.camera is not None and abs(sample.camera - est.scale) > PROVISIONAL_GATE * std:
+                est, sample = SizeEstimate(self.believed, frames=est.frames)._taught(hand, *frame)
+            est = replace(est, provisional=False)
         sum_w, sum_wx = FORGETTING * est.sum_w, FORGETTING * est.sum_wx
         gate = est.sum_w >= GATE_AFTER / (CAMERA_STD_M / est.reference_m) ** 2
         for value, std in ((sample.camera, CAMERA_STD_M / est.reference_m), (sample.chain, sample.chain_std)):
@@ -154,6 +170,13 @@ class SizeEstimate:
             sum_w += w
             sum_wx += w * value
         return replace(est, sum_w=sum_w, sum_wx=sum_wx, frames=est.frames + 1)
+
+    def _taught(self, hand: HandGeometry, seat: Mode, x_m: float, y_m: float, yaw_rad: float, quarter_turns: int,
+                theta_left_rad: float, theta_right_rad: float) -> tuple[SizeEstimate, SizeSample]:
+        """This estimate with the sticking finger's encoder offset learnt from one frame, and the frame's sample."""
+        est = self._learn_offset(seat, yaw_rad, quarter_turns, theta_left_rad, theta_right_rad)
+        return est, size_sample(hand, self.believed, seat, x_m, y_m, yaw_rad, quarter_turns, theta_left_rad,
+                                theta_right_rad, est.offsets)
 
     def _learn_offset(self, seat: Mode, yaw_rad: float, quarter_turns: int, theta_left_rad: float,
                       theta_right_rad: float) -> SizeEstimate:
@@ -211,10 +234,20 @@ def flush_seat(yaw_rad: float, theta_left_rad: float, theta_right_rad: float,
     pairs 3 and 12 from the right pad's 25 mm to 23.0). None when that pad's residual is beyond
     the tolerance.
     """
+    flush = flush_pad(yaw_rad, theta_left_rad, theta_right_rad, offsets, believed)
+    return None if flush is None else flush[:2]
+
+
+def flush_pad(yaw_rad: float, theta_left_rad: float, theta_right_rad: float,
+              offsets: tuple[float | None, float | None] = (None, None),
+              believed: Mode | None = None) -> tuple[Mode, int, bool] | None:
+    """:func:`flush_seat`'s (chain, label), and whether that pad is known (the yaw told it, or it is the
+    ``believed`` one) rather than guessed from the smaller residual."""
     residuals = pad_residuals(yaw_rad, theta_left_rad, theta_right_rad, offsets)
-    pad = told_pad(residuals) or believed or min(residuals, key=lambda chain: residuals[chain][0])
+    known = told_pad(residuals) or believed
+    pad = known or min(residuals, key=lambda chain: residuals[chain][0])
     residual, k = residuals[pad]
-    return (pad, k) if residual <= FLUSH_TOLERANCE_RAD else None
+    return (pad, k, known is not None) if residual <= FLUSH_TOLERANCE_RAD else None
 
 
 def sticking_angle(yaw_rad: float, quarter_turns: int, near_rad: float) -> float:
