@@ -33,7 +33,7 @@ from vfopt.control.slides import (
     with_sliding_d,
 )
 from vfopt.frozen import replace
-from vfopt.model import SLIDING_MODES, Mode, kinematics
+from vfopt.model import SLIDING_MODES, HandGeometry, Mode, kinematics
 from vfopt.model.kinematics import ChainArrays
 
 ESCAPE_STEP_M = 0.001
@@ -42,6 +42,9 @@ CREEP_BACK_MIN = 0.02
 """The least learnt creep |kappa| with which a slide is worth making to bring a sticking contact back."""
 ESCAPE_RESIDUAL = 0.5
 """Escape when the best slide leaves more than this fraction of v_ref for a chain out of reach."""
+ESCAPE_BLOCK = 8
+"""How many of the escape's candidate states get their landing margins at a time (nearest first): in the runs
+of Table II task 3 the first safe state was among the first six of 30 to 43 candidates."""
 
 
 def escape_motion(core: ServoCore, m: Measurement) -> Motion | None:
@@ -69,25 +72,42 @@ def escape_motion(core: ServoCore, m: Measurement) -> Motion | None:
     fixed = np.full_like(d, estimate.d_left_m if seat is Mode.SLIDE_RIGHT else estimate.d_right_m)
     dl, dr = (fixed, d) if seat is Mode.SLIDE_RIGHT else (d, fixed)
     k = estimate.quarter_turns
-    on_seat = kinematics.chain(hand, model.obj, seat, dl, dr, k)
-    on_other = kinematics.chain(hand, model.obj, other, dl, dr, k)
+    seat_left, seat_right, seat_cos = kinematics.chain_angles_arrays(hand, model.obj, seat, dl, dr, k)
+    other_left, other_right, other_cos = kinematics.chain_angles_arrays(hand, model.obj, other, dl, dr, k)
     offset = m.encoder_offset(here)
-    ok = (kinematics.feasible(hand, on_seat, dl, dr) & kinematics.feasible(hand, on_other, dl, dr)
-          & reseat_safe(hand, on_seat.theta_left, on_seat.theta_right, on_other.theta_left, on_other.theta_right,
-                        offset, m.reseat_spread_rad, landing_margins(model, other, dl, dr, k, m.reseat_landing_m)))
-    hits = np.flatnonzero(ok)
-    if len(hits) == 0:
-        return None
-    i = int(hits[0])
-    return _escape_along(seat, here, on_seat, i, float(deltas[i]))
+    # every check but the re-seat's landing margins (kinematics.feasible on the angles): those margins
+    # (>= 0) only add to the others, so the states they leave are among these; they are computed for
+    # these alone, nearest first, ESCAPE_BLOCK at a time, up to the first block with a state they leave
+    # (landing_gradients' chain of three times the states was 40 % of the escape's time)
+    maybe = (_feasible(hand, seat_left, seat_right, seat_cos, dl, dr)
+             & _feasible(hand, other_left, other_right, other_cos, dl, dr)
+             & reseat_safe(hand, seat_left, seat_right, other_left, other_right, offset, m.reseat_spread_rad))
+    candidates = np.flatnonzero(maybe)
+    for start in range(0, len(candidates), ESCAPE_BLOCK):
+        at = candidates[start:start + ESCAPE_BLOCK]
+        landing = landing_margins(model, other, dl[at], dr[at], k, m.reseat_landing_m)
+        hits = at[reseat_safe(hand, seat_left[at], seat_right[at], other_left[at], other_right[at], offset,
+                              m.reseat_spread_rad, landing)]
+        if len(hits):
+            i = int(hits[0])
+            return _escape_along(seat, here, seat_left[i], seat_right[i], float(deltas[i]))
+    return None
 
 
-def _escape_along(seat: Mode, here: ChainArrays, along: ChainArrays, i: int, delta_m: float) -> Motion:
-    """The escape along the seat's chain from ``here`` to state ``i`` of ``along``, ``delta_m`` of slide away."""
+def _feasible(hand: HandGeometry, theta_left: np.ndarray, theta_right: np.ndarray, cos_arg: np.ndarray,
+              d_left: np.ndarray, d_right: np.ndarray) -> np.ndarray:
+    """:func:`kinematics.feasible` from a chain's angles and ``cos_arg`` alone
+    (:func:`~vfopt.model.kinematics.chain_angles_arrays`)."""
+    return (np.abs(cos_arg) <= 1.0) & kinematics.within_limits(hand, theta_left, theta_right, d_left, d_right)
+
+
+def _escape_along(seat: Mode, here: ChainArrays, end_left: float, end_right: float, delta_m: float) -> Motion:
+    """The escape along the seat's chain from ``here`` to the state whose angles are ``end_*``, ``delta_m``
+    of slide away."""
     action = slide_action(seat, delta_m)
     driver = driver_of(action)
     begin_rad = float(here.theta_left if driver is Finger.LEFT else here.theta_right)
-    end_rad = float(along.theta_left[i] if driver is Finger.LEFT else along.theta_right[i])
+    end_rad = float(end_left if driver is Finger.LEFT else end_right)
     return Motion(seat, driver, delta_rad=end_rad - begin_rad, action=action, origin=Origin.ESCAPE)
 
 
@@ -131,7 +151,7 @@ def creep_back_motion(core: ServoCore, m: Measurement) -> Motion | None:
     passable = int(np.argmin(ok)) if not bool(np.all(ok)) else len(ok)  # the way is passable up to the first miss
     if passable == 0:
         return None
-    return _escape_along(seat, here, sol, passable - 1, sign)
+    return _escape_along(seat, here, sol.theta_left[passable - 1], sol.theta_right[passable - 1], sign)
 
 
 def sliding_back(m: Measurement) -> Measurement | None:

@@ -635,9 +635,10 @@ def landing_gradients(model: KinematicModel, mode: Mode, d_left: np.ndarray, d_r
     h = FD_STEP_M
     d_left, d_right = np.asarray(d_left, dtype=float), np.asarray(d_right, dtype=float)
     n = len(d_left)
-    sol = kinematics.chain(model.hand, model.obj, mode, np.concatenate([d_left, d_left + h, d_left]),
-                           np.concatenate([d_right, d_right, d_right + h]), quarter_turns)
-    tl, tr = np.reshape(sol.theta_left, (3, n)), np.reshape(sol.theta_right, (3, n))
+    theta_left, theta_right, _ = kinematics.chain_angles_arrays(  # (the angles alone: the chain's doubles)
+        model.hand, model.obj, mode, np.concatenate([d_left, d_left + h, d_left]),
+        np.concatenate([d_right, d_right, d_right + h]), quarter_turns)
+    tl, tr = np.reshape(theta_left, (3, n)), np.reshape(theta_right, (3, n))
     grad_l = np.hypot(tl[1] - tl[0], tl[2] - tl[0]) / h
     grad_r = np.hypot(tr[1] - tr[0], tr[2] - tr[0]) / h
     if bool(np.isfinite(grad_l).all()) and bool(np.isfinite(grad_r).all()):
