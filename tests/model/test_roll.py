@@ -407,3 +407,32 @@ def test_the_first_look_at_a_few_samples_gives_every_samples_answer(ccw, monkeyp
                                                                      sol.yaw)))
         refused_by_pads += int((np.minimum(gaps.left, gaps.right).min(axis=(-1, -2)) < -roll.PENETRATION_TOL_M).sum())
     assert refused_by_chain > 1000 and refused_by_pads > 1000, (refused_by_chain, refused_by_pads)
+
+
+@pytest.mark.parametrize("ccw", [True, False])
+def test_feasible_everywhere_is_all_of_roll_feasible(ccw):
+    """roll_feasible_everywhere (checks in turn, stopping at the first a state fails) against np.all of
+    roll_feasible, on clusters of five states as RollStaging.roll_robust asks: every stage refuses some."""
+    rng = np.random.default_rng(7)
+    stages = {"yes": 0, "travel": 0, "chain": 0, "pads": 0}
+    phi = np.linspace(0.0, HALF_PI, roll.ROLL_SAMPLES)
+    for _ in range(600):
+        obj = (SQUARE, RECT, Rectangle(0.025, 0.025))[int(rng.integers(3))]
+        k = int(rng.integers(4))
+        c = float(rng.uniform(0.001, 0.006))
+        dl = float(rng.uniform(0.05, 0.15)) + np.array([0.0, c, -c, 0.0, 0.0])
+        dr = float(rng.uniform(0.05, 0.15)) + np.array([0.0, 0.0, 0.0, c, -c])
+        want = bool(np.all(roll.roll_feasible(HAND, obj, ccw, dl, dr, k)))
+        assert roll.roll_feasible_everywhere(HAND, obj, ccw, dl, dr, k) is want
+        shift_l, shift_r, _ = roll.roll_shift(obj, ccw, k)
+        sol = roll.roll_chain(HAND, obj, ccw, dl[:, None], dr[:, None], k, phi)
+        if want:
+            stages["yes"] += 1
+        elif not (kinematics.within_travel(HAND, dl, dr) & kinematics.within_travel(HAND, dl + shift_l,
+                                                                                     dr + shift_r)).all():
+            stages["travel"] += 1
+        elif not (sol.closes & kinematics.within_limits(HAND, sol.theta_left, sol.theta_right)).all():
+            stages["chain"] += 1
+        else:
+            stages["pads"] += 1
+    assert min(stages.values()) >= 5, stages

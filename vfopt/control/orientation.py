@@ -42,7 +42,7 @@ from vfopt.control.slides import (
 )
 from vfopt.frozen import replace
 from vfopt.model import Action, FingerState, KinematicModel, Mode, kinematics
-from vfopt.model.roll import roll_feasible
+from vfopt.model.roll import roll_feasible, roll_feasible_everywhere
 
 STAGING_STEP_M = 0.002
 """Grid step of the precomputed roll-staging states."""
@@ -249,7 +249,7 @@ class RollStaging:
         hand = self.model.hand
         dl = np.clip(state.d_left_m + np.array([0.0, c, -c, 0.0, 0.0]), hand.travel_min_m, hand.travel_max_m)
         dr = np.clip(state.d_right_m + np.array([0.0, 0.0, 0.0, c, -c]), hand.travel_min_m, hand.travel_max_m)
-        return bool(np.all(roll_feasible(hand, self.model.obj, ccw, dl, dr, state.quarter_turns)))
+        return roll_feasible_everywhere(hand, self.model.obj, ccw, dl, dr, state.quarter_turns)
 
 
 

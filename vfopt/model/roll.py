@@ -175,6 +175,36 @@ def roll_feasible(
     return np.asarray(ok, dtype=bool).reshape(shape)
 
 
+def roll_feasible_everywhere(
+    hand: HandGeometry,
+    obj: Rectangle,
+    ccw: bool,
+    d_left: ArrayLike,
+    d_right: ArrayLike,
+    quarter_turns: int,
+    samples: int = ROLL_SAMPLES,
+) -> bool:
+    """Whether a roll is feasible from every state (d_L, d_R, k): ``np.all`` of :func:`roll_feasible`, its checks
+    made in turn on all the states at once (the travel, then the chain and the joint limits at every sample,
+    then the pads), stopping at the first one some state fails.
+
+    The same answer (the same doubles: each state's samples computed as :func:`roll_feasible` computes them)
+    for a few states, where numpy's cost per call is the cost: a servo asks it of a roll start and the four
+    states around it at every decision toward a roll, and most are refused by the travel or the chain.
+    """
+    d_left, d_right = np.broadcast_arrays(np.asarray(d_left, dtype=float), np.asarray(d_right, dtype=float))
+    d_left, d_right = d_left.ravel(), d_right.ravel()
+    dl, dr, _ = roll_shift(obj, ccw, quarter_turns)
+    if not bool((within_travel(hand, d_left, d_right) & within_travel(hand, d_left + dl, d_right + dr)).all()):
+        return False
+    phi = np.linspace(0.0, HALF_PI, samples)
+    sol = roll_chain(hand, obj, ccw, d_left[:, None], d_right[:, None], quarter_turns, phi)
+    if not bool((sol.closes & within_limits(hand, sol.theta_left, sol.theta_right)).all()):
+        return False
+    return bool(_clear_of_pads(hand, obj, sol.theta_left[:, 1:], sol.theta_right[:, 1:], sol.x[:, 1:], sol.y[:, 1:],
+                               sol.yaw[:, 1:]).all())
+
+
 def _clear_of_pads(hand: HandGeometry, obj: Rectangle, theta_left: np.ndarray, theta_right: np.ndarray,
                    x: np.ndarray, y: np.ndarray, yaw: np.ndarray) -> np.ndarray:
     """Per row (a state's samples of its roll): whether no corner of the object enters either pad
