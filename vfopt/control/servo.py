@@ -152,10 +152,10 @@ class Servo:
                 return ControlOutput(waiting, state, Verdict.LOST_MARKER,
                                      f"no camera frame for {p.frame_timeout_s:g} s")
             return ControlOutput(waiting, state)
-        state = replace(state, seen_frame_s=frame_t, last_frame_s=obs.t_s)
+        # (the fields of a frame seen in one copy of the state: a copy is some 4 us, a decision makes 5 to 10)
         if feedback.marker is None:
-            if state.missing_since_s is None:
-                state = replace(state, missing_since_s=obs.t_s)
+            missing = obs.t_s if state.missing_since_s is None else state.missing_since_s
+            state = replace(state, seen_frame_s=frame_t, last_frame_s=obs.t_s, missing_since_s=missing)
             predicted = self.predict(state, obs)
             if predicted is not None:  # the next prediction starts from this one (one motion at a time)
                 return Fresh(self._seen(state, predicted, obs), predicted, obs, None)
@@ -165,7 +165,7 @@ class Servo:
                 return ControlOutput(waiting, state, Verdict.LOST_MARKER,
                                      f"no marker in {state.missed} consecutive frames (last: {why})")
             return ControlOutput(waiting, state)
-        state = replace(state, missed=0, missing_since_s=None)
+        state = replace(state, seen_frame_s=frame_t, last_frame_s=obs.t_s, missed=0, missing_since_s=None)
         if state.iteration == 0 and state.last_motion is None and not state.seat_probed:
             # nothing moved yet: which pad is the object on?
             seat, sure = core.seat_guess(feedback.marker, obs)
@@ -175,13 +175,14 @@ class Servo:
             state, confirmed = self._confirm_goal(state, measurement)
             if not confirmed:  # wait for the next frame before believing this one (nor learning from it)
                 return ControlOutput(waiting, state)
+        size = state.size
         if not p.paper:  # what vfopt's servo learns: the re-seat jump's error, the slip, the re-seats' spread
             state = learn_slip(learn_jump(state, measurement), measurement)
-            state = replace(state, size=self.learn_size(state.size, measurement, state.last_motion is not None))
+            size = self.learn_size(state.size, measurement, state.last_motion is not None)
             measurement = replace(measurement, creep=state.slip.kappa, creep_budget=state.slip.budget,
                                   reseat_spread_rad=_quantized(state.reseat_spread_rad),
                                   reseat_landing_m=_quantized_m(state.reseat_landing_m))
-        return Fresh(self._seen(state, measurement, obs), measurement, obs, feedback.marker)
+        return Fresh(self._seen(state, measurement, obs, size=size), measurement, obs, feedback.marker)
 
     def _confirm_goal(self, state: ServoState, m: Measurement) -> tuple[ServoState, bool]:
         """Whether a frame that puts the object at the goal is confirmed by the one after it.
@@ -200,10 +201,11 @@ class Servo:
             return replace(state, goal_check=None), True
         return replace(state, goal_check=here), False
 
-    def _seen(self, state: ServoState, m: Measurement, obs: Observation) -> ServoState:
-        """``state`` with ``m`` as the last frame the marker was seen in."""
-        return replace(state, seen=Seen(obs.t_s, m.pose, m.quarter_turns, m.seat, obs.theta_left_rad,
-                                        obs.theta_right_rad))
+    def _seen(self, state: ServoState, m: Measurement, obs: Observation, size: SizeEstimate | None = None
+              ) -> ServoState:
+        """``state`` with ``m`` as the last frame the marker was seen in (and the ``size`` estimate, if one)."""
+        seen = Seen(obs.t_s, m.pose, m.quarter_turns, m.seat, obs.theta_left_rad, obs.theta_right_rad)
+        return replace(state, seen=seen, size=state.size if size is None else size)
 
     def learn_size(self, size: SizeEstimate | None, m: Measurement, seat_known: bool = False) -> SizeEstimate:
         """``size`` (a fresh estimate of this servo's object, if None) with the frame ``m`` was measured in;
@@ -285,11 +287,11 @@ class Servo:
         if (motion.driver is not None and not motion.is_roll and motion.mode is state.seat and m.contacts is not None
                 and not m.predicted):
             slide_from = (m.contacts, motion.mode)  # a slide on the seat's chain: it will teach the slip
-        state = replace(state, phase=Phase.MOVE, progress=progress, last_motion=motion, slide_from=slide_from,
-                        reseat_expected=expected, reseat_gradients=gradients)
         command, progress = advance(progress, fresh.observation, self.core.model.hand, self.core.settings)
+        state = replace(state, phase=Phase.MOVE, progress=progress, commanded=progress.commanded, last_motion=motion,
+                        slide_from=slide_from, reseat_expected=expected, reseat_gradients=gradients)
         note = StepNote(object_predicted=m.pose) if m.predicted else None
-        return ControlOutput(command, replace(state, progress=progress, commanded=progress.commanded), note=note)
+        return ControlOutput(command, state, note=note)
 
     def remeasure(self, fresh: Fresh) -> Measurement:
         """``fresh``'s frame measured through this servo's model (another servo measured it), slip kept."""
