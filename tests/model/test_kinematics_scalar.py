@@ -110,17 +110,22 @@ def test_the_one_state_slide_left_needs_only_the_widths_the_mirror_keeps(obj: Re
 def test_chain_angles_arrays_are_the_chains_angles(mode: Mode, obj: Rectangle) -> None:
     """The fingers' part of :func:`chain` over arrays, without the object's pose: theta_L, theta_R and cos_arg
     the same doubles as chain's, for a few states (chain's loop in math) and many (numpy), where the top
-    corner touches everywhere and where the bottom corner or no chain is the answer somewhere."""
+    corner touches everywhere and where the bottom corner or no chain is the answer somewhere; slide-on-left
+    on the hand itself, not its mirror (the closed form reads only the widths): on a lopsided hand too."""
     rng = np.random.default_rng(29)
     both = top_only = 0
-    for trial in range(60):
+    hand = REFERENCE_HAND
+    lopsided = type(hand)(left_range=type(hand.left_range).from_degrees(20.0, 170.0),
+                          right_range=type(hand.right_range).from_degrees(60.0, 100.0))
+    for trial in range(120):
+        h = (hand, lopsided)[trial % 2]
         n = int(rng.choice([1, 5, 8, 9, 83, 400]))
         centre = rng.uniform(0.07, 0.12, 2)
         spread = float(rng.choice([0.0005, 0.004, 0.06]))  # near one state (one corner) or all over
         d_left, d_right = (centre[i] + rng.uniform(-spread, spread, n) for i in range(2))
         k = int(rng.integers(-1, 5))
-        want = kinematics.chain(REFERENCE_HAND, obj, mode, d_left, d_right, k)
-        got = kinematics.chain_angles_arrays(REFERENCE_HAND, obj, mode, d_left, d_right, k)
+        want = kinematics.chain(h, obj, mode, d_left, d_right, k)
+        got = kinematics.chain_angles_arrays(h, obj, mode, d_left, d_right, k)
         for name, value in zip(("theta_left", "theta_right", "cos_arg"), got):
             assert np.array_equal(value, getattr(want, name), equal_nan=True), (name, trial)
         both += bool(want.palm_corner.any()) and n > kinematics.SMALL_CHAIN

@@ -187,9 +187,8 @@ def chain_angles_arrays(hand: HandGeometry, obj: Rectangle, mode: Mode, d_left: 
     if mode is Mode.SLIDE_RIGHT:
         theta_left, theta_right, cos_arg, *_ = _right_corner_arrays(hand, obj, d_left, d_right, quarter_turns)
         return theta_left, theta_right, cos_arg
-    if mode is Mode.SLIDE_LEFT:  # the mirror, as slide_left_chain
-        theta_left, theta_right, cos_arg, *_ = _right_corner_arrays(hand.mirrored(), obj, d_right, d_left,
-                                                                    -quarter_turns)
+    if mode is Mode.SLIDE_LEFT:  # the mirror, as slide_left_chain, with the hand itself (see chain_floats)
+        theta_left, theta_right, cos_arg, *_ = _right_corner_arrays(hand, obj, d_right, d_left, -quarter_turns)
         return np.pi - theta_right, np.pi - theta_left, cos_arg
     raise ValueError(f"expected a sliding mode, found {mode}")
 
