@@ -141,11 +141,7 @@ def roll_feasible(
 
     Also requires the start and end states within finger travel. Broadcasts over d.
     """
-    d_left, d_right = np.broadcast_arrays(np.asarray(d_left, dtype=float), np.asarray(d_right, dtype=float))
-    shape = d_left.shape
-    d_left, d_right = d_left.ravel(), d_right.ravel()
-    dl, dr, _ = roll_shift(obj, ccw, quarter_turns)
-    ok = within_travel(hand, d_left, d_right) & within_travel(hand, d_left + dl, d_right + dr)
+    d_left, d_right, shape, ok = _within_travel(hand, obj, ccw, d_left, d_right, quarter_turns)
     # Evaluate the four-bar only where the travel allows the roll at all.
     idx = np.flatnonzero(ok)
     if len(idx) == 0:  # (the roll leaves the travel from every state: a servo's start often does)
@@ -175,15 +171,8 @@ def roll_feasible(
     return np.asarray(ok, dtype=bool).reshape(shape)
 
 
-def roll_feasible_everywhere(
-    hand: HandGeometry,
-    obj: Rectangle,
-    ccw: bool,
-    d_left: ArrayLike,
-    d_right: ArrayLike,
-    quarter_turns: int,
-    samples: int = ROLL_SAMPLES,
-) -> bool:
+def roll_feasible_everywhere(hand: HandGeometry, obj: Rectangle, ccw: bool, d_left: ArrayLike, d_right: ArrayLike,
+                             quarter_turns: int, samples: int = ROLL_SAMPLES) -> bool:
     """Whether a roll is feasible from every state (d_L, d_R, k): ``np.all`` of :func:`roll_feasible`, its checks
     made in turn on all the states at once (the travel, then the chain and the joint limits at every sample,
     then the pads), stopping at the first one some state fails.
@@ -192,10 +181,8 @@ def roll_feasible_everywhere(
     for a few states, where numpy's cost per call is the cost: a servo asks it of a roll start and the four
     states around it at every decision toward a roll, and most are refused by the travel or the chain.
     """
-    d_left, d_right = np.broadcast_arrays(np.asarray(d_left, dtype=float), np.asarray(d_right, dtype=float))
-    d_left, d_right = d_left.ravel(), d_right.ravel()
-    dl, dr, _ = roll_shift(obj, ccw, quarter_turns)
-    if not bool((within_travel(hand, d_left, d_right) & within_travel(hand, d_left + dl, d_right + dr)).all()):
+    d_left, d_right, _, ok = _within_travel(hand, obj, ccw, d_left, d_right, quarter_turns)
+    if not bool(ok.all()):
         return False
     phi = np.linspace(0.0, HALF_PI, samples)
     sol = roll_chain(hand, obj, ccw, d_left[:, None], d_right[:, None], quarter_turns, phi)
@@ -203,6 +190,17 @@ def roll_feasible_everywhere(
         return False
     return bool(_clear_of_pads(hand, obj, sol.theta_left[:, 1:], sol.theta_right[:, 1:], sol.x[:, 1:], sol.y[:, 1:],
                                sol.yaw[:, 1:]).all())
+
+
+def _within_travel(hand: HandGeometry, obj: Rectangle, ccw: bool, d_left: ArrayLike, d_right: ArrayLike,
+                   quarter_turns: int) -> tuple[np.ndarray, np.ndarray, tuple[int, ...], np.ndarray]:
+    """The states (d_L, d_R) broadcast and flattened, their shape, and where a roll from them starts and ends
+    within the finger travel."""
+    d_left, d_right = np.broadcast_arrays(np.asarray(d_left, dtype=float), np.asarray(d_right, dtype=float))
+    shape = d_left.shape
+    d_left, d_right = d_left.ravel(), d_right.ravel()
+    dl, dr, _ = roll_shift(obj, ccw, quarter_turns)
+    return d_left, d_right, shape, within_travel(hand, d_left, d_right) & within_travel(hand, d_left + dl, d_right + dr)
 
 
 def _clear_of_pads(hand: HandGeometry, obj: Rectangle, theta_left: np.ndarray, theta_right: np.ndarray,
