@@ -25,7 +25,7 @@ Sections:
 6. With ``--baseline TREE`` (a ``git archive`` of another commit, e.g. main's) only: the same
    closed-loop runs (IBVS and hybrid on ``--pairs`` Table II task 3 pairs, hardware faults) in
    this tree and in TREE, each in a process of its own, alternately for ``--rounds`` rounds: the
-   tracker's time per frame, detection + decision step per decision, and the runs' own
+   tracker's time per frame, detection + decision step per decision, the decision step alone, and the runs' own
    ``decision_p95_s`` (detection plus the step, over every period with a frame), and that p95 in
    CPU time (``time.process_time`` of the whole process: OpenCV spreads a full-frame detection over
    its threads, so this bounds from above what the work takes where no other process takes the
@@ -397,6 +397,8 @@ class _Timed:
         self.full: list[float] = []
         self.tracked: list[float] = []
         self.decisions: list[float] = []
+        self.steps: list[float] = []  # the decision steps alone (``decisions`` without the detection)
+        self.steps_cpu: list[float] = []  # as ``steps``, in CPU time
         self.detect_s = 0.0
         self.detect_cpu_s: float | None = None  # the last frame's detection in CPU time (None: no frame since)
         self.frames_cpu: list[float] = []  # detection + the step after it, CPU time, every period with a frame
@@ -413,6 +415,8 @@ class _Timed:
         if _iteration(out.state) != _iteration(state):  # a fresh measurement, a new move
             self.decisions.append(self.detect_s + spent)
             self.decisions_cpu.append((self.detect_cpu_s or 0.0) + cpu)
+            self.steps.append(spent)
+            self.steps_cpu.append(cpu)
         if self.detect_cpu_s is not None:
             self.frames_cpu.append(self.detect_cpu_s + cpu)
             self.detect_cpu_s = None
@@ -434,10 +438,7 @@ def runs_child(pairs: int) -> None:
 
     assert Path(vfopt.__file__).resolve().is_relative_to(TREE), (vfopt.__file__, TREE)
     planner = REGISTRY.create("wastar-smooth", epsilon=2.0, beta=0.1)
-    tracked: list[float] = []
-    decisions: list[float] = []
-    tracked_cpu: list[float] = []
-    decisions_cpu: list[float] = []
+    series: dict[str, list[float]] = {what: [] for what in _SERIES}
     run_p95: list[float] = []
     cpu_p95: list[float] = []
     for i, problem in enumerate(load_problems(TREE / "problems" / "table2_task3.toml")[:pairs]):
@@ -460,14 +461,16 @@ def runs_child(pairs: int) -> None:
 
             result = run(timer, SimHand(problem, fault_preset("hardware"), CameraSettings()), problem,
                          seed=300 + i, perceive=perceive)
-            tracked += timer.tracked
-            decisions += timer.decisions
-            tracked_cpu += timer.tracked_cpu
-            decisions_cpu += timer.decisions_cpu
+            for what in _SERIES:
+                series[what] += getattr(timer, what)
             run_p95.append(result.stats.decision_p95_s)
             cpu_p95.append(float(np.percentile(timer.frames_cpu, 95)))
-    print(json.dumps({"tracked": tracked, "decisions": decisions, "tracked_cpu": tracked_cpu,
-                      "decisions_cpu": decisions_cpu, "run_p95": run_p95, "cpu_p95": cpu_p95}), flush=True)
+    print(json.dumps({**series, "run_p95": run_p95, "cpu_p95": cpu_p95}), flush=True)
+
+
+_SERIES = ("tracked", "decisions", "steps", "tracked_cpu", "decisions_cpu", "steps_cpu")
+"""What :func:`runs_child` times (:class:`_Timed`'s lists): each frame's detection, detection + decision step,
+the decision step alone; each in wall and in CPU time."""
 
 
 _KINDS = ("regional", "full", "followed", "missed")
@@ -560,7 +563,7 @@ def section_baseline(baseline: Path, pairs: int, rounds: int) -> None:
             cmd = [sys.executable, str(Path(__file__).resolve()), "--runs-child", "--pairs", str(pairs),
                    "--tree", str(tree)]
             row = json.loads(subprocess.run(cmd, check=True, capture_output=True, text=True).stdout.splitlines()[-1])
-            for what in ("tracked", "decisions", "tracked_cpu", "decisions_cpu"):
+            for what in _SERIES:
                 figures.setdefault((name, f"{what} median"), []).append(statistics.median(row[what]))
                 figures.setdefault((name, f"{what} p95"), []).append(float(np.percentile(row[what], 95)))
             figures.setdefault((name, "run p95 median"), []).append(statistics.median(row["run_p95"]))
@@ -570,12 +573,15 @@ def section_baseline(baseline: Path, pairs: int, rounds: int) -> None:
     labels = {"tracked median": "detection per frame, median", "tracked p95": "detection per frame, p95",
               "decisions median": "detection + decision step, median",
               "decisions p95": "detection + decision step, p95",
+              "steps median": "decision step alone, median", "steps p95": "decision step alone, p95",
               "run p95 median": "runs' decision_p95 (every frame), median",
               "cpu p95 median": "the same in CPU time (process_time), median",
               "tracked_cpu median": "CPU time: detection per frame, median",
               "tracked_cpu p95": "CPU time: detection per frame, p95",
               "decisions_cpu median": "CPU time: detection + decision step, median",
-              "decisions_cpu p95": "CPU time: detection + decision step, p95"}
+              "decisions_cpu p95": "CPU time: detection + decision step, p95",
+              "steps_cpu median": "CPU time: decision step alone, median",
+              "steps_cpu p95": "CPU time: decision step alone, p95"}
     for key, label in labels.items():
         this, base = (statistics.median(figures[(n, key)]) for n in ("this", "baseline"))
         print(f"{label:<44}{this * 1e3:>8.3f}{base * 1e3:>10.3f}{this / base:>8.2f}")
