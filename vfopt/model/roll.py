@@ -141,7 +141,7 @@ def roll_feasible(
 
     Also requires the start and end states within finger travel. Broadcasts over d.
     """
-    d_left, d_right, shape, ok = _within_travel(hand, obj, ccw, d_left, d_right, quarter_turns)
+    d_left, d_right, shape, ok = _roll_states(hand, obj, ccw, d_left, d_right, quarter_turns)
     # Evaluate the four-bar only where the travel allows the roll at all.
     idx = np.flatnonzero(ok)
     if len(idx) == 0:  # (the roll leaves the travel from every state: a servo's start often does)
@@ -181,7 +181,7 @@ def roll_feasible_everywhere(hand: HandGeometry, obj: Rectangle, ccw: bool, d_le
     for a few states, where numpy's cost per call is the cost: a servo asks it of a roll start and the four
     states around it at every decision toward a roll, and most are refused by the travel or the chain.
     """
-    d_left, d_right, _, ok = _within_travel(hand, obj, ccw, d_left, d_right, quarter_turns)
+    d_left, d_right, _, ok = _roll_states(hand, obj, ccw, d_left, d_right, quarter_turns)
     if not bool(ok.all()):
         return False
     phi = np.linspace(0.0, HALF_PI, samples)
@@ -192,8 +192,8 @@ def roll_feasible_everywhere(hand: HandGeometry, obj: Rectangle, ccw: bool, d_le
                                sol.yaw[:, 1:]).all())
 
 
-def _within_travel(hand: HandGeometry, obj: Rectangle, ccw: bool, d_left: ArrayLike, d_right: ArrayLike,
-                   quarter_turns: int) -> tuple[np.ndarray, np.ndarray, tuple[int, ...], np.ndarray]:
+def _roll_states(hand: HandGeometry, obj: Rectangle, ccw: bool, d_left: ArrayLike, d_right: ArrayLike,
+                 quarter_turns: int) -> tuple[np.ndarray, np.ndarray, tuple[int, ...], np.ndarray]:
     """The states (d_L, d_R) broadcast and flattened, their shape, and where a roll from them starts and ends
     within the finger travel."""
     d_left, d_right = np.broadcast_arrays(np.asarray(d_left, dtype=float), np.asarray(d_right, dtype=float))
