@@ -77,6 +77,9 @@ class ServoCore:
     interaction: np.ndarray = field(init=False, repr=False)
     interaction_pinv: np.ndarray = field(init=False, repr=False)
     _memo: dict[tuple[object, ...], object] = field(init=False, repr=False, compare=False)
+    goal_target: Target = field(init=False, repr=False, compare=False)
+    """The goal as a target: its state, on its chain, within ``tolerance_m`` (made once: a decision asks
+    for it some five times)."""
 
     def __post_init__(self) -> None:
         from vfopt.vision.features import interaction_matrix
@@ -85,10 +88,7 @@ class ServoCore:
         object.__setattr__(self, "interaction", interaction)
         object.__setattr__(self, "interaction_pinv", np.linalg.pinv(interaction))
         object.__setattr__(self, "_memo", {})
-
-    @property
-    def goal_target(self) -> Target:
-        return Target(self.goal.state, self.goal.mode, self.tolerance_m)
+        object.__setattr__(self, "goal_target", Target(self.goal.state, self.goal.mode, self.tolerance_m))
 
     # -- measuring -------------------------------------------------------------------
     def features_of(self, pose: ObjectPose) -> np.ndarray:
