@@ -210,23 +210,30 @@ def _replan_summary(result: Any) -> dict[str, Any]:
               if s.note is not None and s.note.object_width_m is not None]
     if not widths:
         return {}
-    after_slide = _width_after_first_move(result.samples)
+    after_slide = _width_after_first_slide(result.samples)
     return {"replans": len(times), "planning_times_ms": [t * 1e3 for t in times],
             "width_first_mm": widths[0][1] * 1e3, "width_after_slide_mm": None if after_slide is None
             else after_slide * 1e3, "width_final_mm": widths[-1][1] * 1e3}
 
 
-def _width_after_first_move(samples: Any) -> float | None:
-    """The size estimate the servo made its second move with: the first move over, and the frame after
-    it learnt (the estimate at the instant the first move ended, read before session 10, was the one
-    the first frames gave). The run's last estimate where there was no second move; None: no move."""
+def _width_after_first_slide(samples: Any) -> float | None:
+    """The size estimate the servo made its next move with after its first slide: that slide over (a
+    move with one pad low; a roll or a re-seat before it is not one), and the frame after it learnt. The
+    run's last estimate where no move followed; None: no slide.
+
+    Before session 10 the estimate was read at the instant the first move ended, before any frame after
+    it could be learnt (the first frames' estimate); in session 10 it was the one the second move was
+    made with, which, where the first move was a roll (set V pair 12, session 11), was read before any
+    slide at all.
+    """
     moving = [s.moving for s in samples]
-    first = next((i for i, m in enumerate(moving) if m), None)
+    sliding = [s.moving and s.friction_left is not s.friction_right for s in samples]
+    first = next((i for i, m in enumerate(sliding) if m), None)
     if first is None:
         return None
     still = next((i for i in range(first, len(samples)) if not moving[i]), None)
-    second = None if still is None else next((i for i in range(still, len(samples)) if moving[i]), None)
-    widths = [s.note.object_width_m for s in samples[:len(samples) if second is None else second + 1]
+    after = None if still is None else next((i for i in range(still, len(samples)) if moving[i]), None)
+    widths = [s.note.object_width_m for s in samples[:len(samples) if after is None else after + 1]
               if s.note is not None and s.note.object_width_m is not None]
     return widths[-1] if widths else None
 

@@ -142,18 +142,23 @@ def test_targets_say_n_a_for_a_controller_not_run(table2: ModuleType) -> None:
     assert "n/a" in by_method["ibvs"] and "not run" in by_method["ibvs"] and "nan" not in by_method["ibvs"]
 
 
-def test_the_width_after_the_first_move_is_the_one_the_second_move_was_made_with(table2: ModuleType) -> None:
+def test_the_width_after_the_first_slide_is_the_one_the_next_move_was_made_with(table2: ModuleType) -> None:
     from vfopt.backends import Friction
     from vfopt.control.base import StepNote
     from vfopt.execution import RunSample
 
-    def sample(t: float, moving: bool, width: float | None) -> RunSample:
+    def sample(t: float, moving: bool, width: float | None, roll: bool = False) -> RunSample:
         note = None if width is None else StepNote(object_width_m=width)
-        return RunSample(t, Friction.HIGH, Friction.LOW, 1.0, 1.0, moving, None, None, note)
+        right = Friction.HIGH if roll else Friction.LOW  # a roll: both pads high; a slide: one low
+        return RunSample(t, Friction.HIGH, right, 1.0, 1.0, moving, None, None, note)
 
     widths = [0.020, 0.020, 0.020, 0.021, 0.024, 0.025, 0.025, 0.026]
     moving = [False, True, True, False, False, False, True, False]
     samples = [sample(0.1 * i, m, w) for i, (m, w) in enumerate(zip(moving, widths))]
-    assert table2._width_after_first_move(samples) == 0.025  # the frame after the move learnt, not 0.021
-    assert table2._width_after_first_move(samples[:6]) == 0.025  # no second move: the last estimate
-    assert table2._width_after_first_move([sample(0.0, False, 0.02)]) is None  # nothing moved
+    assert table2._width_after_first_slide(samples) == 0.025  # the frame after the slide learnt, not 0.021
+    assert table2._width_after_first_slide(samples[:6]) == 0.025  # no move after it: the last estimate
+    assert table2._width_after_first_slide([sample(0.0, False, 0.02)]) is None  # nothing moved
+    rolled_first = [sample(0.0, False, 0.023), sample(0.1, True, 0.023, roll=True), sample(0.2, False, 0.0235),
+                    sample(0.3, True, 0.0235), sample(0.4, False, 0.025), sample(0.5, True, 0.025)]
+    assert table2._width_after_first_slide(rolled_first) == 0.025  # not 0.0235, the estimate after the roll
+    assert table2._width_after_first_slide(rolled_first[:3]) is None  # a roll alone is no slide
