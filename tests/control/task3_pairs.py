@@ -27,7 +27,7 @@ def set_a_pair(case: int) -> Problem:
                    name=f"table2_task3-setA-{case + 1}")
 
 
-LATER = {  # (set, case) -> (start, goal): pairs of sets drawn later (docs/execution.md), pinned the same way
+LATER = {  # (set, case) -> (start, goal): pairs of sets drawn later (docs/issue10_history.md), pinned the same way
     ("H", 1): (FingerState(0.1, 0.121, 1), FingerState(0.116, 0.081, 2)),  # --pair-seed 44563, 30 pairs
     ("E1", 1): (FingerState(0.067, 0.073, 3), FingerState(0.082, 0.069, 0)),  # --pair-seed 5151, 30 pairs
     ("F", 28): (FingerState(0.091, 0.109, 2), FingerState(0.11, 0.075, 0)),  # --pair-seed 99848, 30 pairs

@@ -138,7 +138,7 @@ class BestFirstSearch(LatticeSearch):
         does, and A* returns whichever its queue order meets first: replans from measured
         states planned 5 to 7 switches where 1 or 2 would do (set F pair 13, session 10).
         Replan does not use it: on six tuning sets it reached 172 of 180 runs with it against
-        177 without (docs/execution.md, session 10).
+        177 without (docs/issue10_history.md, sessions 10 and 11).
     """
 
     def __init__(
