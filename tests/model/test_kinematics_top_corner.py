@@ -13,7 +13,7 @@ import pytest
 
 from vfopt.model import kinematics
 from vfopt.model.geometry import REFERENCE_HAND, HandGeometry, Rectangle
-from vfopt.model.kinematics import HALF_PI, ChainArrays, _centre, _on_right_pad
+from vfopt.model.kinematics import HALF_PI, ChainArrays, _centre, on_right_pad
 from vfopt.model.state import Mode
 
 FIELDS = ("theta_left", "theta_right", "x", "y", "yaw", "cos_arg", "palm_corner")
@@ -23,9 +23,9 @@ OBJECTS = (Rectangle(0.025, 0.025), Rectangle(0.020, 0.020), Rectangle(0.030, 0.
 def _reference(hand: HandGeometry, obj: Rectangle, d_left: np.ndarray, d_right: np.ndarray, k: int) -> ChainArrays:
     f_w = hand.finger_width_m
     (top_sigma, top_tau), (bottom_sigma, bottom_tau) = obj.far_vertices(k)
-    tl_top, tr_top, cos_top, c_top, s_top = _on_right_pad(d_left + top_sigma, -(f_w + top_tau),
+    tl_top, tr_top, cos_top, c_top, s_top = on_right_pad(d_left + top_sigma, -(f_w + top_tau),
                                                           d_right + top_sigma, hand)
-    tl_bot, tr_bot, cos_bot, c_bot, s_bot = _on_right_pad(d_left + bottom_sigma, -(f_w + bottom_tau),
+    tl_bot, tr_bot, cos_bot, c_bot, s_bot = on_right_pad(d_left + bottom_sigma, -(f_w + bottom_tau),
                                                           d_right + bottom_sigma, hand)
     top_closes = np.abs(cos_top) <= 1.0
     use_top = (top_closes & (tr_top >= tl_top)) | ~(top_closes | (np.abs(cos_bot) <= 1.0))

@@ -76,6 +76,38 @@ def pad_gaps(
     return PadGaps(left=np.asarray(left), right=np.asarray(right))
 
 
+def worst_pad_gap(
+    hand: HandGeometry,
+    obj: Rectangle,
+    theta_left: ArrayLike,
+    theta_right: ArrayLike,
+    x: ArrayLike,
+    y: ArrayLike,
+    yaw: ArrayLike,
+) -> FloatArray:
+    """The smallest of :func:`pad_gaps`' eight gaps (four vertices, two pads), of the broadcast shape.
+
+    The same doubles (each gap made by the same operations in the same order; a minimum rounds nothing), vertex
+    by vertex on arrays of the inputs' shape: :func:`pad_gaps`' arrays end in an axis of four, where numpy's loops
+    run four elements at a time (a roll's check of 80 states by 30 samples: 0.36 against about 0.15 ms).
+    """
+    c, s = rotation(np.asarray(yaw, dtype=float))
+    cl, sl = rotation(np.asarray(theta_left, dtype=float))
+    cr, sr = rotation(np.asarray(theta_right, dtype=float))
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    f_w, w_p = hand.finger_width_m, hand.palm_width_m
+    hw, hh = obj.width_m / 2.0, obj.height_m / 2.0
+    worst = None
+    for lx, ly in ((hw, hh), (-hw, hh), (-hw, -hh), (hw, -hh)):  # object_vertices' order
+        vx = x + c * lx - s * ly
+        vy = y + s * lx + c * ly
+        left = vx * sl - vy * cl - f_w
+        right = -((vx - w_p) * sr - vy * cr) - f_w
+        gap = np.minimum(left, right)
+        worst = gap if worst is None else np.minimum(worst, gap)
+    return np.asarray(worst)
+
+
 class _Placed(Protocol):
     """Anything with finger angles and an object pose (a Configuration, a trajectory sample)."""
 

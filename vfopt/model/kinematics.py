@@ -98,11 +98,11 @@ def point_on_right_pad(
     Returns (theta_L, theta_R, cos_arg); where |cos_arg| > 1 the chain does not close
     and the angles are those of the clipped argument (meaningless, but finite).
     """
-    theta_left, theta_right, cos_arg, _, _ = _on_right_pad(qa, qb, s, hand)
+    theta_left, theta_right, cos_arg, _, _ = on_right_pad(qa, qb, s, hand)
     return theta_left, theta_right, cos_arg
 
 
-def _on_right_pad(
+def on_right_pad(
     qa: ArrayLike, qb: ArrayLike, s: ArrayLike, hand: HandGeometry
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
     """:func:`point_on_right_pad`, and (cos theta_L, sin theta_L), which the object's centre needs too."""
@@ -151,13 +151,13 @@ def _right_corner_arrays(
     used, (cos, sin) of the top corner's theta_L, the bottom corner's (None where the top is used everywhere))."""
     f_w = hand.finger_width_m
     (top_sigma, top_tau), (bottom_sigma, bottom_tau) = obj.far_vertices(quarter_turns)
-    tl_top, tr_top, cos_top, c_top, s_top = _on_right_pad(
+    tl_top, tr_top, cos_top, c_top, s_top = on_right_pad(
         d_left + top_sigma, -(f_w + top_tau), d_right + top_sigma, hand
     )
     top_touches = (np.abs(cos_top) <= 1.0) & (tr_top >= tl_top)
     if top_touches.all():  # the top corner everywhere: what follows would pick it in every state
         return tl_top, tr_top, cos_top, top_touches, (c_top, s_top), None
-    tl_bot, tr_bot, cos_bot, c_bot, s_bot = _on_right_pad(
+    tl_bot, tr_bot, cos_bot, c_bot, s_bot = on_right_pad(
         d_left + bottom_sigma, -(f_w + bottom_tau), d_right + bottom_sigma, hand
     )
     # The top corner touches where the fingers converge toward their tips; there the

@@ -12,7 +12,7 @@ rotation relative to the left finger, 0 to 90 deg. In the left pad's frame
     q(\varphi) = (d_L, -f_w) + R(\varphi)\,(-h, -a), \qquad
     R(\theta_L)\,q(\varphi) = P + R(\theta_R)\,(s, f_w),
 
-the same closure as a sliding mode, so :func:`point_on_right_pad` solves it in closed
+the same closure as a sliding mode, so :func:`~vfopt.model.kinematics.point_on_right_pad` solves it in closed
 form. At phi = 0 it is the slide-on-right chain with the palm-side corner touching; at
 phi = 90 deg it is the slide-on-right chain of (d_L + a, d_R - h, alpha + 90 deg) with the
 fingertip-side corner touching: a square moves by (+w, -w). Mid-roll the diagonal spans
@@ -30,12 +30,12 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from vfopt.lazy import lazy_module
-from vfopt.model.contact import pad_gaps
+from vfopt.model.contact import worst_pad_gap
 from vfopt.model.geometry import HandGeometry, Rectangle
 from vfopt.model.kinematics import (
     HALF_PI,
     ChainArrays,
-    point_on_right_pad,
+    on_right_pad,
     rotation,
     within_limits,
     within_travel,
@@ -82,11 +82,11 @@ def roll_ccw_chain(
     c, s = rotation(phi)
     qa = d_left - along * c + across * s
     qb = -f_w - along * s - across * c
-    theta_left, theta_right, cos_arg = point_on_right_pad(qa, qb, d_right - along, hand)
+    # (cos, sin) of theta_L come with it: the solve has them (each as many cosines as the chain has samples)
+    theta_left, theta_right, cos_arg, cl, sl = on_right_pad(qa, qb, d_right - along, hand)
     # Centre: A + R(phi) (-h/2, -a/2) in the left pad's frame, then R(theta_L).
     ca = d_left - 0.5 * (along * c - across * s)
     cb = -f_w - 0.5 * (along * s + across * c)
-    cl, sl = rotation(theta_left)
     x = cl * ca - sl * cb
     y = sl * ca + cl * cb
     yaw = theta_left - HALF_PI + quarter_turns * HALF_PI + phi
@@ -207,6 +207,4 @@ def _clear_of_pads(hand: HandGeometry, obj: Rectangle, theta_left: np.ndarray, t
                    x: np.ndarray, y: np.ndarray, yaw: np.ndarray) -> np.ndarray:
     """Per row (a state's samples of its roll): whether no corner of the object enters either pad
     by more than :data:`PENETRATION_TOL_M` at any of them."""
-    gaps = pad_gaps(hand, obj, theta_left, theta_right, x, y, yaw)
-    worst = np.minimum(gaps.left.min(axis=-1), gaps.right.min(axis=-1))
-    return np.asarray((worst >= -PENETRATION_TOL_M).all(axis=-1))
+    return np.asarray((worst_pad_gap(hand, obj, theta_left, theta_right, x, y, yaw) >= -PENETRATION_TOL_M).all(axis=-1))
