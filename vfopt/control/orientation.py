@@ -267,9 +267,9 @@ def staging_states(model: KinematicModel, ccw: bool, quarter_turns: int, clearan
     d = np.arange(hand.travel_min_m, hand.travel_max_m + 1e-9, step_m)
     grid_l, grid_r = np.meshgrid(d, d, indexing="ij")
     ok = roll_feasible(hand, model.obj, ccw, grid_l, grid_r, quarter_turns)
-    seat = roll_seat(ccw)
-    sol = kinematics.chain(hand, model.obj, seat, grid_l, grid_r, quarter_turns)
-    ok &= kinematics.feasible(hand, sol, grid_l, grid_r)
+    if ok.any():  # the seat's chain only where the roll fits (a tenth of the grid; state by state the same doubles)
+        sol = kinematics.chain(hand, model.obj, roll_seat(ccw), grid_l[ok], grid_r[ok], quarter_turns)
+        ok[ok] = kinematics.feasible(hand, sol, grid_l[ok], grid_r[ok])
     r = max(1, math.ceil(clearance_m / step_m - 1e-9))
     eroded = ok.copy()
     for shift in range(1, r + 1):
