@@ -87,25 +87,23 @@ def worst_pad_gap(
 ) -> FloatArray:
     """The smallest of :func:`pad_gaps`' eight gaps (four vertices, two pads), of the broadcast shape.
 
-    The same doubles (each gap made by the same operations in the same order; a minimum rounds nothing), vertex
-    by vertex on arrays of the inputs' shape: :func:`pad_gaps`' arrays end in an axis of four, where numpy's loops
-    run four elements at a time (a roll's check of 80 states by 30 samples: 0.36 against about 0.15 ms).
+    The same doubles (each gap made by the same operations in the same order; a minimum rounds nothing), with the
+    vertices on a leading axis: :func:`pad_gaps`' arrays end in an axis of four, where numpy's loops run four
+    elements at a time (a roll's check of 80 states by 30 samples: 0.57 against 0.27 ms; of 5 by 30, 72 against
+    50 us).
     """
     c, s = rotation(np.asarray(yaw, dtype=float))
     cl, sl = rotation(np.asarray(theta_left, dtype=float))
     cr, sr = rotation(np.asarray(theta_right, dtype=float))
-    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
     f_w, w_p = hand.finger_width_m, hand.palm_width_m
     hw, hh = obj.width_m / 2.0, obj.height_m / 2.0
-    worst = None
-    for lx, ly in ((hw, hh), (-hw, hh), (-hw, -hh), (hw, -hh)):  # object_vertices' order
-        vx = x + c * lx - s * ly
-        vy = y + s * lx + c * ly
-        left = vx * sl - vy * cl - f_w
-        right = -((vx - w_p) * sr - vy * cr) - f_w
-        gap = np.minimum(left, right)
-        worst = gap if worst is None else np.minimum(worst, gap)
-    return np.asarray(worst)
+    vertex = (4,) + (1,) * c.ndim  # object_vertices' order, on the leading axis
+    lx, ly = np.array([hw, -hw, -hw, hw]).reshape(vertex), np.array([hh, hh, -hh, -hh]).reshape(vertex)
+    vx = np.asarray(x, dtype=float) + c * lx - s * ly
+    vy = np.asarray(y, dtype=float) + s * lx + c * ly
+    left = vx * sl - vy * cl - f_w
+    right = -((vx - w_p) * sr - vy * cr) - f_w
+    return np.asarray(np.minimum(left.min(axis=0), right.min(axis=0)))
 
 
 class _Placed(Protocol):
