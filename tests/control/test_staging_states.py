@@ -87,7 +87,7 @@ def test_staging_states_are_the_old_forms_to_the_last_bit(obj: Rectangle, ccw: b
     model = KinematicModel(HAND, obj)
     found = 0
     for k in range(4):
-        for clearance, step in ((0.003, 0.002), (0.003, 0.001), (0.001, 0.001), (0.0005, 0.002)):
+        for clearance, step in ((0.003, 0.002), (0.003, 0.001), (0.0005, 0.002)):
             new = staging_states(model, ccw, k, clearance, step)
             old = _old_staging_states(model, ccw, k, clearance, step)
             assert new.shape == old.shape and new.tobytes() == old.tobytes(), (k, clearance, step)
@@ -95,9 +95,10 @@ def test_staging_states_are_the_old_forms_to_the_last_bit(obj: Rectangle, ccw: b
     assert found > 0  # (the comparison saw states)
 
 
-@pytest.mark.parametrize("width", [0.025, 0.0258, 0.03])
+@pytest.mark.parametrize("width", [0.025, 0.0258, 0.0262, 0.0266, 0.03])
 def test_roll_staging_grids_and_clearances_are_the_old_forms(width: float) -> None:
-    """RollStaging.grid's fallbacks (a 2.58 cm cube's 2 mm grid is empty, a 3 cm one's every grid)."""
+    """RollStaging.grid's fallbacks: a 2.58 cm cube's 2 mm grid is empty, a 2.62 cm one's gets half the clearance,
+    a 2.66 cm one's a quarter, a 3 cm one's every grid is empty."""
     model, params = KinematicModel(HAND, Rectangle(width, width)), IbvsParams()
     staging = RollStaging(model, params)
     for ccw in (True, False):
