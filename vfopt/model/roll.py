@@ -82,7 +82,7 @@ def roll_ccw_chain(
     c, s = rotation(phi)
     qa = d_left - along * c + across * s
     qb = -f_w - along * s - across * c
-    # (cos, sin) of theta_L come with it: the solve has them (each as many cosines as the chain has samples)
+    # (cos, sin) of theta_L come with the solve, which computed them: not again below
     theta_left, theta_right, cos_arg, cl, sl = on_right_pad(qa, qb, d_right - along, hand)
     # Centre: A + R(phi) (-h/2, -a/2) in the left pad's frame, then R(theta_L).
     ca = d_left - 0.5 * (along * c - across * s)
