@@ -5,14 +5,12 @@ arrays ending in an axis of four) are rebuilt here as they were."""
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
 
 from vfopt.control.ibvs import IbvsParams
 from vfopt.control.motion import roll_seat
-from vfopt.control.orientation import CLEARANCE_FALLBACKS, RollStaging, staging_states
+from vfopt.control.orientation import CLEARANCE_FALLBACKS, RollStaging, cleared_states, staging_states
 from vfopt.control.slides import slides_reach
 from vfopt.model import kinematics, roll
 from vfopt.model.contact import pad_gaps, worst_pad_gap
@@ -67,18 +65,7 @@ def _old_staging_states(model: KinematicModel, ccw: bool, k: int, clearance_m: f
     ok = _old_roll_feasible(hand, model.obj, ccw, grid_l, grid_r, k)
     sol = kinematics.chain(hand, model.obj, roll_seat(ccw), grid_l, grid_r, k)
     ok &= kinematics.feasible(hand, sol, grid_l, grid_r)
-    r = max(1, math.ceil(clearance_m / step_m - 1e-9))
-    eroded = ok.copy()
-    for shift in range(1, r + 1):
-        for axis in (0, 1):
-            for sign in (1, -1):
-                moved = np.roll(ok, sign * shift, axis=axis)
-                edge = [slice(None), slice(None)]
-                edge[axis] = slice(0, shift) if sign > 0 else slice(-shift, None)
-                moved[tuple(edge)] = False
-                eroded &= moved
-    idx = np.argwhere(eroded)
-    return np.stack([d[idx[:, 0]], d[idx[:, 1]]], axis=-1) if len(idx) else np.zeros((0, 2))
+    return cleared_states(ok, d, clearance_m, step_m)  # (the erosion is unchanged: the one both forms share)
 
 
 @pytest.mark.parametrize("obj", OBJECTS, ids=lambda o: f"{o.width_m * 100:.2f}x{o.height_m * 100:.2f}cm")

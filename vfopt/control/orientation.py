@@ -270,6 +270,12 @@ def staging_states(model: KinematicModel, ccw: bool, quarter_turns: int, clearan
     if ok.any():  # the seat's chain only where the roll fits (a tenth of the grid; state by state the same doubles)
         sol = kinematics.chain(hand, model.obj, roll_seat(ccw), grid_l[ok], grid_r[ok], quarter_turns)
         ok[ok] = kinematics.feasible(hand, sol, grid_l[ok], grid_r[ok])
+    return cleared_states(ok, d, clearance_m, step_m)
+
+
+def cleared_states(ok: np.ndarray, d: np.ndarray, clearance_m: float, step_m: float) -> np.ndarray:
+    """(n, 2) states (d_L, d_R) of the square grid ``d`` x ``d`` where ``ok`` holds, and within ``clearance_m``
+    of them along each axis (``ok`` eroded by that many ``step_m`` cells; beyond the grid counts as not ok)."""
     r = max(1, math.ceil(clearance_m / step_m - 1e-9))
     eroded = ok.copy()
     for shift in range(1, r + 1):
